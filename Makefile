@@ -1,0 +1,41 @@
+# `make run` and `make test` are the two commands a new user needs; both set up .venv first.
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+REPO := $(CURDIR)
+include hermetic.env
+export $(shell sed -n 's/^\([A-Z_][A-Z0-9_]*\)=.*/\1/p' hermetic.env)
+VENV := $(REPO)/.venv
+export PATH := $(VENV)/bin:$(PATH)
+INSTALLED := $(VENV)/.installed
+
+.PHONY: setup run test test-fast flow ui-prefect ui-mlflow bench clean
+
+setup: $(INSTALLED)
+
+$(INSTALLED): pyproject.toml tools/bootstrap.sh hermetic.env
+	bash tools/bootstrap.sh
+	touch $@
+
+run: $(INSTALLED)
+	dvc repro
+
+test: $(INSTALLED)
+	python -m pytest
+
+test-fast: $(INSTALLED)
+	python -m pytest -m "not slow"
+
+flow: $(INSTALLED)
+	python -m flows.pipeline
+
+ui-prefect: $(INSTALLED)
+	prefect server start --host 127.0.0.1
+
+ui-mlflow: $(INSTALLED)
+	mlflow ui --host 127.0.0.1 --backend-store-uri "$(MLFLOW_TRACKING_URI)" --default-artifact-root "$(PASTURE_MLFLOW_ARTIFACT_ROOT)"
+
+bench: $(INSTALLED)
+	for script in bench/*.py; do python "$$script"; done
+
+clean:
+	rm -rf .state mlflow.db mlruns/* data/interim data/processed metrics/*.json plots/*

@@ -1,0 +1,1 @@
+"""DVC stage entry points: `python -m stages.<name>` reads params, calls `pasture`, writes outputs."""

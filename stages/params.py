@@ -1,0 +1,230 @@
+"""The typed schema of params.yaml, validated at every stage start.
+
+Each stage reads only its own section, but the whole file is validated so that a typo anywhere
+(an unknown key, a wrong type, a value out of range) stops the pipeline with a message naming
+the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+PARAMS_FILE = Path("params.yaml")
+MonthDay = Annotated[str, Field(pattern=r"^(0[1-9]|1[0-2])-(0[1-9]|[12][0-9]|3[01])$")]
+
+
+class Section(BaseModel):
+    """Base of every section: unknown keys are errors, values are validated on assignment."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --- weather ------------------------------------------------------------------------------------
+class WeatherParams(Section):
+    input_dir: str = "data/raw/weather"
+    gap_fill: Literal["none", "linear"] = "none"
+    max_gap_days: int = Field(default=0, ge=0, le=31)
+    first_year: int | None = Field(default=None, ge=1800, le=2200)
+    last_year: int | None = Field(default=None, ge=1800, le=2200)
+
+    @model_validator(mode="after")
+    def _years_ordered(self) -> WeatherParams:
+        if self.first_year and self.last_year and self.first_year > self.last_year:
+            raise ValueError(f"first_year {self.first_year} is after last_year {self.last_year}")
+        return self
+
+
+# --- growth -------------------------------------------------------------------------------------
+class MowingParams(Section):
+    dates: list[MonthDay] = ["05-15", "06-15", "07-15", "08-15", "09-30"]
+    residual_kg_ha: float = Field(default=1200.0, gt=0, le=10000)
+
+
+class NitrogenParams(Section):
+    dates: list[MonthDay] = ["01-01", "08-15"]
+    amount_kg_ha: float = Field(default=84.0, ge=0, le=500)
+    recovery: float = Field(default=0.7, gt=0, le=1)
+
+
+class LingraParams(Section):
+    production_level: Literal["potential", "water_limited", "nitrogen_limited"] = "water_limited"
+    wind_m_s: float = Field(default=2.0, gt=0, le=30, description="used where a file has no wind")
+    elevation_m: float = Field(default=300.0, ge=-500, le=6000)
+    angstrom_a: float = Field(default=0.18, gt=0, lt=1)
+    angstrom_b: float = Field(default=0.55, gt=0, lt=1)
+    co2_ppm: float = Field(default=360.0, gt=0, le=2000)
+    crop: dict[str, float | list[float]] = Field(default_factory=dict)
+    soil: dict[str, float | list[float]] = Field(default_factory=dict)
+    site: dict[str, float | list[float]] = Field(default_factory=dict)
+    mowing: MowingParams = MowingParams()
+    nitrogen: NitrogenParams = NitrogenParams()
+
+
+class ApsimColumns(Section):
+    date: str = "Clock.Today"
+    green_dm_kg_ha: str = "AGPTallFescue.AboveGroundLiveWt"
+    harvested_kg_ha: str | None = "AGPTallFescue.HarvestWt"
+    lai: str | None = "AGPTallFescue.LAITotal"
+    site: str | None = "SimulationName"
+
+
+class ApsimParams(Section):
+    path: str = "data/raw/apsim/simulation.db"
+    table: str = Field(default="Report", pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
+    columns: ApsimColumns = ApsimColumns()
+
+
+class GrowthParams(Section):
+    backend: Literal["lingra", "apsim"] = "lingra"
+    lingra: LingraParams = LingraParams()
+    apsim: ApsimParams = ApsimParams()
+
+
+# --- height -------------------------------------------------------------------------------------
+class AgPastureHeightParams(Section):
+    h_min_mm: float = Field(default=25.0, ge=0)
+    h_max_mm: float = Field(default=600.0, gt=0)
+    mass_for_max_kg_ha: float = Field(default=10000.0, gt=0)
+    exponent: float = Field(default=2.8, gt=1)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AgPastureHeightParams:
+        if self.h_min_mm >= self.h_max_mm:
+            raise ValueError(f"h_min_mm {self.h_min_mm} must be below h_max_mm {self.h_max_mm}")
+        return self
+
+
+class LinearHeightParams(Section):
+    slope_kg_ha_per_mm: float = Field(default=20.0, gt=0)
+    intercept_kg_ha: float = 0.0
+
+
+class SplitParams(Section):
+    validation_years: int = Field(default=2, ge=0)
+    test_years: int = Field(default=1, ge=1)
+
+
+class HeightParams(Section):
+    relation: Literal["agpasture", "linear"] = "agpasture"
+    agpasture: AgPastureHeightParams = AgPastureHeightParams()
+    linear: LinearHeightParams = LinearHeightParams()
+    split: SplitParams = SplitParams()
+    growing_season_months: list[int] = [5, 6, 7, 8, 9]
+    winter_months: list[int] = [12, 1, 2]
+
+    @field_validator("growing_season_months", "winter_months")
+    @classmethod
+    def _months(cls, months: list[int]) -> list[int]:
+        if not months or any(not 1 <= month <= 12 for month in months):
+            raise ValueError(f"expected a non-empty list of months 1..12, got {months}")
+        return months
+
+
+# --- synthesize ---------------------------------------------------------------------------------
+class GridParams(Section):
+    rows: int = Field(default=100, ge=2, le=4096, description="cells along x (first axis)")
+    cols: int = Field(default=100, ge=2, le=4096, description="cells along y (second axis)")
+    extent_x_m: float = Field(default=10.0, gt=0)
+    extent_y_m: float = Field(default=10.0, gt=0)
+
+
+class BasisParams(Section):
+    centre_m: tuple[float, float]
+    length_scale_m: float = Field(gt=0)
+    amplitude: float = Field(gt=0)
+    multiplier: float = Field(default=1.0, gt=0)
+
+
+class WeightProcessParams(Section):
+    variance: float = Field(default=2.0, gt=0)
+    length_scale_days: float = Field(default=22.0, gt=0, le=3650)
+
+
+class PixelNoiseParams(Section):
+    mean_mm: float = 5.0
+    std_mm: float = Field(default=3.0, ge=0)
+
+
+def _default_bases() -> list[BasisParams]:
+    table = [
+        ((5.0, 5.0), 1.25, 4.167, 1.2),
+        ((3.0, 4.0), 1.25, 4.167, 1.8),
+        ((2.0, 1.5), 1.50, 2.5, 1.0),
+        ((8.0, 8.0), 1.75, 6.667, 1.2),
+        ((8.0, 1.5), 1.25, 3.333, 1.5),
+        ((1.0, 1.0), 1.25, 3.333, 1.1),
+        ((1.0, 9.0), 2.50, 4.167, 1.4),
+    ]
+    return [
+        BasisParams(centre_m=c, length_scale_m=s, amplitude=k, multiplier=m) for c, s, k, m in table
+    ]
+
+
+class SynthesizeParams(Section):
+    seed: int = Field(default=20240521, ge=0)
+    grid: GridParams = GridParams()
+    bases: list[BasisParams] = Field(default_factory=_default_bases, min_length=1)
+    weights: WeightProcessParams = WeightProcessParams()
+    pixel_noise: PixelNoiseParams = PixelNoiseParams()
+    chunk_days: int = Field(default=256, ge=1, le=100000)
+    example_days: list[MonthDay] = ["04-01", "06-15", "08-01", "10-15"]
+
+
+# --- mlflow -------------------------------------------------------------------------------------
+class TrackingParams(Section):
+    experiment: str = Field(default="pasture", min_length=1)
+
+
+class Params(Section):
+    weather: WeatherParams = WeatherParams()
+    growth: GrowthParams = GrowthParams()
+    height: HeightParams = HeightParams()
+    synthesize: SynthesizeParams = SynthesizeParams()
+    tracking: TrackingParams = TrackingParams()
+
+
+class ParamsError(ValueError):
+    """params.yaml does not match the schema; the message lists every offending key."""
+
+
+def _describe(error: dict) -> str:
+    key = ".".join(str(part) for part in error["loc"])
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        return f"{key}: unknown key"
+    if kind == "missing":
+        return f"{key}: required key is missing"
+    given = error.get("input")
+    shown = repr(given) if not isinstance(given, (dict, list)) or len(str(given)) < 60 else "..."
+    return f"{key}: {error['msg']} (got {shown})"
+
+
+def parse_params(data: object, source: str = str(PARAMS_FILE)) -> Params:
+    """Validate already-loaded YAML data; `ParamsError` names each bad key."""
+    if data is None:
+        data = {}
+    try:
+        params = Params.model_validate(data)
+    except ValidationError as exc:
+        problems = "\n".join(f"  - {_describe(error)}" for error in exc.errors())
+        allowed = ", ".join(Params.model_fields)
+        raise ParamsError(
+            f"{source} is invalid:\n{problems}\n(top-level sections allowed: {allowed})"
+        ) from None
+    return params
+
+
+def load_params(path: Path = PARAMS_FILE) -> Params:
+    """Read and validate params.yaml."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ParamsError(f"{path} not found (run from the repository root)") from None
+    except yaml.YAMLError as exc:
+        raise ParamsError(f"{path} is not valid YAML: {exc}") from None
+    return parse_params(data, str(path))
+

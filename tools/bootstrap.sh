@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Create .venv (when missing) and install the project with everything it needs.
+# Called by `make setup`; the Makefile has already exported the variables of hermetic.env.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repo=$(pwd)
+
+# open3d-cpu needs the Debian library libusb-1.0 at import time.
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "Installing the Debian library libusb-1.0-0 (needed by open3d)"
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null
+    else
+        echo "open3d needs libusb-1.0: run 'sudo apt-get install libusb-1.0-0' and retry" >&2
+        exit 1
+    fi
+fi
+
+python=${PYTHON:-python3.11}
+command -v "$python" >/dev/null || python=python3
+if [ ! -x .venv/bin/python ]; then
+    "$python" -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --upgrade pip
+# torch==2.13.0 is pinned in pyproject.toml: on this machine pip takes its CPU wheel from disk.
+.venv/bin/python -m pip install --quiet -e ".[dev]"
+
+# `source .venv/bin/activate` also brings the hermetic environment.
+marker="# pasture hermetic environment"
+if ! grep -q "$marker" .venv/bin/activate; then
+    { echo "$marker"; .venv/bin/python -m stages.environment; } >> .venv/bin/activate
+fi
+
+# DVC's site cache (otherwise /var/tmp/dvc) for plain `dvc` calls made outside make.
+.venv/bin/dvc config --local core.site_cache_dir "$repo/.state/dvc-site-cache"
+mkdir -p .state mlruns
+echo "Environment ready: $(.venv/bin/python --version), $(.venv/bin/dvc --version | head -1) (dvc)"
