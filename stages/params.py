@@ -41,7 +41,7 @@ class WeatherParams(Section):
 # --- growth -------------------------------------------------------------------------------------
 class MowingParams(Section):
     dates: list[MonthDay] = ["05-15", "06-15", "07-15", "08-15", "09-30"]
-    residual_kg_ha: float = Field(default=1200.0, gt=0, le=10000)
+    residual_kg_ha: float = Field(default=1700.0, gt=0, le=10000)
 
 
 class NitrogenParams(Section):
@@ -99,8 +99,10 @@ class AgPastureHeightParams(Section):
 
 
 class LinearHeightParams(Section):
-    slope_kg_ha_per_mm: float = Field(default=20.0, gt=0)
-    intercept_kg_ha: float = 0.0
+    """H = (DM - intercept) / slope: the user's own calibration (no default is published)."""
+
+    slope_kg_ha_per_mm: float = Field(gt=0)
+    intercept_kg_ha: float
 
 
 class SplitParams(Section):
@@ -111,7 +113,7 @@ class SplitParams(Section):
 class HeightParams(Section):
     relation: Literal["agpasture", "linear"] = "agpasture"
     agpasture: AgPastureHeightParams = AgPastureHeightParams()
-    linear: LinearHeightParams = LinearHeightParams()
+    linear: LinearHeightParams | None = None
     split: SplitParams = SplitParams()
     growing_season_months: list[int] = [5, 6, 7, 8, 9]
     winter_months: list[int] = [12, 1, 2]
@@ -122,6 +124,14 @@ class HeightParams(Section):
         if not months or any(not 1 <= month <= 12 for month in months):
             raise ValueError(f"expected a non-empty list of months 1..12, got {months}")
         return months
+
+    @model_validator(mode="after")
+    def _linear_needs_coefficients(self) -> HeightParams:
+        if self.relation == "linear" and self.linear is None:
+            raise ValueError(
+                "relation 'linear' needs height.linear: {slope_kg_ha_per_mm, intercept_kg_ha}"
+            )
+        return self
 
 
 # --- synthesize ---------------------------------------------------------------------------------
@@ -170,7 +180,7 @@ class SynthesizeParams(Section):
     bases: list[BasisParams] = Field(default_factory=_default_bases, min_length=1)
     weights: WeightProcessParams = WeightProcessParams()
     pixel_noise: PixelNoiseParams = PixelNoiseParams()
-    chunk_days: int = Field(default=256, ge=1, le=100000)
+    chunk_days: int = Field(default=64, ge=1, le=100000)
     example_days: list[MonthDay] = ["04-01", "06-15", "08-01", "10-15"]
 
 

@@ -1,0 +1,65 @@
+# Default profile: the whole pipeline in minutes on 2 CPU cores. Every stage validates this file
+# against stages/params.py at start (unknown keys, wrong types and out-of-range values stop it).
+
+weather:
+  input_dir: data/raw/weather     # every *.met file here is one site (site = file name)
+  gap_fill: none                  # none: a missing day is an error; linear: interpolate short gaps
+  max_gap_days: 0                 # longest gap that gap_fill: linear may fill
+  first_year: null                # optional year window
+  last_year: null
+
+growth:
+  backend: lingra                 # lingra (pcse's LINGRA on the weather) | apsim (your APSIM output)
+  lingra:
+    production_level: water_limited   # potential | water_limited | nitrogen_limited
+    wind_m_s: 2.0                 # used where a weather file has no wind column
+    elevation_m: 300.0
+    angstrom_a: 0.18
+    angstrom_b: 0.55
+    co2_ppm: 360.0
+    crop: {}                      # overrides of pasture/history/lingra.py DEFAULT_CROP
+    soil: {}                      # overrides of DEFAULT_SOIL (fine-loamy Iowa Mollisol)
+    site: {}                      # overrides of DEFAULT_SITE
+    mowing:                       # cut green leaf to the residual on these days (MM-DD) each year
+      dates: ["05-15", "06-15", "07-15", "08-15", "09-30"]
+      residual_kg_ha: 1700.0      # about 84 mm with the agpasture relation: grazing stops at 75-100
+    nitrogen:                     # apply_n events (nitrogen_limited only): 84 kg N/ha as the paper
+      dates: ["01-01", "08-15"]
+      amount_kg_ha: 84.0
+      recovery: 0.7
+  apsim:                          # APSIM Next Generation output: .db (Report table) or .csv export
+    path: data/raw/apsim/simulation.db
+    table: Report
+    columns:
+      date: Clock.Today
+      green_dm_kg_ha: AGPTallFescue.AboveGroundLiveWt
+      harvested_kg_ha: AGPTallFescue.HarvestWt
+      lai: AGPTallFescue.LAITotal
+      site: SimulationName
+
+height:
+  relation: agpasture             # agpasture (APSIM HeightfromDM) | linear (needs height.linear)
+  agpasture: {h_min_mm: 25.0, h_max_mm: 600.0, mass_for_max_kg_ha: 10000.0, exponent: 2.8}
+  linear: null                    # e.g. {slope_kg_ha_per_mm: 20.0, intercept_kg_ha: 0.0}
+  split: {validation_years: 2, test_years: 1}   # the last years are held out
+  growing_season_months: [5, 6, 7, 8, 9]
+  winter_months: [12, 1, 2]
+
+synthesize:
+  seed: 20240521
+  grid: {rows: 100, cols: 100, extent_x_m: 10.0, extent_y_m: 10.0}   # rows run along x
+  bases:                          # the paper's seven bases (centre and length-scale in metres)
+    - {centre_m: [5.0, 5.0], length_scale_m: 1.25, amplitude: 4.167, multiplier: 1.2}
+    - {centre_m: [3.0, 4.0], length_scale_m: 1.25, amplitude: 4.167, multiplier: 1.8}
+    - {centre_m: [2.0, 1.5], length_scale_m: 1.50, amplitude: 2.5, multiplier: 1.0}
+    - {centre_m: [8.0, 8.0], length_scale_m: 1.75, amplitude: 6.667, multiplier: 1.2}
+    - {centre_m: [8.0, 1.5], length_scale_m: 1.25, amplitude: 3.333, multiplier: 1.5}
+    - {centre_m: [1.0, 1.0], length_scale_m: 1.25, amplitude: 3.333, multiplier: 1.1}
+    - {centre_m: [1.0, 9.0], length_scale_m: 2.50, amplitude: 4.167, multiplier: 1.4}
+  weights: {variance: 2.0, length_scale_days: 22.0}   # squared-exponential GP of each weight
+  pixel_noise: {mean_mm: 5.0, std_mm: 3.0}
+  chunk_days: 64                  # days computed at a time (memory, not results)
+  example_days: ["04-01", "06-15", "08-01", "10-15"]   # plotted from the last year
+
+tracking:
+  experiment: pasture             # MLflow experiment of the stages that log runs

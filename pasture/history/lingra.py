@@ -1,0 +1,261 @@
+"""pcse's LINGRA grassland model driven by the project's weather table.
+
+One campaign per calendar year (a single multi-year campaign degrades: tillers die off and
+reserves grow without bound), all campaigns in one engine so the soil water (and soil N) carry
+over; crop states restart each 1 January. Mowing events cut green leaf to a residual mass;
+nitrogen events (`apply_n`) are honoured by the nitrogen-limited model only.
+
+pcse writes settings, a log file and a demo database under `$HOME/.pcse` when imported and
+reconfigures the root logger; `import_pcse` confines both.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as dt
+import io
+import logging
+import os
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+
+from pasture.history.growth import YIELD_COLUMNS
+
+ProductionLevel = Literal["potential", "water_limited", "nitrogen_limited"]
+MODEL_CLASSES = {
+    "potential": "Lingra10_PP",
+    "water_limited": "Lingra10_WLP_CWB",
+    "nitrogen_limited": "Lingra10_NWLP_CWB_CNB",
+}
+
+#: Generic perennial ryegrass (LINGRA's published RyeGrass set) plus the values pcse requires
+#: that the published file lacks (RDRshading, RDRdrought, TemperatureSoilinit).
+DEFAULT_CROP: dict[str, float | list[float]] = {
+    "LAIcrit": 4.0, "LAIinit": 0.1, "LUEmax": 2.8,
+    "LUEreductionRadiationTB": [0, 1, 10, 1, 40, 0.33],
+    "LUEreductionSoilTempTB": [-20, 0, 6, 0, 9, 1, 40, 1],
+    "PartitioningRootsTB": [-10, 0.263, 0, 0.263, 1, 0.165],
+    "RDRbase": 0.01, "RDRshading": 0.03, "RDRdrought": 0.05, "SiteFillingMax": 0.693,
+    "TempBase": 6.0, "TillerNumberinit": 7000.0, "WeightREinit": 200.0, "WeightRTinit": 4.0,
+    "CO2A": 360.0, "KDIFTB": [0, 0.6, 2, 0.6], "SLA": 0.0025,
+    "TillerFormRateA0": 0.335, "TillerFormRateB0": 0.067, "TillerFormRateA8": 0.867,
+    "TillerFormRateB8": 0.183, "TSUMmax": 600.0, "TemperatureSoilinit": 0.0,
+    "CFET": 1.0, "DEPNR": 3.0, "IAIRDU": 0, "IOX": 0, "RDI": 10.0, "RRI": 1.2, "RDMCR": 40.0,
+}
+#: Nitrogen parameters of the N-limited model (not published for RyeGrass: plausible values).
+DEFAULT_CROP_NITROGEN: dict[str, float | list[float]] = {
+    "NMAXLV_TB": [0, 0.0334, 10, 0.0334], "NMAXRT_FR": 0.5, "NCRIT_FR": 1.0,
+    "NRESIDLV": 0.004, "NRESIDRT": 0.002, "NLUE": 1.1, "NSLA": 0.5, "RDRnitrogen": 0.05,
+    "NUPTAKE_MAX": 5.0,
+}
+#: A fine-loamy Iowa Mollisol (volumetric water contents, cm, cm/day).
+DEFAULT_SOIL: dict[str, float | list[float]] = {
+    "SMFCF": 0.33, "SMW": 0.15, "SM0": 0.45, "CRAIRC": 0.06, "SOPE": 10.0, "KSUB": 2.0,
+    "RDMSOL": 100.0,
+}
+DEFAULT_SITE: dict[str, float | list[float]] = {
+    "IFUNRN": 0, "SSMAX": 0.0, "SSI": 0.0, "WAV": 10.0, "NOTINF": 0.0, "SMLIM": 0.33,
+}
+#: Steady soil N supply (a one-off NSOILBASE pool would be used up in the first year).
+DEFAULT_SITE_NITROGEN: dict[str, float | list[float]] = {
+    "NSOILBASE": 0.0, "NSOILBASE_FR": 0.02, "NAVAILI": 20.0, "BG_N_SUPPLY": 0.35,
+}
+
+
+@dataclass(frozen=True)
+class Management:
+    """Yearly events: mowing to `residual_kg_ha` on each (month, day); N on its dates."""
+
+    mowing_dates: tuple[tuple[int, int], ...] = ((5, 15), (6, 15), (7, 15), (8, 15), (9, 30))
+    residual_kg_ha: float = 1200.0
+    nitrogen_dates: tuple[tuple[int, int], ...] = ((1, 1), (8, 15))
+    nitrogen_kg_ha: float = 84.0
+    nitrogen_recovery: float = 0.7
+
+
+@dataclass(frozen=True)
+class LingraSetup:
+    production_level: ProductionLevel = "water_limited"
+    crop: dict[str, float | list[float]] = field(default_factory=dict)
+    soil: dict[str, float | list[float]] = field(default_factory=dict)
+    site: dict[str, float | list[float]] = field(default_factory=dict)
+    management: Management = Management()
+    wind_m_s: float = 2.0
+    elevation_m: float = 300.0
+    angstrom_a: float = 0.18
+    angstrom_b: float = 0.55
+    co2_ppm: float = 360.0
+
+    def parameters(self) -> tuple[dict, dict, dict]:
+        """Crop, soil and site dicts: defaults for the level, overridden by the user's values."""
+        nitrogen = self.production_level == "nitrogen_limited"
+        crop = {**DEFAULT_CROP, **(DEFAULT_CROP_NITROGEN if nitrogen else {}), "CO2A": self.co2_ppm}
+        site = {**DEFAULT_SITE, **(DEFAULT_SITE_NITROGEN if nitrogen else {})}
+        return {**crop, **self.crop}, {**DEFAULT_SOIL, **self.soil}, {**site, **self.site}
+
+
+def import_pcse(state_dir: Path) -> ModuleType:
+    """Import pcse with its `~/.pcse` inside `state_dir`, its log file off and our loggers kept.
+
+    pcse picks its home from HOME only when USER is set, else from the temp directory; it also
+    calls `logging.config.dictConfig(disable_existing_loggers=True)`.
+    """
+    if "pcse" in sys.modules:
+        return sys.modules["pcse"]
+    state_dir.mkdir(parents=True, exist_ok=True)
+    saved = {name: os.environ.get(name) for name in ("HOME", "USER")}
+    loggers = {
+        name: logger.disabled
+        for name, logger in logging.root.manager.loggerDict.items()
+        if isinstance(logger, logging.Logger)
+    }
+    root_handlers = list(logging.root.handlers)
+    root_level = logging.root.level
+    os.environ["HOME"] = str(state_dir)
+    os.environ["USER"] = saved["USER"] or "pasture"
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            import pcse
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+        for handler in list(logging.root.handlers):
+            if handler not in root_handlers:
+                logging.root.removeHandler(handler)
+                handler.close()
+        logging.root.setLevel(root_level)
+        for name, disabled in loggers.items():
+            logging.getLogger(name).disabled = disabled
+    logging.getLogger("pcse").setLevel(logging.ERROR)
+    return pcse
+
+
+def _weather_provider(weather: pd.DataFrame, setup: LingraSetup, latitude: float,
+                      longitude: float):
+    from pcse.base import WeatherDataContainer, WeatherDataProvider
+    from pcse.util import reference_ET
+
+    class TableWeather(WeatherDataProvider):
+        """Daily weather from the project's table (APSIM units converted to pcse's)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.latitude, self.longitude, self.elevation = latitude, longitude, setup.elevation_m
+            self.angstA, self.angstB = setup.angstrom_a, setup.angstrom_b
+            self.description = ["pasture weather table"]
+            wind = weather["wind"] if "wind" in weather else pd.Series(setup.wind_m_s,
+                                                                       index=weather.index)
+            columns = zip(weather["date"].dt.date, weather["radn"], weather["mint"],
+                          weather["maxt"], weather["vp"], weather["rain"], wind)
+            for day, radn, mint, maxt, vp, rain, wind_m_s in columns:
+                values = {
+                    "DAY": day, "LAT": latitude, "LON": longitude, "ELEV": setup.elevation_m,
+                    "IRRAD": radn * 1e6, "TMIN": mint, "TMAX": maxt, "VAP": vp,
+                    "RAIN": rain / 10.0, "WIND": float(wind_m_s),
+                }
+                e0, es0, et0 = reference_ET(ANGSTA=self.angstA, ANGSTB=self.angstB,
+                                            ETMODEL="PM", **values)
+                values.update(E0=e0 / 10.0, ES0=es0 / 10.0, ET0=et0 / 10.0)
+                self._store_WeatherDataContainer(WeatherDataContainer(**values), day)
+
+    return TableWeather()
+
+
+def _agromanagement(years: Iterable[int], setup: LingraSetup) -> list[dict]:
+    nitrogen = setup.production_level == "nitrogen_limited"
+    plan = setup.management
+    campaigns = []
+    for year in years:
+        events = [{
+            "event_signal": "mowing", "name": "mowing", "comment": "kg/ha green leaf left",
+            "events_table": [{dt.date(year, m, d): {"biomass_remaining": plan.residual_kg_ha}}
+                             for m, d in plan.mowing_dates],
+        }]
+        if nitrogen and plan.nitrogen_dates and plan.nitrogen_kg_ha > 0:
+            events.append({
+                "event_signal": "apply_n", "name": "nitrogen", "comment": "kg N/ha",
+                "events_table": [
+                    {dt.date(year, m, d): {"N_amount": plan.nitrogen_kg_ha,
+                                           "N_recovery": plan.nitrogen_recovery}}
+                    for m, d in plan.nitrogen_dates
+                ],
+            })
+        campaigns.append({dt.date(year, 1, 1): {
+            "CropCalendar": {
+                "crop_name": "grass", "variety_name": "RyeGrass",
+                "crop_start_date": dt.date(year, 1, 1), "crop_start_type": "emergence",
+                "crop_end_date": dt.date(year, 12, 31), "crop_end_type": "harvest",
+                "max_duration": 366,
+            },
+            "TimedEvents": events,
+            "StateEvents": None,
+        }})
+    return campaigns
+
+
+def simulate_site(
+    weather: pd.DataFrame,
+    site: str,
+    latitude: float,
+    longitude: float,
+    setup: LingraSetup,
+    state_dir: Path,
+    on_year: Callable[[int], None] | None = None,
+) -> pd.DataFrame:
+    """Daily yield table (`YIELD_COLUMNS`) of one site from its weather (complete years only)."""
+    import_pcse(state_dir)
+    from pcse import models
+    from pcse.base import ParameterProvider
+
+    days_per_year = weather.groupby("year")["date"].count()
+    full_years = [int(year) for year, count in days_per_year.items()
+                  if count >= (366 if pd.Timestamp(year=int(year), month=12, day=31).dayofyear == 366
+                               else 365)]
+    if not full_years:
+        raise ValueError(f"site {site!r}: no complete calendar year of weather")
+    weather = weather[weather["year"].isin(full_years)]
+    crop, soil, site_values = setup.parameters()
+    engine_class = getattr(models, MODEL_CLASSES[setup.production_level])
+    engine = engine_class(
+        ParameterProvider(cropdata=crop, soildata=soil, sitedata=site_values),
+        _weather_provider(weather, setup, latitude, longitude),
+        _agromanagement(full_years, setup),
+    )
+    for year in full_years:
+        end = dt.date(year, 12, 31)
+        while engine.day < end and not engine.flag_terminate:
+            engine.run(days=min(30, (end - engine.day).days))
+        if on_year is not None:
+            on_year(year)
+    engine.run_till_terminate()
+    output = pd.DataFrame(engine.get_output())
+    return _yield_table(output, site)
+
+
+def _yield_table(output: pd.DataFrame, site: str) -> pd.DataFrame:
+    dates = pd.to_datetime(output["day"])
+    harvested_total = output["WeightHARV"].fillna(0.0).to_numpy()
+    years = dates.dt.year.to_numpy()
+    harvested = np.diff(harvested_total, prepend=0.0)
+    new_year = np.r_[True, years[1:] != years[:-1]]
+    harvested[new_year] = harvested_total[new_year]
+    table = pd.DataFrame({
+        "date": dates.astype("datetime64[s]").to_numpy(),
+        "site": pd.Series([site] * len(output), dtype="string"),
+        "year": years.astype("int32"),
+        "doy": dates.dt.dayofyear.astype("int16").to_numpy(),
+        "green_dm_kg_ha": output["WeightLVgreen"].astype(float).to_numpy(),
+        "harvested_kg_ha": np.clip(harvested, 0.0, None),
+        "lai": output["LAI"].astype(float).to_numpy(),
+    })
+    return table[list(YIELD_COLUMNS)]

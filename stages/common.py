@@ -1,0 +1,59 @@
+"""What every stage shares: the hermetic environment, params, clean errors and progress."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from typing import TypeVar
+
+from pasture.errors import InputError
+from stages import environment
+from stages.params import Params, ParamsError, load_params
+
+T = TypeVar("T")
+
+
+def run(main: Callable[[Params], None]) -> None:
+    """Entry point of `python -m stages.<name>`: a bad input or params file ends the stage with
+    a one-paragraph message and exit code 2 instead of a traceback; nothing is written then."""
+    environment.apply()
+    try:
+        main(load_params())
+    except (InputError, ParamsError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+class Progress:
+    """A progress bar on a terminal; elsewhere (DVC under Prefect, CI logs) a line per ~10%,
+    which the Prefect flow forwards to its run logger."""
+
+    def __init__(self, total: int, label: str) -> None:
+        self.total, self.label, self.done = total, label, 0
+        self._started = time.perf_counter()
+        self._step = max(1, total // 10)
+        self._bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=label, file=sys.stderr)
+
+    def advance(self, steps: int = 1) -> None:
+        self.done += steps
+        if self._bar is not None:
+            self._bar.update(steps)
+            if self.done >= self.total:
+                self._bar.close()
+        elif self.done % self._step == 0 or self.done == self.total:
+            elapsed = time.perf_counter() - self._started
+            print(f"{self.label}: {self.done}/{self.total} ({elapsed:.1f} s)",
+                  file=sys.stderr, flush=True)
+
+
+def progress(items: Iterable[T], total: int, label: str) -> Iterator[T]:
+    """Iterate over `items`, reporting progress after each."""
+    tracker = Progress(total, label)
+    for item in items:
+        yield item
+        tracker.advance()

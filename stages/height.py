@@ -1,0 +1,63 @@
+"""Stage `height`: daily dry matter to average sward height, year split, statistics and plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pasture.errors import InputError
+from pasture.history.height import (
+    day_of_year_statistics,
+    height_history,
+    height_relation,
+    season_summary,
+    split_years,
+)
+from stages.common import run
+from stages.io import read_parquet, staged_outputs, write_json, write_parquet
+from stages.params import Params
+from stages.plots import height_history_figure
+
+YIELDS = Path("data/interim/yield.parquet")
+HISTORY = Path("data/processed/height.parquet")
+DOY_STATS = Path("data/processed/height_doy.parquet")
+METRICS = Path("metrics/height.json")
+FIGURE = Path("plots/height/history.png")
+DOY_PLOT = Path("plots/height/doy_mean.csv")
+
+
+def main(params: Params) -> None:
+    config = params.height
+    yields = read_parquet(YIELDS)
+    relation = height_relation(config.relation, **getattr(config, config.relation).model_dump())
+    try:
+        split = split_years(
+            yields["year"].unique(), config.split.validation_years, config.split.test_years
+        )
+    except ValueError as exc:
+        raise InputError(f"{YIELDS} with params.yaml height.split", str(exc)) from None
+    history = height_history(yields, relation, split)
+    stats = day_of_year_statistics(history)
+    summary = season_summary(history, config.growing_season_months, config.winter_months)
+    years_of = {name: sorted(y for y, s in split.items() if s == name)
+                for name in ("train", "validation", "test")}
+    metrics = {
+        "sites": sorted(history["site"].unique().tolist()),
+        "years": [int(history["year"].min()), int(history["year"].max())],
+        "n_days": int(history["date"].nunique()),
+        "relation": config.relation,
+        "split": years_of,
+        **{key: round(value, 3) for key, value in summary.items()},
+    }
+    units = {"green_dm_kg_ha": "kg/ha", "height_mm": "mm"}
+    with staged_outputs() as out:
+        write_parquet(history, out.path(HISTORY), units, {"split": years_of})
+        write_parquet(stats, out.path(DOY_STATS), {"mean_mm": "mm", "std_mm": "mm"})
+        write_json(metrics, out.path(METRICS))
+        height_history_figure(history, stats, out.path(FIGURE))
+        stats[["site", "doy", "mean_mm", "std_mm"]].round(3).to_csv(
+            out.path(DOY_PLOT), index=False
+        )
+
+
+if __name__ == "__main__":
+    run(main)

@@ -1,0 +1,128 @@
+"""Atomic outputs and the project's file formats.
+
+A stage writes every output to a temporary sibling and renames them all only when the stage
+body has finished without error, so a failed run leaves the previous outputs untouched and
+never a half-written file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+
+class StagedOutputs:
+    """Temporary paths for a stage's outputs, moved into place together on `commit`."""
+
+    def __init__(self) -> None:
+        self._pending: list[tuple[Path, Path]] = []
+        self._tag = f".tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+    def path(self, final: str | Path) -> Path:
+        """A temporary path next to `final` (a file or a directory) to write the output to."""
+        final = Path(final)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        temporary = final.with_name(final.name + self._tag)
+        self._pending.append((temporary, final))
+        return temporary
+
+    def commit(self) -> None:
+        for temporary, final in self._pending:
+            if not temporary.exists():
+                raise FileNotFoundError(f"output {final} was declared but not written")
+        for temporary, final in self._pending:
+            if final.is_dir() and not final.is_symlink():
+                trash = final.with_name(final.name + self._tag + ".old")
+                final.rename(trash)
+                temporary.rename(final)
+                shutil.rmtree(trash)
+            else:
+                os.replace(temporary, final)
+        self._pending.clear()
+
+    def discard(self) -> None:
+        for temporary, _ in self._pending:
+            if temporary.is_dir():
+                shutil.rmtree(temporary, ignore_errors=True)
+            else:
+                temporary.unlink(missing_ok=True)
+        self._pending.clear()
+
+
+@contextmanager
+def staged_outputs() -> Iterator[StagedOutputs]:
+    """Write outputs to temporary paths; all appear at once on success, none on failure."""
+    outputs = StagedOutputs()
+    try:
+        yield outputs
+    except BaseException:
+        outputs.discard()
+        raise
+    outputs.commit()
+
+
+def write_parquet(
+    frame: pd.DataFrame,
+    path: Path,
+    units: dict[str, str] | None = None,
+    metadata: dict[str, object] | None = None,
+) -> None:
+    """Parquet with each column's unit in its field metadata and extra table metadata as JSON."""
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    units = units or {}
+    unknown = sorted(set(units) - set(frame.columns))
+    if unknown:
+        raise KeyError(f"units given for columns not in the table: {unknown}")
+    fields = [
+        field.with_metadata({"unit": units[field.name]}) if field.name in units else field
+        for field in table.schema
+    ]
+    schema_metadata = dict(table.schema.metadata or {})
+    if metadata:
+        schema_metadata[b"pasture"] = json.dumps(metadata, sort_keys=True).encode()
+    table = table.cast(pa.schema(fields, metadata=schema_metadata))
+    pq.write_table(table, path)
+
+
+def read_parquet(path: Path) -> pd.DataFrame:
+    return pd.read_parquet(path)
+
+
+def parquet_units(path: Path) -> dict[str, str]:
+    """The unit of each column that has one."""
+    schema = pq.read_schema(path)
+    return {
+        field.name: field.metadata[b"unit"].decode()
+        for field in schema
+        if field.metadata and b"unit" in field.metadata
+    }
+
+
+def parquet_metadata(path: Path) -> dict[str, object]:
+    """The table metadata written by `write_parquet`."""
+    metadata = pq.read_schema(path).metadata or {}
+    return json.loads(metadata.get(b"pasture", b"{}"))
+
+
+def write_json(data: object, path: Path) -> None:
+    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def create_npy(path: Path, shape: tuple[int, ...], dtype: str = "float32") -> np.memmap:
+    """A writable memory-mapped `.npy` file, so large arrays are filled without a RAM copy."""
+    return np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+
+
+def open_npy(path: Path) -> np.ndarray:
+    """A read-only memory map of a `.npy` file."""
+    return np.load(path, mmap_mode="r")

@@ -1,0 +1,155 @@
+"""Stage `synthesize`: the height history to daily heightmaps with the dynamic GMM.
+
+Outputs, in `data/processed/heightmaps/`:
+- `heights.npy` (frames, M, N) float32: the noisy maps, the training data;
+- `truth.npy` (frames, M, N) float32: the same field without pixel noise (LiDAR ground truth);
+- `index.parquet`: one row per frame (frame, date, site, year, doy, split, history_mm, mean_mm,
+  truth_mean_mm), with the grid in its metadata;
+- `weights.parquet`: the daily GMM weights per site and basis.
+Open them with `stages.io.open_heightmaps`, which memory-maps the arrays.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pasture.synthesis.gmm import Basis, Grid, basis_maps, basis_weights, synthesize_into
+from stages.common import progress, run
+from stages.io import (
+    StagedOutputs,
+    create_npy,
+    read_parquet,
+    staged_outputs,
+    write_json,
+    write_parquet,
+)
+from stages.params import Params
+from stages.plots import example_maps_figure, mean_against_history_figure
+from stages.tracking import log_run
+
+HISTORY = Path("data/processed/height.parquet")
+OUTPUT = Path("data/processed/heightmaps")
+METRICS = Path("metrics/synthesize.json")
+EXAMPLES = Path("plots/synthesize/example_maps.png")
+MEAN_FIGURE = Path("plots/synthesize/mean_vs_history.png")
+
+
+def site_generator(seed: int, site: str) -> np.random.Generator:
+    """One random stream per (seed, site): adding a site never changes another site's maps."""
+    return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(site.encode())]))
+
+
+def main(params: Params) -> None:
+    config = params.synthesize
+    history = read_parquet(HISTORY).sort_values(["site", "date"]).reset_index(drop=True)
+    grid = Grid(**config.grid.model_dump())
+    bases = [Basis(**basis.model_dump()) for basis in config.bases]
+    maps = basis_maps(grid, bases)
+    n_frames = len(history)
+    shape = (n_frames, grid.rows, grid.cols)
+    started = time.perf_counter()
+    noisy_mean = np.empty(n_frames)
+    truth_mean = np.empty(n_frames)
+    weight_tables = []
+    with staged_outputs() as out:
+        folder = out.path(OUTPUT)
+        folder.mkdir()
+        noisy = create_npy(folder / "heights.npy", shape)
+        truth = create_npy(folder / "truth.npy", shape)
+        sites = list(history.groupby("site", sort=True).indices.items())
+        for site, rows in progress(sites, len(sites), "synthesize sites"):
+            rng = site_generator(config.seed, str(site))
+            weights = basis_weights(
+                len(rows), bases, config.weights.variance, config.weights.length_scale_days, rng
+            )
+            first, last = int(rows[0]), int(rows[-1]) + 1
+            result = synthesize_into(
+                history["height_mm"].to_numpy()[first:last],
+                weights,
+                maps,
+                config.pixel_noise.mean_mm,
+                config.pixel_noise.std_mm,
+                rng,
+                noisy[first:last],
+                truth[first:last],
+                chunk_days=config.chunk_days,
+            )
+            noisy_mean[first:last] = result.noisy_mean_mm
+            truth_mean[first:last] = result.truth_mean_mm
+            weight_tables.append(
+                pd.DataFrame(weights, columns=[f"w{b + 1}" for b in range(len(bases))]).assign(
+                    site=site, date=history["date"].to_numpy()[first:last]
+                )
+            )
+        noisy.flush()
+        truth.flush()
+        seconds = time.perf_counter() - started
+        index = history[["date", "site", "year", "doy", "split"]].copy()
+        index.insert(0, "frame", np.arange(n_frames, dtype=np.int64))
+        index["history_mm"] = history["height_mm"].to_numpy()
+        index["mean_mm"] = noisy_mean
+        index["truth_mean_mm"] = truth_mean
+        grid_meta = {**config.grid.model_dump(), "axes": ["x", "y"], "cell_centre": "(i+0.5)*dx"}
+        write_parquet(index, folder / "index.parquet",
+                      {"history_mm": "mm", "mean_mm": "mm", "truth_mean_mm": "mm"},
+                      {"grid": grid_meta, "seed": config.seed})
+        write_parquet(pd.concat(weight_tables, ignore_index=True), folder / "weights.parquet")
+        metrics = {
+            "shape": list(shape),
+            "max_abs_mean_error_mm": float(np.max(np.abs(noisy_mean - index["history_mm"]))),
+            "truth_max_abs_mean_error_mm": float(
+                np.max(np.abs(truth_mean - index["history_mm"]))
+            ),
+            "min_height_mm": float(min(noisy.min(), truth.min())),
+            "max_height_mm": float(max(noisy.max(), truth.max())),
+            "relief_p95_mm": _relief_p95(truth, truth_mean),
+            "seconds": round(seconds, 3),
+        }
+        write_json(metrics, out.path(METRICS))
+        _figures(index, noisy, config.example_days, grid, out)
+    log_run(
+        params.tracking.experiment,
+        "synthesize",
+        params=config.model_dump(),
+        metrics={key: value for key, value in metrics.items() if key != "shape"},
+        artifacts=[METRICS, EXAMPLES, MEAN_FIGURE],
+    )
+
+
+def _relief_p95(truth: np.ndarray, truth_mean: np.ndarray, n_sample: int = 200) -> float:
+    """95th percentile of |map - map mean| over a sample of days: the field's spatial relief."""
+    frames = np.linspace(0, len(truth_mean) - 1, min(n_sample, len(truth_mean))).astype(int)
+    return float(np.percentile(np.abs(truth[frames] - truth_mean[frames, None, None]), 95))
+
+
+def _figures(
+    index: pd.DataFrame,
+    noisy: np.ndarray,
+    example_days: list[str],
+    grid: Grid,
+    out: StagedOutputs,
+) -> None:
+    site = index["site"].iloc[0]
+    frames = index[index["site"] == site]
+    last_year = frames[frames["year"] == frames["year"].max()]
+    chosen = [
+        last_year[last_year["date"].dt.strftime("%m-%d") == day] for day in example_days
+    ]
+    chosen = [row.iloc[0] for row in chosen if not row.empty]
+    if chosen:
+        images = [np.asarray(noisy[int(row["frame"])]) for row in chosen]
+        titles = [f"{row['date'].date()} (mean {row['mean_mm']:.0f} mm)" for row in chosen]
+        example_maps_figure(images, titles, (grid.extent_x_m, grid.extent_y_m), out.path(EXAMPLES))
+    else:
+        example_maps_figure([np.asarray(noisy[0])], [str(index["date"].iloc[0].date())],
+                            (grid.extent_x_m, grid.extent_y_m), out.path(EXAMPLES))
+    mean_against_history_figure(index, out.path(MEAN_FIGURE))
+
+
+if __name__ == "__main__":
+    run(main)

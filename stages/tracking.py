@@ -1,0 +1,84 @@
+"""MLflow tracking for every stage: the repository's sqlite store, artifacts under `mlruns/`.
+
+The tracking URI and artifact root come from the hermetic environment (hermetic.env), so a user
+may point MLFLOW_TRACKING_URI at a shared server instead. mlflow is imported lazily: it costs
+seconds and most stages never track.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+from stages import environment
+
+
+def flatten(values: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested params to MLflow's flat `a.b.c` keys; lists of mappings get their index."""
+    flat: dict[str, str] = {}
+    for key, value in values.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        elif isinstance(value, (list, tuple)) and value and isinstance(value[0], Mapping):
+            for index, item in enumerate(value):
+                flat.update(flatten(item, f"{name}.{index}."))
+        else:
+            flat[name] = str(value)[:6000]
+    return flat
+
+
+def git_commit(root: Path = Path(".")) -> str:
+    """The checked-out commit, with `-dirty` when tracked files have changed."""
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, check=True,
+                                capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=root, check=True, capture_output=True, text=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return commit + ("-dirty" if dirty.strip() else "")
+
+
+def configure_tracking(experiment: str) -> str:
+    """Point MLflow at the hermetic store and select (or create) `experiment`; returns its id."""
+    environment.apply()
+    import mlflow
+
+    mlflow.set_tracking_uri(os.environ["MLFLOW_TRACKING_URI"])
+    existing = mlflow.get_experiment_by_name(experiment)
+    if existing is not None:
+        mlflow.set_experiment(experiment_id=existing.experiment_id)
+        return existing.experiment_id
+    artifact_root = Path(os.environ["PASTURE_MLFLOW_ARTIFACT_ROOT"]).resolve()
+    artifact_root.mkdir(parents=True, exist_ok=True)
+    experiment_id = mlflow.create_experiment(
+        experiment, artifact_location=(artifact_root / experiment).as_uri()
+    )
+    mlflow.set_experiment(experiment_id=experiment_id)
+    return experiment_id
+
+
+def log_run(
+    experiment: str,
+    run_name: str,
+    params: Mapping[str, Any],
+    metrics: Mapping[str, float],
+    artifacts: Iterable[Path] = (),
+    tags: Mapping[str, str] | None = None,
+) -> str:
+    """One finished run with params, summary metrics and artifact files; returns the run id."""
+    configure_tracking(experiment)
+    import mlflow
+
+    with mlflow.start_run(run_name=run_name) as active:
+        mlflow.set_tags({"stage": run_name, "git_commit": git_commit(), **(tags or {})})
+        mlflow.log_params(flatten(params))
+        mlflow.log_metrics({key: float(value) for key, value in metrics.items()})
+        for path in artifacts:
+            if Path(path).exists():
+                mlflow.log_artifact(str(path))
+        return active.info.run_id
