@@ -76,7 +76,7 @@ def yields_from_report(
             )
         table[key] = values
     table["year"] = table["date"].dt.year.astype("int32")
-    table["doy"] = table["date"].dt.dayofyear.astype("int16")
+    table["doy"] = table["date"].dt.day_of_year.astype("int16")
     return check_daily(table[list(YIELD_COLUMNS)], source)
 
 

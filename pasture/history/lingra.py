@@ -219,7 +219,7 @@ def simulate_site(
 
     days_per_year = weather.groupby("year")["date"].count()
     full_years = [int(year) for year, count in days_per_year.items()
-                  if count >= (366 if pd.Timestamp(year=int(year), month=12, day=31).dayofyear == 366
+                  if count >= (366 if pd.Timestamp(year=int(year), month=12, day=31).day_of_year == 366
                                else 365)]
     if not full_years:
         raise ValueError(f"site {site!r}: no complete calendar year of weather")
@@ -253,7 +253,7 @@ def _yield_table(output: pd.DataFrame, site: str) -> pd.DataFrame:
         "date": dates.astype("datetime64[s]").to_numpy(),
         "site": pd.Series([site] * len(output), dtype="string"),
         "year": years.astype("int32"),
-        "doy": dates.dt.dayofyear.astype("int16").to_numpy(),
+        "doy": dates.dt.day_of_year.astype("int16").to_numpy(),
         "green_dm_kg_ha": output["WeightLVgreen"].astype(float).to_numpy(),
         "harvested_kg_ha": np.clip(harvested, 0.0, None),
         "lai": output["LAI"].astype(float).to_numpy(),

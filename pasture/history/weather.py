@@ -155,7 +155,7 @@ def _header_float(
         if default is not None:
             return default
         raise InputError(source, f"header '{name} = <number>' is missing")
-    value = header[name]
+    value = header[name].split("(")[0].strip()  # APSIM allows a unit after the value
     if not _is_number(value):
         raise InputError(source, f"header '{name}': expected a number, got {value!r}")
     return float(value)
@@ -239,7 +239,7 @@ def _check_sequence(
     filled[numeric] = filled[numeric].interpolate(method="linear")
     filled = filled.rename_axis("date").reset_index()
     filled["year"] = filled["date"].dt.year.astype(float)
-    filled["day"] = filled["date"].dt.dayofyear.astype(float)
+    filled["day"] = filled["date"].dt.day_of_year.astype(float)
     return filled
 
 

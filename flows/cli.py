@@ -1,0 +1,60 @@
+"""The `pasture` command: run or schedule the pipeline flow, show the stage graph, the environment.
+
+    pasture run [--force]            the DVC pipeline as a Prefect flow (temporary local API)
+    pasture serve --cron "0 6 * * *" schedule it on a running `prefect server start`
+    pasture stages                   the DVC stages in run order, with their upstream stages
+    pasture env                      shell exports of the hermetic environment
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from stages import environment
+
+DEFAULT_API_URL = "http://127.0.0.1:4200/api"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="pasture", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    run = commands.add_parser("run", help="run the pipeline flow once")
+    run.add_argument("--force", action="store_true", help="rerun stages that are up to date")
+    run.add_argument("--root", default=".", help="the DVC project (default: here)")
+    serve = commands.add_parser("serve", help="serve the flow on a cron schedule")
+    serve.add_argument("--cron", default="0 6 * * *", help="cron schedule (default 06:00 daily)")
+    serve.add_argument("--root", default=".", help="the DVC project (default: here)")
+    serve.add_argument("--name", default="pasture-pipeline-scheduled", help="deployment name")
+    stages = commands.add_parser("stages", help="list the DVC stages in run order")
+    stages.add_argument("--root", default=".")
+    commands.add_parser("env", help="print the hermetic environment as shell exports")
+    args = parser.parse_args(argv)
+
+    if args.command == "env":
+        sys.stdout.write(environment.shell_exports())
+        return 0
+    environment.apply()
+    if args.command == "serve":
+        # Schedules live in a Prefect server; a temporary per-process API cannot hold them.
+        os.environ.setdefault("PREFECT_API_URL", DEFAULT_API_URL)
+    from flows.pipeline import execution_order, pipeline, stage_dependencies
+
+    if args.command == "stages":
+        dependencies = stage_dependencies(Path(args.root))
+        for stage in execution_order(dependencies):
+            upstream = ", ".join(dependencies[stage]) or "-"
+            print(f"{stage:24s} after: {upstream}")
+        return 0
+    if args.command == "run":
+        pipeline(root=args.root, force=args.force)
+        return 0
+    pipeline.serve(name=args.name, cron=args.cron,
+                   parameters={"root": str(Path(args.root).resolve())})
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,76 @@
+"""Shared fixtures. The hermetic environment is applied before any tool is imported."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from stages import environment
+
+environment.apply()
+
+REPO_ROOT = environment.REPO_ROOT
+IOWA_MET = REPO_ROOT / "data" / "raw" / "weather" / "central-iowa.met"
+
+
+@pytest.fixture(scope="session")
+def iowa_met_text() -> str:
+    return IOWA_MET.read_text()
+
+
+@pytest.fixture(scope="session")
+def iowa_weather(iowa_met_text: str) -> pd.DataFrame:
+    from pasture.history.weather import parse_met
+
+    return parse_met(iowa_met_text, str(IOWA_MET), "central-iowa").table
+
+
+def copy_working_tree(destination: Path) -> Path:
+    """The repository's tracked and untracked-not-ignored files, committed in a new git repo:
+    what a fresh clone of this working tree would hold."""
+    listed = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=REPO_ROOT, check=True, capture_output=True,
+    ).stdout.decode().split("\0")
+    for relative in filter(None, listed):
+        source = REPO_ROOT / relative
+        if source.is_file():
+            target = destination / relative
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    git = ["git", "-c", "user.name=test", "-c", "user.email=test@example.invalid"]
+    subprocess.run(["git", "init", "-q"], cwd=destination, check=True)
+    subprocess.run([*git, "add", "-A"], cwd=destination, check=True)
+    subprocess.run([*git, "commit", "-qm", "copy"], cwd=destination, check=True)
+    return destination
+
+
+def project_environment(root: Path, home: Path) -> dict[str, str]:
+    """The environment a user's shell has in the project at `root`, with HOME at `home`."""
+    env = {key: value for key, value in os.environ.items()
+           if not key.startswith(("PREFECT_", "MLFLOW_", "DVC_", "PASTURE_"))}
+    env.update(environment.hermetic_environment(root))
+    env["HOME"] = str(home)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@pytest.fixture(scope="session")
+def iowa_yields(iowa_weather: pd.DataFrame, tmp_path_factory) -> pd.DataFrame:
+    """31 years of LINGRA (water-limited, the default set-up) on the real Iowa weather."""
+    from pasture.history.lingra import LingraSetup, Management, simulate_site
+
+    setup = LingraSetup(management=Management(residual_kg_ha=1700.0))
+    return simulate_site(iowa_weather, "central-iowa", 42.03534, -93.0, setup,
+                         pcse_state_dir())
+
+
+def pcse_state_dir() -> Path:
+    return Path(os.environ["PASTURE_PCSE_HOME"])

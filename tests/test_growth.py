@@ -1,0 +1,118 @@
+"""Growth backends: a real APSIM Next Generation `.db` and CSV export, and LINGRA's behaviour."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pasture.errors import InputError
+from pasture.history.lingra import LingraSetup, Management, simulate_site
+from stages.growth import read_apsim
+from stages.params import ApsimParams
+from tests.conftest import pcse_state_dir
+
+
+def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None) -> pd.DataFrame:
+    """An APSIM NG output as APSIM writes it: _Simulations, _Checkpoints, _Units, Report."""
+    dates = pd.date_range("2009-04-01", periods=n_days, freq="D")
+    rows = []
+    for simulation_id in (1, 2):
+        for index, day in enumerate(dates):
+            if index == drop_day:
+                continue
+            rows.append({
+                "CheckpointID": 1, "SimulationID": simulation_id, "Zone": "Field",
+                "Clock.Today": day.strftime("%Y-%m-%d 00:00:00"),
+                "AGPTallFescue.AboveGroundLiveWt": 1000.0 + 50 * index + simulation_id,
+                "AGPTallFescue.HarvestWt": 0.0 if index != 5 else 400.0,
+                "AGPTallFescue.LAITotal": 1.0 + 0.1 * index,
+            })
+    report = pd.DataFrame(rows)
+    with sqlite3.connect(path) as connection:
+        connection.execute("CREATE TABLE _Simulations (ID INTEGER PRIMARY KEY, Name TEXT, "
+                           "FolderName TEXT)")
+        connection.executemany("INSERT INTO _Simulations VALUES (?, ?, ?)",
+                               [(1, "AmesFescue", "Sims"), (2, "NashuaFescue", "Sims")])
+        connection.execute("CREATE TABLE _Checkpoints (ID INTEGER, Name TEXT, Version TEXT, "
+                           "Date TEXT)")
+        connection.execute("CREATE TABLE _Units (TableName TEXT, ColumnHeading TEXT, "
+                           "Units TEXT)")
+        report.to_sql("Report", connection, index=False)
+    return report
+
+
+def test_apsim_db_round_trip(tmp_path):
+    path = tmp_path / "sim.db"
+    report = write_apsim_db(path)
+    yields = read_apsim(ApsimParams(path=str(path)))
+    assert sorted(yields["site"].unique()) == ["AmesFescue", "NashuaFescue"]
+    ames = yields[yields["site"] == "AmesFescue"].reset_index(drop=True)
+    expected = report[report["SimulationID"] == 1].reset_index(drop=True)
+    np.testing.assert_allclose(ames["green_dm_kg_ha"], expected["AGPTallFescue.AboveGroundLiveWt"])
+    np.testing.assert_allclose(ames["harvested_kg_ha"], expected["AGPTallFescue.HarvestWt"])
+    np.testing.assert_allclose(ames["lai"], expected["AGPTallFescue.LAITotal"])
+    assert ames["date"].iloc[0] == pd.Timestamp("2009-04-01") and ames["doy"].iloc[0] == 91
+    assert list(yields.columns) == ["date", "site", "year", "doy", "green_dm_kg_ha",
+                                    "harvested_kg_ha", "lai"]
+
+
+def test_apsim_csv_export_with_custom_columns(tmp_path):
+    frame = pd.DataFrame({"Date": ["2010-01-01", "2010-01-02"], "Live": [900.0, 950.0]})
+    path = tmp_path / "export.csv"
+    frame.to_csv(path, index=False)
+    config = ApsimParams(path=str(path), columns={"date": "Date", "green_dm_kg_ha": "Live",
+                                                  "harvested_kg_ha": None, "lai": None,
+                                                  "site": None})
+    yields = read_apsim(config)
+    assert yields["green_dm_kg_ha"].tolist() == [900.0, 950.0]
+    assert yields["harvested_kg_ha"].tolist() == [0.0, 0.0] and yields["lai"].isna().all()
+    assert yields["site"].tolist() == ["apsim", "apsim"]
+
+
+def test_apsim_errors_name_file_and_problem(tmp_path):
+    path = tmp_path / "sim.db"
+    write_apsim_db(path)
+    with pytest.raises(InputError, match=r"sim.db: no table 'Daily'; tables: \['Report'"):
+        read_apsim(ApsimParams(path=str(path), table="Daily"))
+    config = ApsimParams(path=str(path), columns={"green_dm_kg_ha": "AGPRyegrass.LiveWt"})
+    with pytest.raises(InputError, match="column 'AGPRyegrass.LiveWt' .* not found; the report "
+                                         "has .*AGPTallFescue.AboveGroundLiveWt"):
+        read_apsim(config)
+    with pytest.raises(InputError, match="APSIM output not found"):
+        read_apsim(ApsimParams(path=str(tmp_path / "missing.db")))
+    gappy = tmp_path / "gappy.db"
+    write_apsim_db(gappy, drop_day=4)
+    with pytest.raises(InputError, match="site 'AmesFescue': days missing after 2009-04-04"):
+        read_apsim(ApsimParams(path=str(gappy)))
+
+
+def test_lingra_mowing_leaves_the_residual_and_is_deterministic(iowa_weather):
+    weather = iowa_weather[iowa_weather["year"].isin([2008, 2009])].reset_index(drop=True)
+    setup = LingraSetup(management=Management(residual_kg_ha=1500.0))
+    first = simulate_site(weather, "iowa", 42.0, -93.0, setup, pcse_state_dir())
+    second = simulate_site(weather, "iowa", 42.0, -93.0, setup, pcse_state_dir())
+    pd.testing.assert_frame_equal(first, second)
+    assert len(first) == 731 and first["date"].is_monotonic_increasing
+    cut_days = first[first["harvested_kg_ha"] > 0]
+    # harvests show the day after each mowing date, leaving exactly the residual green leaf
+    assert cut_days["date"].dt.strftime("%m-%d").isin(
+        ["05-16", "06-16", "07-16", "08-16", "10-01"]).all()
+    assert len(cut_days) >= 6
+    np.testing.assert_allclose(cut_days["green_dm_kg_ha"], 1500.0, atol=1e-6)
+    annual = first.groupby("year")["harvested_kg_ha"].sum()
+    assert ((annual > 3000) & (annual < 12000)).all()
+
+
+def test_lingra_production_levels_rank_as_expected(iowa_weather):
+    weather = iowa_weather[iowa_weather["year"] == 2012].reset_index(drop=True)  # a drought year
+    results = {
+        level: simulate_site(weather, "iowa", 42.0, -93.0, LingraSetup(production_level=level),
+                             pcse_state_dir())
+        for level in ("potential", "water_limited", "nitrogen_limited")
+    }
+    harvest = {level: table["harvested_kg_ha"].sum() for level, table in results.items()}
+    assert harvest["potential"] > harvest["water_limited"] >= harvest["nitrogen_limited"]

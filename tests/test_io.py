@@ -1,0 +1,71 @@
+"""Staged outputs appear all together on success and not at all on failure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from stages.io import (
+    create_npy,
+    open_npy,
+    parquet_metadata,
+    parquet_units,
+    staged_outputs,
+    write_parquet,
+)
+
+
+def test_outputs_appear_only_on_success(tmp_path):
+    old = tmp_path / "a.txt"
+    old.write_text("old")
+    with pytest.raises(RuntimeError):
+        with staged_outputs() as out:
+            out.path(old).write_text("new")
+            out.path(tmp_path / "b.txt").write_text("new")
+            raise RuntimeError("stage failed half way")
+    assert old.read_text() == "old"
+    assert not (tmp_path / "b.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+    with staged_outputs() as out:
+        out.path(old).write_text("new")
+        out.path(tmp_path / "sub" / "b.txt").write_text("new")
+    assert old.read_text() == "new" and (tmp_path / "sub" / "b.txt").read_text() == "new"
+
+
+def test_directory_output_is_replaced_whole(tmp_path):
+    folder = tmp_path / "maps"
+    folder.mkdir()
+    (folder / "stale.npy").write_text("x")
+    with staged_outputs() as out:
+        new = out.path(folder)
+        new.mkdir()
+        (new / "fresh.npy").write_text("y")
+    assert [p.name for p in folder.iterdir()] == ["fresh.npy"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["maps"]
+
+
+def test_declared_but_unwritten_output_fails(tmp_path):
+    with pytest.raises(FileNotFoundError, match="declared but not written"):
+        with staged_outputs() as out:
+            out.path(tmp_path / "never.txt")
+
+
+def test_parquet_units_and_metadata_round_trip(tmp_path):
+    frame = pd.DataFrame({"date": pd.date_range("2000-01-01", periods=3), "radn": [1.0, 2, 3]})
+    path = tmp_path / "t.parquet"
+    write_parquet(frame, path, {"radn": "MJ/m2/day"}, {"sites": {"a": {"latitude": 1.5}}})
+    assert parquet_units(path) == {"radn": "MJ/m2/day"}
+    assert parquet_metadata(path) == {"sites": {"a": {"latitude": 1.5}}}
+    pd.testing.assert_frame_equal(pd.read_parquet(path), frame, check_dtype=False)
+    with pytest.raises(KeyError, match="not in the table"):
+        write_parquet(frame, path, {"rain": "mm"})
+
+
+def test_npy_memory_map_round_trip(tmp_path):
+    array = create_npy(tmp_path / "a.npy", (3, 4, 5))
+    array[:] = np.arange(60, dtype=np.float32).reshape(3, 4, 5)
+    array.flush()
+    loaded = open_npy(tmp_path / "a.npy")
+    assert isinstance(loaded, np.memmap) and loaded.dtype == np.float32
+    np.testing.assert_array_equal(loaded, np.arange(60).reshape(3, 4, 5))

@@ -1,0 +1,73 @@
+"""params.yaml schema: the committed file is valid; bad keys, types and ranges are named."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import yaml
+
+from stages.params import Params, ParamsError, load_params, parse_params
+from tests.conftest import REPO_ROOT
+
+
+@pytest.fixture()
+def defaults() -> dict:
+    return yaml.safe_load((REPO_ROOT / "params.yaml").read_text())
+
+
+def test_committed_params_are_valid_and_complete(defaults):
+    params = load_params(REPO_ROOT / "params.yaml")
+    # every section a DVC stage declares is present in the file, not only in the schema
+    assert set(defaults) == set(Params.model_fields)
+    assert params.synthesize.grid.rows == 100
+    assert len(params.synthesize.bases) == 7
+
+
+def broken(defaults: dict, path: str, value) -> dict:
+    data = copy.deepcopy(defaults)
+    *parents, leaf = path.split(".")
+    node = data
+    for key in parents:
+        node = node[int(key)] if isinstance(node, list) else node[key]
+    node[leaf] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "expected"),
+    [
+        ("synthesize.grid.colz", 5, "synthesize.grid.colz: unknown key"),
+        ("synthesize.seed", "abc", "synthesize.seed: Input should be a valid integer"),
+        ("synthesize.grid.rows", 1, "synthesize.grid.rows: Input should be greater than or equal to 2"),
+        ("growth.backend", "wofost", "growth.backend: Input should be 'lingra' or 'apsim'"),
+        ("growth.lingra.mowing.dates", ["13-01"], "growth.lingra.mowing.dates.0: String should match"),
+        ("weather.gap_fill", "spline", "weather.gap_fill: Input should be 'none' or 'linear'"),
+        ("height.relation", "linear", "height: Value error, relation 'linear' needs height.linear"),
+        ("height.split.test_years", 0, "height.split.test_years: Input should be greater than or equal to 1"),
+    ],
+)
+def test_bad_values_are_named(defaults, path, value, expected):
+    with pytest.raises(ParamsError) as caught:
+        parse_params(broken(defaults, path, value), "params.yaml")
+    assert expected in str(caught.value)
+    assert str(caught.value).startswith("params.yaml is invalid:")
+
+
+def test_unknown_section_lists_allowed_sections(defaults):
+    data = {**defaults, "trian": {}}
+    with pytest.raises(ParamsError, match=r"trian: unknown key[\s\S]*sections allowed: weather"):
+        parse_params(data)
+
+
+def test_every_problem_is_reported_at_once(defaults):
+    data = broken(broken(defaults, "synthesize.seed", -1), "weather.max_gap_days", 99)
+    message = str(pytest.raises(ParamsError, parse_params, data).value)
+    assert "synthesize.seed" in message and "weather.max_gap_days" in message
+
+
+def test_yaml_syntax_error(tmp_path):
+    path = tmp_path / "params.yaml"
+    path.write_text("weather: [unclosed\n")
+    with pytest.raises(ParamsError, match="is not valid YAML"):
+        load_params(path)
