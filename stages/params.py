@@ -63,6 +63,25 @@ class LingraParams(Section):
     mowing: MowingParams = MowingParams()
     nitrogen: NitrogenParams = NitrogenParams()
 
+    @model_validator(mode="after")
+    def _known_model_parameters(self) -> LingraParams:
+        # pcse silently ignores parameters it does not know: a typo would change nothing.
+        from pasture.history import lingra
+
+        known = {
+            "crop": {**lingra.DEFAULT_CROP, **lingra.DEFAULT_CROP_NITROGEN},
+            "soil": lingra.DEFAULT_SOIL,
+            "site": {**lingra.DEFAULT_SITE, **lingra.DEFAULT_SITE_NITROGEN},
+        }
+        for group, names in known.items():
+            unknown = sorted(set(getattr(self, group)) - set(names))
+            if unknown:
+                raise ValueError(
+                    f"unknown LINGRA {group} parameters {unknown} in growth.lingra.{group}; "
+                    f"known: {sorted(names)}"
+                )
+        return self
+
 
 class ApsimColumns(Section):
     date: str = "Clock.Today"

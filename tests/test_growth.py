@@ -116,3 +116,18 @@ def test_lingra_production_levels_rank_as_expected(iowa_weather):
     }
     harvest = {level: table["harvested_kg_ha"].sum() for level, table in results.items()}
     assert harvest["potential"] > harvest["water_limited"] >= harvest["nitrogen_limited"]
+
+
+def test_params_overrides_reach_the_model(iowa_weather):
+    from stages.growth import lingra_setup
+    from stages.params import LingraParams
+
+    weather = iowa_weather[iowa_weather["year"] == 2009].reset_index(drop=True)
+    default = lingra_setup(LingraParams())
+    weaker = lingra_setup(LingraParams(crop={"LUEmax": 1.4}, mowing={"dates": ["06-01"],
+                                                                     "residual_kg_ha": 1000.0}))
+    assert weaker.management.mowing_dates == ((6, 1),)
+    base = simulate_site(weather, "iowa", 42.0, -93.0, default, pcse_state_dir())
+    low = simulate_site(weather, "iowa", 42.0, -93.0, weaker, pcse_state_dir())
+    assert low["green_dm_kg_ha"].max() < base["green_dm_kg_ha"].max()
+    assert low.loc[low["harvested_kg_ha"] > 0, "date"].dt.strftime("%m-%d").tolist() == ["06-02"]

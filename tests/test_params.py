@@ -44,6 +44,8 @@ def broken(defaults: dict, path: str, value) -> dict:
         ("growth.lingra.mowing.dates", ["13-01"], "growth.lingra.mowing.dates.0: String should match"),
         ("weather.gap_fill", "spline", "weather.gap_fill: Input should be 'none' or 'linear'"),
         ("height.relation", "linear", "height: Value error, relation 'linear' needs height.linear"),
+        ("growth.lingra.crop", {"LUEmx": 3.0},
+         "unknown LINGRA crop parameters ['LUEmx'] in growth.lingra.crop"),
         ("height.split.test_years", 0, "height.split.test_years: Input should be greater than or equal to 1"),
     ],
 )
