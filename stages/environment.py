@@ -15,6 +15,9 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ENV_FILE_NAME = "hermetic.env"
 _LINE = re.compile(r"^([A-Z_][A-Z0-9_]*)=(.*)$")
+#: Directories that must exist before use: SQLite falls back to /var/tmp for its temporary
+#: files when SQLITE_TMPDIR is missing.
+_CREATE = ("SQLITE_TMPDIR",)
 
 
 def hermetic_environment(root: Path = REPO_ROOT) -> dict[str, str]:
@@ -36,6 +39,8 @@ def apply(root: Path = REPO_ROOT) -> dict[str, str]:
     """Set the hermetic variables in this process where the user has not set them."""
     for name, value in hermetic_environment(root).items():
         os.environ.setdefault(name, value)
+    for name in _CREATE:
+        Path(os.environ[name]).mkdir(parents=True, exist_ok=True)
     return {name: os.environ[name] for name in hermetic_environment(root)}
 
 

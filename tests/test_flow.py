@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -65,6 +66,7 @@ def test_flow_runs_independent_stages_concurrently(tmp_path):
     env["DVC_SITE_CACHE_DIR"] = str(tmp_path / "dvc-site")
     for command in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
         subprocess.run(command, cwd=project, env=env, check=True)
+    var_tmp = os.stat("/var/tmp").st_mtime_ns
     run_flow = [sys.executable, "-c", "from flows.pipeline import pipeline; "
                 "print('ORDER', pipeline(root='.'))"]
     result = subprocess.run(run_flow, cwd=project, env=env, capture_output=True, text=True,
@@ -87,6 +89,7 @@ def test_flow_runs_independent_stages_concurrently(tmp_path):
     assert "Running stage" not in again.stdout + again.stderr
     assert json.loads((project / "left.time.json").read_text()) == times["left"]
     assert list(home.iterdir()) == []
+    assert os.stat("/var/tmp").st_mtime_ns == var_tmp  # nothing created there, even briefly
 
 
 @pytest.mark.slow

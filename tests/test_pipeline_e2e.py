@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -41,7 +42,7 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
 
 def test_repro_runs_the_whole_dag_hermetically(project):
     project, env, home = project
-    var_tmp_before = set(Path("/var/tmp").iterdir())
+    var_tmp = os.stat("/var/tmp").st_mtime_ns
     result = dvc(project, env, "repro")
     assert result.returncode == 0, result.stdout + result.stderr
     for stage in ("weather", "growth", "height", "synthesize"):
@@ -59,7 +60,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
         assert (project / plot).read_bytes()[:4] == b"\x89PNG"
     # nothing written outside the repository
     assert list(home.iterdir()) == []
-    assert set(Path("/var/tmp").iterdir()) <= var_tmp_before
+    assert os.stat("/var/tmp").st_mtime_ns == var_tmp  # nothing created there, even briefly
     assert (project / ".state/pcse/.pcse").is_dir()
     assert (project / "mlflow.db").is_file()
 

@@ -25,13 +25,12 @@ fi
 # torch==2.13.0 is pinned in pyproject.toml: on this machine pip takes its CPU wheel from disk.
 .venv/bin/python -m pip install --quiet -e ".[dev]"
 
-# `source .venv/bin/activate` also brings the hermetic environment.
+# `source .venv/bin/activate` also brings the hermetic environment (a block kept at its end).
 marker="# pasture hermetic environment"
-if ! grep -q "$marker" .venv/bin/activate; then
-    { echo "$marker"; .venv/bin/python -m stages.environment; } >> .venv/bin/activate
-fi
+sed -i "/^$marker\$/,\$d" .venv/bin/activate
+{ echo "$marker"; .venv/bin/python -m stages.environment; } >> .venv/bin/activate
 
 # DVC's site cache (otherwise /var/tmp/dvc) for plain `dvc` calls made outside make.
 .venv/bin/dvc config --local core.site_cache_dir "$repo/.state/dvc-site-cache"
-mkdir -p .state mlruns
+mkdir -p .state/tmp mlruns
 echo "Environment ready: $(.venv/bin/python --version), $(.venv/bin/dvc --version | head -1) (dvc)"
