@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator
-from typing import TypeVar
+from collections.abc import Callable
 
 from pasture.errors import InputError
 from stages import environment
 from stages.params import Params, ParamsError, load_params
-
-T = TypeVar("T")
 
 
 def run(main: Callable[[Params], None]) -> None:
@@ -50,10 +47,3 @@ class Progress:
             print(f"{self.label}: {self.done}/{self.total} ({elapsed:.1f} s)",
                   file=sys.stderr, flush=True)
 
-
-def progress(items: Iterable[T], total: int, label: str) -> Iterator[T]:
-    """Iterate over `items`, reporting progress after each."""
-    tracker = Progress(total, label)
-    for item in items:
-        yield item
-        tracker.advance()

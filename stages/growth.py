@@ -60,10 +60,14 @@ def simulate_lingra(config: LingraParams) -> pd.DataFrame:
     tables = []
     for site, frame in weather.groupby("site", sort=True):
         tracker = Progress(frame["year"].nunique(), f"growth {site} (years)")
-        tables.append(simulate_site(
-            frame.reset_index(drop=True), str(site), sites[site]["latitude"],
-            sites[site]["longitude"], setup, state_dir, on_year=lambda _year: tracker.advance(),
-        ))
+        try:
+            tables.append(simulate_site(
+                frame.reset_index(drop=True), str(site), sites[site]["latitude"],
+                sites[site]["longitude"], setup, state_dir,
+                on_year=lambda _year: tracker.advance(),
+            ))
+        except ValueError as exc:
+            raise InputError(sites[site]["source"], str(exc)) from None
     return pd.concat(tables, ignore_index=True)
 
 

@@ -13,6 +13,7 @@ import shutil
 import uuid
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -123,6 +124,22 @@ def create_npy(path: Path, shape: tuple[int, ...], dtype: str = "float32") -> np
     return np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
 
 
-def open_npy(path: Path) -> np.ndarray:
-    """A read-only memory map of a `.npy` file."""
-    return np.load(path, mmap_mode="r")
+@dataclass(frozen=True)
+class Heightmaps:
+    """The `synthesize` output: per-frame index, noisy and noise-free maps (memory-mapped)."""
+
+    index: pd.DataFrame
+    heights: np.ndarray
+    truth: np.ndarray
+    grid: dict[str, object]
+
+
+def open_heightmaps(folder: Path) -> Heightmaps:
+    """Open `data/processed/heightmaps` lazily: the arrays stay on disk until sliced."""
+    index_path = folder / "index.parquet"
+    return Heightmaps(
+        index=pd.read_parquet(index_path),
+        heights=np.load(folder / "heights.npy", mmap_mode="r"),
+        truth=np.load(folder / "truth.npy", mmap_mode="r"),
+        grid=parquet_metadata(index_path)["grid"],
+    )

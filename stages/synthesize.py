@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from pasture.synthesis.gmm import Basis, Grid, basis_maps, basis_weights, synthesize_into
-from stages.common import progress, run
+from stages.common import Progress, run
 from stages.io import (
     StagedOutputs,
     create_npy,
@@ -61,8 +61,8 @@ def main(params: Params) -> None:
         folder.mkdir()
         noisy = create_npy(folder / "heights.npy", shape)
         truth = create_npy(folder / "truth.npy", shape)
-        sites = list(history.groupby("site", sort=True).indices.items())
-        for site, rows in progress(sites, len(sites), "synthesize sites"):
+        tracker = Progress(n_frames, "synthesize (days)")
+        for site, rows in history.groupby("site", sort=True).indices.items():
             rng = site_generator(config.seed, str(site))
             weights = basis_weights(
                 len(rows), bases, config.weights.variance, config.weights.length_scale_days, rng
@@ -78,6 +78,7 @@ def main(params: Params) -> None:
                 noisy[first:last],
                 truth[first:last],
                 chunk_days=config.chunk_days,
+                on_chunk=tracker.advance,
             )
             noisy_mean[first:last] = result.noisy_mean_mm
             truth_mean[first:last] = result.truth_mean_mm

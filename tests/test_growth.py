@@ -131,3 +131,10 @@ def test_params_overrides_reach_the_model(iowa_weather):
     low = simulate_site(weather, "iowa", 42.0, -93.0, weaker, pcse_state_dir())
     assert low["green_dm_kg_ha"].max() < base["green_dm_kg_ha"].max()
     assert low.loc[low["harvested_kg_ha"] > 0, "date"].dt.strftime("%m-%d").tolist() == ["06-02"]
+
+
+def test_lingra_refuses_incomplete_years(iowa_weather):
+    weather = iowa_weather[(iowa_weather["year"] == 2009) & (iowa_weather["doy"] > 59)]
+    with pytest.raises(ValueError, match=r"incomplete \(days present\): \{2009: 306\}"):
+        simulate_site(weather.reset_index(drop=True), "iowa", 42.0, -93.0, LingraSetup(),
+                      pcse_state_dir())

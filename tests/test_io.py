@@ -8,7 +8,6 @@ import pytest
 
 from stages.io import (
     create_npy,
-    open_npy,
     parquet_metadata,
     parquet_units,
     staged_outputs,
@@ -66,6 +65,6 @@ def test_npy_memory_map_round_trip(tmp_path):
     array = create_npy(tmp_path / "a.npy", (3, 4, 5))
     array[:] = np.arange(60, dtype=np.float32).reshape(3, 4, 5)
     array.flush()
-    loaded = open_npy(tmp_path / "a.npy")
+    loaded = np.load(tmp_path / "a.npy", mmap_mode="r")
     assert isinstance(loaded, np.memmap) and loaded.dtype == np.float32
     np.testing.assert_array_equal(loaded, np.arange(60).reshape(3, 4, 5))

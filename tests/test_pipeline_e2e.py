@@ -9,9 +9,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
+from stages.io import open_heightmaps
 from tests.conftest import copy_working_tree, project_environment
 
 pytestmark = pytest.mark.slow
@@ -77,6 +79,19 @@ def test_second_repro_does_nothing_and_synthesis_is_bit_identical(project):
     assert after == before
     status = dvc(project, env, "status", "--json")
     assert json.loads(status.stdout) == {}
+
+
+def test_heightmaps_open_lazily_and_agree_with_their_index(project):
+    project, env, home = project
+    maps = open_heightmaps(project / "data/processed/heightmaps")
+    assert isinstance(maps.heights, np.memmap) and isinstance(maps.truth, np.memmap)
+    assert maps.heights.shape == (len(maps.index), 24, 20) and maps.heights.dtype == np.float32
+    assert maps.grid["rows"] == 24 and maps.grid["cols"] == 20
+    assert maps.index["frame"].tolist() == list(range(len(maps.index)))
+    np.testing.assert_allclose(maps.heights.mean(axis=(1, 2)), maps.index["mean_mm"], atol=1e-3)
+    np.testing.assert_allclose(maps.index["mean_mm"], maps.index["history_mm"], atol=0.5)
+    assert set(maps.index["split"]) == {"train", "validation", "test"}
+    assert maps.index.loc[maps.index["split"] == "test", "year"].unique().tolist() == [2020]
 
 
 def test_synthesize_run_is_tracked_in_the_repository_mlflow_store(project):

@@ -11,6 +11,7 @@ reconfigures the root logger; `import_pcse` confines both.
 
 from __future__ import annotations
 
+import calendar
 import contextlib
 import datetime as dt
 import io
@@ -212,18 +213,20 @@ def simulate_site(
     state_dir: Path,
     on_year: Callable[[int], None] | None = None,
 ) -> pd.DataFrame:
-    """Daily yield table (`YIELD_COLUMNS`) of one site from its weather (complete years only)."""
+    """Daily yield table (`YIELD_COLUMNS`) of one site from its weather (whole calendar years)."""
     import_pcse(state_dir)
     from pcse import models
     from pcse.base import ParameterProvider
 
     days_per_year = weather.groupby("year")["date"].count()
-    full_years = [int(year) for year, count in days_per_year.items()
-                  if count >= (366 if pd.Timestamp(year=int(year), month=12, day=31).day_of_year == 366
-                               else 365)]
-    if not full_years:
-        raise ValueError(f"site {site!r}: no complete calendar year of weather")
-    weather = weather[weather["year"].isin(full_years)]
+    incomplete = {int(year): int(count) for year, count in days_per_year.items()
+                  if count != (366 if calendar.isleap(int(year)) else 365)}
+    if incomplete:
+        raise ValueError(
+            f"site {site!r}: LINGRA runs whole calendar years, but these years are incomplete "
+            f"(days present): {incomplete}; limit the years with weather.first_year/last_year"
+        )
+    full_years = [int(year) for year in days_per_year.index]
     crop, soil, site_values = setup.parameters()
     engine_class = getattr(models, MODEL_CLASSES[setup.production_level])
     engine = engine_class(

@@ -12,6 +12,7 @@ centre at ((i + 0.5) dx, (j + 0.5) dy).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,11 +87,14 @@ def synthesize_into(
     rng: np.random.Generator,
     noisy_out: np.ndarray,
     truth_out: np.ndarray,
-    chunk_days: int = 256,
+    chunk_days: int = 64,
+    on_chunk: Callable[[int], None] | None = None,
 ) -> SynthesisResult:
     """Fill `noisy_out` and `truth_out` (T, M, N), e.g. memory maps, a chunk of days at a time.
 
     `history_mm` (T,) is the target mean height per day, `weights` (T, B) and `bases` (B, M, N).
+    The noise is drawn day after day from `rng`, so `chunk_days` changes memory use, not maps;
+    `on_chunk(days_done)` is called after each chunk (progress reporting).
     """
     n_days = history_mm.shape[0]
     n_bases, rows, cols = bases.shape
@@ -120,6 +124,8 @@ def synthesize_into(
         noisy = _match_mean_and_clip(field, target)
         noisy_flat[start:stop] = noisy
         noisy_mean[start:stop] = noisy.mean(axis=1, dtype=np.float64)
+        if on_chunk is not None:
+            on_chunk(stop - start)
     return SynthesisResult(noisy_mean_mm=noisy_mean, truth_mean_mm=truth_mean)
 
 
