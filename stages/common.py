@@ -30,6 +30,7 @@ class Progress:
         self.total, self.label, self.done = total, label, 0
         self._started = time.perf_counter()
         self._step = max(1, total // 10)
+        self._next_report = self._step
         self._bar = None
         if sys.stderr.isatty():
             from tqdm import tqdm
@@ -42,7 +43,8 @@ class Progress:
             self._bar.update(steps)
             if self.done >= self.total:
                 self._bar.close()
-        elif self.done % self._step == 0 or self.done == self.total:
+        elif self.done >= self._next_report or self.done >= self.total:
+            self._next_report = (self.done // self._step + 1) * self._step
             elapsed = time.perf_counter() - self._started
             print(f"{self.label}: {self.done}/{self.total} ({elapsed:.1f} s)",
                   file=sys.stderr, flush=True)

@@ -18,7 +18,7 @@ STAGE = textwrap.dedent("""
     import json, sys, time
     name, inputs = sys.argv[1], sys.argv[2:]
     start = time.time()
-    time.sleep(2.0)
+    time.sleep(3.0)
     data = "".join(open(p).read() for p in inputs) + name
     open(f"{name}.out", "w").write(data)
     json.dump({"start": start, "end": time.time()}, open(f"{name}.time.json", "w"))
