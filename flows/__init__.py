@@ -1,9 +1,7 @@
 """Prefect flows that wrap the DVC pipeline (and later the operational loops).
 
-Importing this package first applies the hermetic environment of `hermetic.env`: Prefect reads
-PREFECT_HOME and its other settings when it is imported.
+Importing `stages` (as every module here does, first) applies the hermetic environment before
+Prefect is imported: Prefect reads PREFECT_HOME and its other settings at import time.
 """
 
-from stages import environment as _environment
-
-_environment.apply()
+import stages  # noqa: F401  (applies hermetic.env)

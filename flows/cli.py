@@ -36,7 +36,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "env":
         sys.stdout.write(environment.shell_exports())
         return 0
-    environment.apply()
     if args.command == "serve":
         # Schedules live in a Prefect server; a temporary per-process API cannot hold them.
         os.environ.setdefault("PREFECT_API_URL", DEFAULT_API_URL)

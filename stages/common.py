@@ -1,4 +1,4 @@
-"""What every stage shares: the hermetic environment, params, clean errors and progress."""
+"""What every stage shares: params, clean errors and progress."""
 
 from __future__ import annotations
 
@@ -7,14 +7,12 @@ import time
 from collections.abc import Callable
 
 from pasture.errors import InputError
-from stages import environment
 from stages.params import Params, ParamsError, load_params
 
 
 def run(main: Callable[[Params], None]) -> None:
     """Entry point of `python -m stages.<name>`: a bad input or params file ends the stage with
     a one-paragraph message and exit code 2 instead of a traceback; nothing is written then."""
-    environment.apply()
     try:
         main(load_params())
     except (InputError, ParamsError) as exc:

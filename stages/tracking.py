@@ -13,7 +13,6 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from stages import environment
 
 
 def flatten(values: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
@@ -45,7 +44,6 @@ def git_commit(root: Path = Path(".")) -> str:
 
 def configure_tracking(experiment: str) -> str:
     """Point MLflow at the hermetic store and select (or create) `experiment`; returns its id."""
-    environment.apply()
     import mlflow
 
     mlflow.set_tracking_uri(os.environ["MLFLOW_TRACKING_URI"])

@@ -1,4 +1,4 @@
-"""Shared fixtures. The hermetic environment is applied before any tool is imported."""
+"""Shared fixtures. Importing `stages` applies the hermetic environment before any tool."""
 
 from __future__ import annotations
 
@@ -12,8 +12,6 @@ import pandas as pd
 import pytest
 
 from stages import environment
-
-environment.apply()
 
 REPO_ROOT = environment.REPO_ROOT
 IOWA_MET = REPO_ROOT / "data" / "raw" / "weather" / "central-iowa.met"

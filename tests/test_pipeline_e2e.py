@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
+from stages import environment
 from stages.io import open_heightmaps
 from tests.conftest import copy_working_tree, project_environment
 
@@ -136,3 +137,18 @@ def test_bad_params_stop_a_stage_and_lose_nothing(project):
     assert sha256(heights) == before
     leftovers = [p.name for p in heights.parent.parent.iterdir() if ".tmp-" in p.name]
     assert leftovers == []
+
+
+def test_a_stage_started_by_hand_still_keeps_home_empty(project, tmp_path):
+    """No make, no activated venv: `python -m stages.height` (matplotlib, pyarrow) from a bare
+    shell still writes nothing to HOME, because importing `stages` applies hermetic.env."""
+    project, env, _ = project
+    home = tmp_path / "bare-home"
+    home.mkdir()
+    bare = {key: value for key, value in env.items()
+            if key not in environment.hermetic_environment(project)}
+    bare["HOME"] = str(home)
+    result = subprocess.run([sys.executable, "-m", "stages.height"], cwd=project, env=bare,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert list(home.iterdir()) == []
