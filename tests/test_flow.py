@@ -53,12 +53,12 @@ def test_execution_order_rejects_cycles():
         execution_order({"a": ["b"], "b": ["a"]})
 
 
-@pytest.mark.slow
-def test_flow_runs_independent_stages_concurrently(tmp_path):
+def dvc_project(tmp_path: Path, dvc_yaml: str) -> tuple[Path, dict[str, str], Path]:
+    """A git + DVC project of three tiny stages, with its own Prefect home and an empty HOME."""
     project = tmp_path / "project"
     project.mkdir()
     (project / "stage.py").write_text(STAGE)
-    (project / "dvc.yaml").write_text(DVC_YAML)
+    (project / "dvc.yaml").write_text(dvc_yaml)
     home = tmp_path / "home"
     home.mkdir()
     env = project_environment(REPO_ROOT, home)
@@ -66,6 +66,12 @@ def test_flow_runs_independent_stages_concurrently(tmp_path):
     env["DVC_SITE_CACHE_DIR"] = str(tmp_path / "dvc-site")
     for command in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
         subprocess.run(command, cwd=project, env=env, check=True)
+    return project, env, home
+
+
+@pytest.mark.slow
+def test_flow_runs_independent_stages_concurrently(tmp_path):
+    project, env, home = dvc_project(tmp_path, DVC_YAML)
     var_tmp = os.stat("/var/tmp").st_mtime_ns
     run_flow = [sys.executable, "-c", "from flows.pipeline import pipeline; "
                 "print('ORDER', pipeline(root='.'))"]
@@ -94,16 +100,8 @@ def test_flow_runs_independent_stages_concurrently(tmp_path):
 
 @pytest.mark.slow
 def test_a_failing_stage_fails_the_flow_and_skips_downstream(tmp_path):
-    project = tmp_path / "project"
-    project.mkdir()
-    (project / "stage.py").write_text(STAGE)
-    (project / "dvc.yaml").write_text(DVC_YAML.replace("python stage.py right",
-                                                       "python -c 'raise SystemExit(3)'"))
-    env = project_environment(REPO_ROOT, tmp_path)
-    env["PREFECT_HOME"] = str(tmp_path / "prefect")
-    env["DVC_SITE_CACHE_DIR"] = str(tmp_path / "dvc-site")
-    for command in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
-        subprocess.run(command, cwd=project, env=env, check=True)
+    failing = DVC_YAML.replace("python stage.py right", "python -c 'raise SystemExit(3)'")
+    project, env, _ = dvc_project(tmp_path, failing)
     result = subprocess.run([sys.executable, "-m", "flows.pipeline"], cwd=project, env=env,
                             capture_output=True, text=True, timeout=300)
     assert result.returncode != 0
