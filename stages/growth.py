@@ -16,10 +16,10 @@ from pathlib import Path
 import pandas as pd
 
 from pasture.errors import InputError
-from pasture.history.growth import YIELD_UNITS, check_daily, yields_from_report
+from pasture.history.growth import YIELD_UNITS, yields_from_report
 from pasture.history.lingra import LingraSetup, Management, simulate_site
 from stages.common import Progress, run
-from stages.io import parquet_metadata, read_parquet, staged_outputs, write_json, write_parquet
+from stages.io import parquet_metadata, staged_outputs, write_json, write_parquet
 from stages.params import ApsimParams, LingraParams, Params
 
 WEATHER = Path("data/interim/weather.parquet")
@@ -53,7 +53,7 @@ def lingra_setup(config: LingraParams) -> LingraSetup:
 
 
 def simulate_lingra(config: LingraParams) -> pd.DataFrame:
-    weather = read_parquet(WEATHER)
+    weather = pd.read_parquet(WEATHER)
     sites = parquet_metadata(WEATHER)["sites"]
     setup = lingra_setup(config)
     state_dir = Path(os.environ["PASTURE_PCSE_HOME"])
@@ -106,7 +106,6 @@ def main(params: Params) -> None:
         yields = simulate_lingra(config.lingra)
     else:
         yields = read_apsim(config.apsim)
-    yields = check_daily(yields, str(OUTPUT))
     seconds = time.perf_counter() - started
     annual = yields.groupby(["site", "year"])["harvested_kg_ha"].sum()
     monthly = yields.groupby(yields["date"].dt.month)["green_dm_kg_ha"].mean()

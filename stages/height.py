@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
+
 from pasture.errors import InputError
 from pasture.history.height import (
     day_of_year_statistics,
@@ -13,7 +15,7 @@ from pasture.history.height import (
     split_years,
 )
 from stages.common import run
-from stages.io import read_parquet, staged_outputs, write_json, write_parquet
+from stages.io import staged_outputs, write_json, write_parquet
 from stages.params import Params
 from stages.plots import height_history_figure
 
@@ -27,7 +29,7 @@ DOY_PLOT = Path("plots/height/doy_mean.csv")
 
 def main(params: Params) -> None:
     config = params.height
-    yields = read_parquet(YIELDS)
+    yields = pd.read_parquet(YIELDS)
     relation = height_relation(config.relation, **getattr(config, config.relation).model_dump())
     try:
         split = split_years(

@@ -95,10 +95,6 @@ def write_parquet(
     pq.write_table(table, path)
 
 
-def read_parquet(path: Path) -> pd.DataFrame:
-    return pd.read_parquet(path)
-
-
 def parquet_units(path: Path) -> dict[str, str]:
     """The unit of each column that has one."""
     schema = pq.read_schema(path)

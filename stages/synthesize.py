@@ -23,7 +23,6 @@ from stages.common import Progress, run
 from stages.io import (
     StagedOutputs,
     create_npy,
-    read_parquet,
     staged_outputs,
     write_json,
     write_parquet,
@@ -46,7 +45,7 @@ def site_generator(seed: int, site: str) -> np.random.Generator:
 
 def main(params: Params) -> None:
     config = params.synthesize
-    history = read_parquet(HISTORY).sort_values(["site", "date"]).reset_index(drop=True)
+    history = pd.read_parquet(HISTORY).sort_values(["site", "date"]).reset_index(drop=True)
     grid = Grid(**config.grid.model_dump())
     bases = [Basis(**basis.model_dump()) for basis in config.bases]
     maps = basis_maps(grid, bases)

@@ -61,13 +61,14 @@ def project_environment(root: Path, home: Path) -> dict[str, str]:
 
 
 @pytest.fixture(scope="session")
-def iowa_yields(iowa_weather: pd.DataFrame, tmp_path_factory) -> pd.DataFrame:
-    """31 years of LINGRA (water-limited, the default set-up) on the real Iowa weather."""
-    from pasture.history.lingra import LingraSetup, Management, simulate_site
+def iowa_yields(iowa_weather: pd.DataFrame) -> pd.DataFrame:
+    """31 years of LINGRA with the default params (the stage's set-up) on the real weather."""
+    from pasture.history.lingra import simulate_site
+    from stages.growth import lingra_setup
+    from stages.params import LingraParams
 
-    setup = LingraSetup(management=Management(residual_kg_ha=1700.0))
-    return simulate_site(iowa_weather, "central-iowa", 42.03534, -93.0, setup,
-                         pcse_state_dir())
+    return simulate_site(iowa_weather, "central-iowa", 42.03534, -93.0,
+                         lingra_setup(LingraParams()), pcse_state_dir())
 
 
 def pcse_state_dir() -> Path:
