@@ -8,7 +8,7 @@ VENV := $(REPO)/.venv
 export PATH := $(VENV)/bin:$(PATH)
 INSTALLED := $(VENV)/.installed
 
-.PHONY: setup run test test-fast flow ui-prefect ui-mlflow bench clean
+.PHONY: setup run run-paper test test-fast flow ui-prefect ui-mlflow bench clean
 
 setup: $(INSTALLED)
 
@@ -18,6 +18,9 @@ $(INSTALLED): pyproject.toml tools/bootstrap.sh hermetic.env
 
 run: $(INSTALLED)
 	dvc repro
+
+run-paper: $(INSTALLED)  # the paper's full sizes (profiles/paper.yaml) as a DVC experiment; GPU
+	dvc exp run $$(python -m flows.cli profile paper)
 
 test: $(INSTALLED)
 	python -m pytest
@@ -38,4 +41,4 @@ bench: $(INSTALLED)
 	for script in bench/*.py; do python "$$script"; done
 
 clean:
-	rm -rf .state mlflow.db mlruns/* data/interim data/processed metrics/*.json plots/*
+	rm -rf .state mlflow.db mlruns/* data/interim data/processed data/models metrics/*.json metrics/train plots/*

@@ -72,7 +72,72 @@ stages:
       - metrics/synthesize.json:
           cache: false
 
+  train:
+    matrix:
+      delta: ${sequences.deltas}
+      model: ${train.models}
+    cmd: python -m stages.train --delta ${item.delta} --model ${item.model}
+    deps:
+      - data/processed/heightmaps
+      - pasture/prediction
+      - stages/train.py
+      - stages/models.py
+    params:
+      - sequences
+      - train.loop
+      - train.${item.model}
+      - tracking
+    outs:
+      - data/models/${item.model}-delta${item.delta}
+    metrics:
+      - metrics/train/${item.model}-delta${item.delta}.json:
+          cache: false
+    plots:
+      - plots/train/${item.model}-delta${item.delta}.csv:
+          cache: false
+          x: epoch
+          y: validation_loss
+          title: Validation loss (normalised MSE) per epoch
+
+  evaluate:
+    cmd: python -m stages.evaluate
+    deps:
+      - data/processed/heightmaps
+      - data/models
+      - pasture/prediction
+      - pasture/evaluation
+      - stages/evaluate.py
+    params:
+      - sequences
+      - train.models
+      - evaluate
+      - tracking
+    outs:
+      - plots/evaluate:
+          cache: false
+    metrics:
+      - metrics/evaluate.json:
+          cache: false
+
 plots:
   - plots/height/history.png
   - plots/synthesize/example_maps.png
   - plots/synthesize/mean_vs_history.png
+  - plots/evaluate/maps_delta1.png
+  - plots/evaluate/maps_delta4.png
+  - plots/evaluate/predicted_true_delta1.png
+  - plots/evaluate/predicted_true_delta4.png
+  - plots/evaluate/error_spread_delta1.png
+  - plots/evaluate/error_spread_delta4.png
+  - plots/evaluate/mean_by_lead_delta1.png
+  - plots/evaluate/mean_by_lead_delta4.png
+  - RMSE by lead time, delta 1 (mm):
+      template: linear
+      x: lead
+      y:
+        plots/evaluate/rmse_delta1.csv: [convlstm_unet, simvp, persistence, climatology, linear_trend]
+  - RMSE by lead time, delta 4 (mm):
+      template: linear
+      x: lead
+      y:
+        plots/evaluate/rmse_delta4.csv: [convlstm_unet, simvp, persistence, climatology, linear_trend]

@@ -61,5 +61,53 @@ synthesize:
   chunk_days: 64                  # days computed at a time (memory, not results)
   example_days: ["04-01", "06-15", "08-01", "10-15"]   # plotted from the last year
 
+sequences:                        # shared by train and evaluate
+  alpha: 15                       # input frames = predicted frames (paper 15)
+  deltas: [1, 4]                  # strides in days (paper 1 and 4); one train stage per delta
+  condition: climatology          # climatology: add the training years' day-of-year mean height
+                                  # as a channel; none: heights only, as the paper
+
+train:
+  models: [convlstm_unet, simvp]  # one train stage per model and delta
+  loop:                           # shared by the models; each may override in its own `loop`
+    seed: 7
+    crop: 16                      # training window side in px (paper tiles: 32)
+    max_epochs: 30
+    patience: 10                  # early stopping on the validation years (paper 10)
+    batch_size: 64
+    batches_per_epoch: 50
+    validation_batches: 8
+    learning_rate: 0.002
+    weight_decay: 0.01
+    gradient_clip: 1.0
+    threads: 2
+  convlstm_unet:                  # paper: channels [32, 64, 128], 2 + 2 layers, dropout 0.4
+    channels: [8, 16, 32]
+    encoder_layers: 1
+    decoder_layers: 1
+    dropout: 0.1
+    climatology_anchor: true      # residual from the shifted-climatology forecast
+    level_branch: 128             # field-level MLP beside the convolutions; 0: none (paper)
+    loop: {max_epochs: 10, batches_per_epoch: 16, validation_batches: 4}   # 10x slower/sequence
+  simvp:
+    patch: 4
+    hidden: 64
+    blocks: 4
+    kernel: 5
+    dropout: 0.1
+    climatology_anchor: true
+    level_branch: 128
+    loop: {}
+
+evaluate:
+  mc_samples: 10                  # K stochastic passes per forecast (paper 500)
+  mc_chunk: 10
+  forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day)
+  tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
+  calibration: {level: 0.9, forecast_every_days: 45, max_pixels: 200000}
+  map_leads: [5, 15]
+  scatter_pixels: 20000
+  seed: 11
+
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

@@ -4,6 +4,7 @@
     pasture serve --cron "0 6 * * *" schedule it on a running `prefect server start`
     pasture stages                   the DVC stages in run order, with their upstream stages
     pasture env                      shell exports of the hermetic environment
+    pasture profile paper            `dvc exp run -S` arguments of profiles/paper.yaml
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     run = commands.add_parser("run", help="run the pipeline flow once")
     run.add_argument("--force", action="store_true", help="rerun stages that are up to date")
     run.add_argument("--root", default=".", help="the DVC project (default: here)")
+    run.add_argument("--parallel", type=int, default=0,
+                     help="stages at once (default: half the CPU cores)")
     serve = commands.add_parser("serve", help="serve the flow on a cron schedule")
     serve.add_argument("--cron", default="0 6 * * *", help="cron schedule (default 06:00 daily)")
     serve.add_argument("--root", default=".", help="the DVC project (default: here)")
@@ -31,10 +34,17 @@ def main(argv: list[str] | None = None) -> int:
     stages = commands.add_parser("stages", help="list the DVC stages in run order")
     stages.add_argument("--root", default=".")
     commands.add_parser("env", help="print the hermetic environment as shell exports")
+    profile = commands.add_parser("profile", help="print `dvc exp run -S` args of a profile")
+    profile.add_argument("name", help="a file profiles/<name>.yaml")
     args = parser.parse_args(argv)
 
     if args.command == "env":
         sys.stdout.write(environment.shell_exports())
+        return 0
+    if args.command == "profile":
+        from stages.profiles import set_arguments
+
+        print(" ".join(set_arguments(Path("profiles") / f"{args.name}.yaml")))
         return 0
     if args.command == "serve":
         # Schedules live in a Prefect server; a temporary per-process API cannot hold them.
@@ -48,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{stage:24s} after: {upstream}")
         return 0
     if args.command == "run":
-        pipeline(root=args.root, force=args.force)
+        pipeline(root=args.root, force=args.force, parallel=args.parallel)
         return 0
     pipeline.serve(name=args.name, cron=args.cron,
                    parameters={"root": str(Path(args.root).resolve())})

@@ -2,8 +2,9 @@
 
 The stage graph is read from DVC (`dvc.yaml` is the only declaration of the DAG); each task runs
 `dvc repro --single-item <stage>`, so DVC still decides whether a stage is up to date, caches
-its outputs and writes `dvc.lock`. Independent stages run concurrently: DVC releases its repo
-lock while a stage command runs and `--wait-for-lock` queues the short locked phases.
+its outputs and writes `dvc.lock`. Independent stages run concurrently, at most `parallel` at a
+time (default: half the CPU cores, as each training stage uses two threads): DVC releases its
+repo lock while a stage command runs and `--wait-for-lock` queues the short locked phases.
 
 Run it with `python -m flows.pipeline` (a temporary local Prefect API is started when none is
 configured) or against the UI of `prefect server start`.
@@ -14,10 +15,11 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from prefect import flow, get_run_logger, task
-from prefect.futures import PrefectFuture, wait
+from prefect.futures import PrefectFuture
 
 
 def stage_dependencies(root: Path) -> dict[str, list[str]]:
@@ -84,21 +86,35 @@ def reproduce_stage(stage: str, root: str, force: bool = False) -> str:
     return stage
 
 
+def default_parallel() -> int:
+    return max(1, (os.cpu_count() or 2) // 2)
+
+
 @flow(name="pasture-pipeline")
-def pipeline(root: str = ".", force: bool = False) -> list[str]:
-    """Reproduce every stage of the DVC pipeline at `root`; returns the stages in run order."""
+def pipeline(root: str = ".", force: bool = False, parallel: int = 0) -> list[str]:
+    """Reproduce every stage of the DVC pipeline at `root`, at most `parallel` at once (0: half
+    the CPU cores); returns the stages in run order. A failed stage fails the flow and nothing
+    downstream of it starts."""
     logger = get_run_logger()
     root = str(Path(root).resolve())
     dependencies = stage_dependencies(Path(root))
     order = execution_order(dependencies)
-    logger.info("DVC stages in order: %s", ", ".join(order))
-    futures: dict[str, PrefectFuture] = {}
-    for stage in order:
-        futures[stage] = reproduce_stage.submit(
-            stage, root, force, wait_for=[futures[name] for name in dependencies[stage]]
-        )
-    wait(list(futures.values()))
-    return [futures[stage].result() for stage in order]
+    limit = parallel or default_parallel()
+    logger.info("DVC stages in order: %s (at most %d at once)", ", ".join(order), limit)
+    pending, running, finished = list(order), {}, set()
+    while pending or running:
+        for stage in [s for s in pending if set(dependencies[s]) <= finished]:
+            if len(running) >= limit:
+                break
+            running[stage] = reproduce_stage.submit(stage, root, force)
+            pending.remove(stage)
+        done = [stage for stage, future in running.items() if future.state.is_final()]
+        for stage in done:
+            running.pop(stage).result()  # raises if the stage failed
+            finished.add(stage)
+        if not done:
+            time.sleep(0.2)
+    return order
 
 
 if __name__ == "__main__":

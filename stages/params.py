@@ -203,6 +203,113 @@ class SynthesizeParams(Section):
     example_days: list[MonthDay] = ["04-01", "06-15", "08-01", "10-15"]
 
 
+# --- prediction ---------------------------------------------------------------------------------
+class SequenceParams(Section):
+    alpha: int = Field(default=15, ge=1, le=120, description="input frames = output frames")
+    deltas: list[int] = Field(default=[1, 4], min_length=1, description="strides (days)")
+    condition: Literal["climatology", "none"] = "climatology"
+
+    @field_validator("deltas")
+    @classmethod
+    def _distinct_positive(cls, deltas: list[int]) -> list[int]:
+        if any(delta < 1 for delta in deltas) or len(set(deltas)) != len(deltas):
+            raise ValueError("deltas must be distinct integers >= 1")
+        return deltas
+
+
+class LoopParams(Section):
+    seed: int = Field(default=7, ge=0)
+    crop: int = Field(default=32, ge=4, description="training window side (px)")
+    max_epochs: int = Field(default=40, ge=1)
+    patience: int = Field(default=10, ge=1)
+    batch_size: int = Field(default=16, ge=1)
+    batches_per_epoch: int = Field(default=50, ge=1)
+    validation_batches: int = Field(default=8, ge=1)
+    learning_rate: float = Field(default=2e-3, gt=0)
+    weight_decay: float = Field(default=1e-2, ge=0)
+    gradient_clip: float = Field(default=1.0, gt=0)
+    threads: int = Field(default=2, ge=1, description="torch CPU threads")
+
+
+class LoopOverrides(Section):
+    """Per-model changes to train.loop (a slow model may get fewer batches per epoch)."""
+
+    crop: int | None = Field(default=None, ge=4)
+    max_epochs: int | None = Field(default=None, ge=1)
+    patience: int | None = Field(default=None, ge=1)
+    batch_size: int | None = Field(default=None, ge=1)
+    batches_per_epoch: int | None = Field(default=None, ge=1)
+    validation_batches: int | None = Field(default=None, ge=1)
+    learning_rate: float | None = Field(default=None, gt=0)
+
+
+class ConvLSTMUNetParams(Section):
+    channels: list[int] = Field(default=[32, 64, 128], min_length=1)
+    encoder_layers: int = Field(default=2, ge=1)
+    decoder_layers: int = Field(default=2, ge=1)
+    dropout: float = Field(default=0.4, ge=0, lt=1)
+    climatology_anchor: bool = False
+    level_branch: int = Field(default=0, ge=0, description="field-level MLP width; 0: none")
+    loop: LoopOverrides = LoopOverrides()
+
+
+class SimVPParams(Section):
+    patch: int = Field(default=4, ge=1)
+    hidden: int = Field(default=64, ge=1)
+    blocks: int = Field(default=4, ge=1)
+    kernel: int = Field(default=5, ge=1)
+    dropout: float = Field(default=0.4, ge=0, lt=1)
+    climatology_anchor: bool = False
+    level_branch: int = Field(default=0, ge=0, description="field-level MLP width; 0: none")
+    loop: LoopOverrides = LoopOverrides()
+
+
+class TrainParams(Section):
+    models: list[Literal["convlstm_unet", "simvp"]] = Field(
+        default=["convlstm_unet", "simvp"], min_length=1)
+    loop: LoopParams = LoopParams()
+    convlstm_unet: ConvLSTMUNetParams = ConvLSTMUNetParams()
+    simvp: SimVPParams = SimVPParams()
+
+    def hyperparameters(self, model: str) -> dict[str, object]:
+        """The architecture's keyword arguments (`train.<model>` without its `loop`)."""
+        return getattr(self, model).model_dump(exclude={"loop"})
+
+    def loop_for(self, model: str) -> LoopParams:
+        """train.loop with the model's own overrides applied."""
+        overrides = getattr(self, model).loop.model_dump(exclude_none=True)
+        return self.loop.model_copy(update=overrides)
+
+
+class TilingParams(Section):
+    tile: int = Field(default=32, ge=4)
+    stride: int = Field(default=16, ge=1)
+    pad: int = Field(default=16, ge=0)
+
+    @model_validator(mode="after")
+    def _stride_within_tile(self) -> TilingParams:
+        if self.stride > self.tile:
+            raise ValueError(f"stride ({self.stride}) must not exceed tile ({self.tile})")
+        return self
+
+
+class CalibrationParams(Section):
+    level: float = Field(default=0.9, gt=0, lt=1, description="interval matched on validation")
+    forecast_every_days: int = Field(default=14, ge=1)
+    max_pixels: int = Field(default=200_000, ge=100, description="pixels sampled per delta")
+
+
+class EvaluateParams(Section):
+    mc_samples: int = Field(default=500, ge=2, description="K stochastic passes (paper: 500)")
+    mc_chunk: int = Field(default=32, ge=1, description="passes batched together (memory)")
+    forecast_every_days: int = Field(default=1, ge=1, description="test forecast start spacing")
+    tiling: TilingParams | None = None
+    calibration: CalibrationParams = CalibrationParams()
+    map_leads: list[int] = Field(default=[5, 15], min_length=1)
+    scatter_pixels: int = Field(default=20_000, ge=100)
+    seed: int = Field(default=11, ge=0)
+
+
 # --- mlflow -------------------------------------------------------------------------------------
 class TrackingParams(Section):
     experiment: str = Field(default="pasture", min_length=1)
@@ -213,7 +320,19 @@ class Params(Section):
     growth: GrowthParams = GrowthParams()
     height: HeightParams = HeightParams()
     synthesize: SynthesizeParams = SynthesizeParams()
+    sequences: SequenceParams = SequenceParams()
+    train: TrainParams = TrainParams()
+    evaluate: EvaluateParams = EvaluateParams()
     tracking: TrackingParams = TrackingParams()
+
+    @model_validator(mode="after")
+    def _anchor_needs_climatology(self) -> Params:
+        for model in self.train.models:
+            if (getattr(self.train, model).climatology_anchor
+                    and self.sequences.condition != "climatology"):
+                raise ValueError(f"train.{model}.climatology_anchor needs "
+                                 "sequences.condition: climatology")
+        return self
 
 
 class ParamsError(ValueError):

@@ -68,3 +68,97 @@ def mean_against_history_figure(index: pd.DataFrame, path: Path) -> None:
     axes[1].set(ylabel="map mean - history (mm)", xlabel="date")
     axes[0].legend(fontsize=8)
     _save(figure, path)
+
+
+def lead_maps_figure(samples: dict, leads: list[int], delta: int, path: Path) -> None:
+    """Truth, mean, std and error maps of one test forecast at the chosen lead times."""
+    names = [name for name, sample in samples.items() if sample.maps is not None]
+    columns = [(lead, kind) for lead in leads for kind in ("truth", "mean", "std", "error")]
+    figure, axes = plt.subplots(len(names), len(columns),
+                                figsize=(2.6 * len(columns), 2.6 * len(names)), squeeze=False)
+    for row, name in enumerate(names):
+        forecast = samples[name].maps
+        for col, (lead, kind) in enumerate(columns):
+            step = min(lead, forecast.truth_mm.shape[0]) - 1
+            image = {"truth": forecast.truth_mm[step], "mean": forecast.mean_mm[step],
+                     "std": None if forecast.std_mm is None else forecast.std_mm[step],
+                     "error": forecast.mean_mm[step] - forecast.truth_mm[step]}[kind]
+            axis = axes[row, col]
+            axis.set_xticks([])
+            axis.set_yticks([])
+            if image is None:
+                axis.axis("off")
+                continue
+            limit = float(np.abs(image).max()) if kind == "error" else None
+            shown = axis.imshow(image.T, origin="lower",
+                                cmap="RdBu_r" if kind == "error" else "viridis",
+                                vmin=-limit if limit else None, vmax=limit)
+            figure.colorbar(shown, ax=axis, fraction=0.046)
+            axis.set_title(f"{name}\n{kind}, lead {lead}" if col == 0 else f"{kind}, lead {lead}",
+                           fontsize=8)
+    figure.suptitle(f"delta = {delta}: test forecast starting at frame {forecast.start}")
+    _save(figure, path)
+
+
+def predicted_against_true_figure(samples: dict, delta: int, path: Path) -> None:
+    """Predicted against true height for sampled pixels, with marginal histograms."""
+    names = list(samples)
+    figure = plt.figure(figsize=(3.4 * len(names), 3.8))
+    grid = figure.add_gridspec(2, len(names), height_ratios=(1, 4), hspace=0.05)
+    for col, name in enumerate(names):
+        truth = np.concatenate(samples[name].truth)
+        mean = np.concatenate(samples[name].mean)
+        top = figure.add_subplot(grid[0, col])
+        main = figure.add_subplot(grid[1, col], sharex=top)
+        limits = (min(truth.min(), mean.min()), max(truth.max(), mean.max()))
+        main.hexbin(truth, mean, gridsize=40, mincnt=1, cmap="viridis", bins="log")
+        main.plot(limits, limits, color="red", lw=0.8)
+        top.hist(truth, bins=50, color="grey", alpha=0.7, label="true")
+        top.hist(mean, bins=50, color="tab:blue", alpha=0.5, label="predicted")
+        top.set_title(name, fontsize=9)
+        top.tick_params(labelbottom=False, labelleft=False)
+        main.set(xlabel="true height (mm)", ylabel="predicted (mm)" if col == 0 else None)
+    figure.suptitle(f"delta = {delta}: predicted against true (test pixels)")
+    figure.savefig(path, dpi=110, format="png", bbox_inches="tight")
+    plt.close(figure)
+
+
+def error_against_spread_figure(samples: dict, delta: int, path: Path) -> None:
+    """|error| against predicted std (calibrated): points near the line are honest spread."""
+    names = [name for name, sample in samples.items() if sample.std]
+    figure, axes = plt.subplots(1, max(len(names), 1), figsize=(4 * max(len(names), 1), 3.6),
+                                squeeze=False)
+    for col, name in enumerate(names):
+        std = np.concatenate(samples[name].std)
+        error = np.abs(np.concatenate(samples[name].mean) - np.concatenate(samples[name].truth))
+        axis = axes[0, col]
+        axis.hexbin(std, error, gridsize=40, mincnt=1, cmap="viridis", bins="log")
+        upper = np.quantile(std, 0.995)
+        axis.plot([0, upper], [0, 1.645 * upper], color="red", lw=0.8, label="90% bound")
+        axis.set(title=name, xlabel="predicted std (mm)", ylabel="|error| (mm)")
+        axis.legend(fontsize=8)
+    figure.suptitle(f"delta = {delta}: error against predicted spread")
+    _save(figure, path)
+
+
+def lead_boxplot_figure(samples: dict, delta: int, path: Path) -> None:
+    """Field-mean height per lead time over the test forecasts, truth beside each model."""
+    names = list(samples)
+    truth = np.stack(samples[names[0]].truth_means)
+    leads = truth.shape[1]
+    figure, axis = plt.subplots(figsize=(max(8, leads * 0.9), 4))
+    width = 0.8 / (len(names) + 1)
+    series = [("truth", truth)] + [(name, np.stack(samples[name].field_means)) for name in names]
+    for offset, (label, values) in enumerate(series):
+        positions = np.arange(1, leads + 1) + (offset - len(series) / 2) * width
+        boxes = axis.boxplot(values, positions=positions, widths=width * 0.9, patch_artist=True,
+                             showfliers=False, manage_ticks=False)
+        colour = plt.cm.tab10(offset)
+        for box in boxes["boxes"]:
+            box.set_facecolor(colour)
+        axis.plot([], [], color=colour, lw=6, label=label)
+    axis.set_xticks(np.arange(1, leads + 1))
+    axis.set(xlabel="lead (frames)", ylabel="field mean height (mm)",
+             title=f"delta = {delta}: mean height per lead time (test forecasts)")
+    axis.legend(fontsize=7, ncol=3)
+    _save(figure, path)

@@ -74,7 +74,7 @@ def test_flow_runs_independent_stages_concurrently(tmp_path):
     project, env, home = dvc_project(tmp_path, DVC_YAML)
     var_tmp = os.stat("/var/tmp").st_mtime_ns
     run_flow = [sys.executable, "-c", "from flows.pipeline import pipeline; "
-                "print('ORDER', pipeline(root='.'))"]
+                "print('ORDER', pipeline(root='.', parallel=2))"]
     result = subprocess.run(run_flow, cwd=project, env=env, capture_output=True, text=True,
                             timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -107,3 +107,18 @@ def test_a_failing_stage_fails_the_flow_and_skips_downstream(tmp_path):
     assert result.returncode != 0
     assert "DVC stage 'right' failed with exit code" in result.stdout + result.stderr
     assert (project / "left.out").exists() and not (project / "join.out").exists()
+
+
+@pytest.mark.slow
+def test_parallel_one_runs_stages_one_at_a_time(tmp_path):
+    """CPU-bound stages (training) thrash when more run than there are cores to spare."""
+    project, env, home = dvc_project(tmp_path, DVC_YAML)
+    run_flow = [sys.executable, "-c", "from flows.pipeline import pipeline; "
+                "pipeline(root='.', parallel=1)"]
+    result = subprocess.run(run_flow, cwd=project, env=env, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    times = {name: json.loads((project / f"{name}.time.json").read_text())
+             for name in ("left", "right")}
+    first, second = sorted(times.values(), key=lambda span: span["start"])
+    assert first["end"] <= second["start"]

@@ -47,6 +47,15 @@ def broken(defaults: dict, path: str, value) -> dict:
         ("growth.lingra.crop", {"LUEmx": 3.0},
          "unknown LINGRA crop parameters ['LUEmx'] in growth.lingra.crop"),
         ("height.split.test_years", 0, "height.split.test_years: Input should be greater than or equal to 1"),
+        ("train.simvp.hiden", 8, "train.simvp.hiden: unknown key"),
+        ("train.models", ["convlstm"], "train.models.0: Input should be 'convlstm_unet' or 'simvp'"),
+        ("train.convlstm_unet.loop.epochs", 3, "train.convlstm_unet.loop.epochs: unknown key"),
+        ("sequences.deltas", [1, 1], "sequences.deltas: Value error, deltas must be distinct"),
+        ("evaluate.mc_samples", 1, "evaluate.mc_samples: Input should be greater than or equal to 2"),
+        ("evaluate.tiling", {"tile": 16, "stride": 32, "pad": 0},
+         "evaluate.tiling: Value error, stride (32) must not exceed tile (16)"),
+        ("sequences.condition", "none",
+         "train.convlstm_unet.climatology_anchor needs sequences.condition: climatology"),
     ],
 )
 def test_bad_values_are_named(defaults, path, value, expected):
@@ -73,3 +82,27 @@ def test_yaml_syntax_error(tmp_path):
     path.write_text("weather: [unclosed\n")
     with pytest.raises(ParamsError, match="is not valid YAML"):
         load_params(path)
+
+
+def test_a_models_loop_overrides_only_what_it_names(defaults):
+    data = broken(defaults, "train.convlstm_unet.loop", {"batches_per_epoch": 3})
+    params = parse_params(data)
+    loop = params.train.loop_for("convlstm_unet")
+    assert loop.batches_per_epoch == 3
+    assert loop.model_dump(exclude={"batches_per_epoch"}) == params.train.loop.model_dump(
+        exclude={"batches_per_epoch"})
+    assert "loop" not in params.train.hyperparameters("convlstm_unet")
+
+
+def test_the_paper_profile_gives_valid_dvc_set_arguments(tmp_path):
+    from stages.profiles import set_arguments
+
+    arguments = set_arguments(REPO_ROOT / "profiles/paper.yaml", REPO_ROOT / "params.yaml")
+    assert "-S evaluate.mc_samples=500" in arguments
+    assert "-S train.convlstm_unet.channels=[32,64,128]" in arguments
+    assert '-S evaluate.tiling={"tile":32,"stride":16,"pad":16}' in arguments
+    assert all(" " not in argument[3:] for argument in arguments)  # safe for $(...) splitting
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("evaluate: {mc_sample: 5}\n")
+    with pytest.raises(ParamsError, match="evaluate.mc_sample: unknown key"):
+        set_arguments(bad, REPO_ROOT / "params.yaml")

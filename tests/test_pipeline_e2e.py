@@ -38,6 +38,14 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params = yaml.safe_load((project / "params.yaml").read_text())
     params["weather"].update(first_year=2017, last_year=2020)
     params["synthesize"]["grid"].update(rows=24, cols=20)
+    params["sequences"].update(alpha=3, deltas=[1, 2])
+    params["train"]["loop"].update(crop=8, max_epochs=2, batches_per_epoch=3,
+                                   validation_batches=2, batch_size=4)
+    params["train"]["convlstm_unet"].update(channels=[4, 8], level_branch=8, loop={})
+    params["train"]["simvp"].update(hidden=8, blocks=1, level_branch=8, loop={})
+    params["evaluate"].update(mc_samples=3, mc_chunk=2, forecast_every_days=40,
+                              scatter_pixels=500, tiling={"tile": 16, "stride": 8, "pad": 8})
+    params["evaluate"]["calibration"].update(forecast_every_days=60, max_pixels=1000)
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = project_environment(project, home)
     return project, env, home
@@ -48,7 +56,8 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     var_tmp = os.stat("/var/tmp").st_mtime_ns
     result = dvc(project, env, "repro")
     assert result.returncode == 0, result.stdout + result.stderr
-    for stage in ("weather", "growth", "height", "synthesize"):
+    for stage in ("weather", "growth", "height", "synthesize", "train@1-convlstm_unet",
+                  "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate"):
         assert f"Running stage '{stage}'" in result.stdout
     height = json.loads((project / "metrics/height.json").read_text())
     assert height["sites"] == ["central-iowa"] and height["years"] == [2017, 2020]
@@ -59,7 +68,10 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     assert synth["max_abs_mean_error_mm"] < 0.5 and synth["min_height_mm"] >= 0
     assert synth["seconds"] > 0
     for plot in ("plots/height/history.png", "plots/synthesize/example_maps.png",
-                 "plots/synthesize/mean_vs_history.png"):
+                 "plots/synthesize/mean_vs_history.png", "plots/evaluate/maps_delta1.png",
+                 "plots/evaluate/predicted_true_delta2.png",
+                 "plots/evaluate/error_spread_delta1.png",
+                 "plots/evaluate/mean_by_lead_delta2.png"):
         assert (project / plot).read_bytes()[:4] == b"\x89PNG"
     # nothing written outside the repository
     assert list(home.iterdir()) == []
@@ -101,7 +113,7 @@ def test_synthesize_run_is_tracked_in_the_repository_mlflow_store(project):
         "import mlflow, json;"
         "c = mlflow.MlflowClient();"
         "e = c.get_experiment_by_name('pasture');"
-        "runs = c.search_runs([e.experiment_id]);"
+        "runs = c.search_runs([e.experiment_id], \"attributes.run_name = 'synthesize'\");"
         "print(json.dumps({'location': e.artifact_location, 'names': [r.info.run_name for r in runs],"
         " 'metric': runs[0].data.metrics['max_abs_mean_error_mm'],"
         " 'rows': runs[0].data.params['grid.rows'],"
@@ -152,3 +164,105 @@ def test_a_stage_started_by_hand_still_keeps_home_empty(project, tmp_path):
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert list(home.iterdir()) == []
+
+
+def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
+    project, env, home = project
+    scores = json.loads((project / "metrics/evaluate.json").read_text())
+    assert set(scores) == {"delta_1", "delta_2"}
+    for delta_scores in scores.values():
+        names = {name for name, value in delta_scores.items() if isinstance(value, dict)}
+        assert names == {"convlstm_unet", "convlstm_unet_uncalibrated", "convlstm_unet_no_ue",
+                         "simvp", "simvp_uncalibrated", "simvp_no_ue",
+                         "persistence", "climatology", "linear_trend"}
+        for name in ("convlstm_unet", "simvp"):
+            entry = delta_scores[name]
+            for key in ("rmse", "mae", "mape", "astd", "crps", "coverage_50", "coverage_90",
+                        "spread_skill"):
+                assert np.isfinite(entry[key]), (name, key)
+                assert len(entry["by_lead"][key]) == 3
+            assert 0 <= entry["coverage_50"] <= entry["coverage_90"] <= 1
+            assert len(entry["spread_scale"]) == 3
+        assert "astd" not in delta_scores["persistence"]
+        assert "crps" not in delta_scores["simvp_no_ue"]
+        assert delta_scores["persistence"]["rmse"] > 0
+    table = (project / "plots/evaluate/rmse_delta1.csv").read_text().splitlines()
+    assert table[0].split(",")[:2] == ["lead", "convlstm_unet"] and len(table) == 4
+
+
+def test_trained_models_are_registered_in_mlflow_and_load_back_as_their_class(project):
+    project, env, home = project
+    code = (
+        "import json, mlflow, torch;"
+        "from stages.models import load_trained;"
+        "c = mlflow.MlflowClient();"
+        "names = sorted(m.name for m in c.search_registered_models());"
+        "m = mlflow.pytorch.load_model('models:/pasture-simvp-delta2/latest');"
+        "t = load_trained(__import__('pathlib').Path('data/models/simvp-delta2'));"
+        "same = all(torch.equal(a, b) for a, b in zip(m.state_dict().values(),"
+        " t.module.state_dict().values()));"
+        "e = c.get_experiment_by_name('pasture');"
+        "r = c.search_runs([e.experiment_id], \"attributes.run_name = 'train@2-simvp'\")[0];"
+        "h = c.get_metric_history(r.info.run_id, 'validation_loss');"
+        "print(json.dumps({'names': names, 'cls': type(m).__name__, 'same': same,"
+        " 'tags': r.data.tags, 'steps': [p.step for p in h],"
+        " 'artifacts': [a.path for a in c.list_artifacts(r.info.run_id)]}))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout.strip().splitlines()[-1])
+    assert info["names"] == ["pasture-convlstm_unet-delta1", "pasture-convlstm_unet-delta2",
+                             "pasture-simvp-delta1", "pasture-simvp-delta2"]
+    assert info["cls"] == "SimVP" and info["same"]
+    lock = yaml.safe_load((project / "dvc.lock").read_text())
+    maps_md5 = next(out["md5"] for out in lock["stages"]["synthesize"]["outs"]
+                    if out["path"] == "data/processed/heightmaps")
+    assert info["tags"]["dataset_dvc_md5"] == maps_md5
+    assert len(info["tags"]["git_commit"]) >= 40
+    assert info["steps"] == [1, 2]
+    assert {"best_checkpoint", "model"} <= set(info["artifacts"])
+
+
+def test_a_killed_training_resumes_from_its_checkpoint(project):
+    """SIGKILL after the first checkpoint, start again: it resumes (same MLflow run) and ends
+    with the weights of an uninterrupted run."""
+    import signal
+    import time
+
+    import torch
+
+    project, env, home = project
+    params_file = project / "params.yaml"
+    original = params_file.read_text()
+    params = yaml.safe_load(original)
+    params["train"]["loop"].update(max_epochs=4, batches_per_epoch=400)
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    command = [sys.executable, "-m", "stages.train", "--delta", "1", "--model", "simvp"]
+    weights = project / "data/models/simvp-delta1/weights.pt"
+    checkpoint = project / ".state/checkpoints/simvp-delta1/last.pt"
+    try:
+        first = subprocess.run(command, cwd=project, env=env, capture_output=True, text=True)
+        assert first.returncode == 0, first.stderr
+        uninterrupted = torch.load(weights, weights_only=True)
+        assert not checkpoint.exists()
+        process = subprocess.Popen(command, cwd=project, env=env, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL)
+        deadline = time.monotonic() + 300
+        while not checkpoint.exists() and time.monotonic() < deadline:
+            assert process.poll() is None, "training ended before it could be interrupted"
+            time.sleep(0.05)
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+        assert checkpoint.exists()
+        interrupted_at = torch.load(checkpoint, weights_only=True)["state"]["epoch"]
+        assert 1 <= interrupted_at < 4
+        resumed = subprocess.run(command, cwd=project, env=env, capture_output=True, text=True)
+    finally:
+        params_file.write_text(original)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"resuming train@1-simvp after epoch {interrupted_at}" in resumed.stderr
+    assert not checkpoint.exists()
+    final = torch.load(weights, weights_only=True)
+    for key, value in uninterrupted.items():
+        torch.testing.assert_close(final[key], value, rtol=0, atol=0)

@@ -1,0 +1,1 @@
+"""Evaluation: forecast accuracy and uncertainty metrics, aggregated over forecasts."""

@@ -1,0 +1,56 @@
+"""Forecasts of whole fields over a set of sequence starts, for scoring and figures."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from pasture.prediction.baselines import Baseline
+from pasture.prediction.mc_dropout import forecast_field
+from pasture.prediction.sequences import FeatureEncoder, frame_offsets
+from pasture.prediction.tiling import Tiling
+
+
+@dataclass(frozen=True)
+class Forecast:
+    start: int
+    truth_mm: np.ndarray             # (alpha, M, N)
+    mean_mm: np.ndarray              # (alpha, M, N)
+    std_mm: np.ndarray | None        # (alpha, M, N); None without uncertainty
+
+
+def sequence_frames(heights: np.ndarray, days_of_year: np.ndarray, start: int, alpha: int,
+                    delta: int) -> tuple[np.ndarray, np.ndarray]:
+    """All 2 alpha frames (mm, float64) of the sequence at `start` and their days of year."""
+    frames = start + frame_offsets(alpha, delta)
+    return np.asarray(heights[frames], dtype=np.float64), days_of_year[frames]
+
+
+def model_forecasts(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
+                    days_of_year: np.ndarray, starts: np.ndarray, samples: int, chunk: int,
+                    tiling: Tiling | None, seed: int) -> Iterator[Forecast]:
+    """One forecast per start: MC dropout mean and std with `samples` > 0, else the
+    deterministic pass. Seeded per start, so a forecast does not depend on which others ran."""
+    alpha = encoder.alpha
+    for start in starts:
+        frames, days = sequence_frames(heights, days_of_year, int(start), alpha, encoder.delta)
+        inputs, future = encoder.encode(frames[None, :alpha], days[None])
+        torch.manual_seed(seed * 1_000_003 + int(start))
+        mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling)
+        mean_mm = encoder.to_mm(mean[0].double().numpy())
+        std_mm = (None if variance is None
+                  else np.sqrt(variance[0].double().numpy()) * encoder.std_mm)
+        yield Forecast(int(start), frames[alpha:], mean_mm, std_mm)
+
+
+def baseline_forecasts(baseline: Baseline, climatology_mm: np.ndarray, heights: np.ndarray,
+                       days_of_year: np.ndarray, starts: np.ndarray, alpha: int,
+                       delta: int) -> Iterator[Forecast]:
+    for start in starts:
+        frames, days = sequence_frames(heights, days_of_year, int(start), alpha, delta)
+        mean = baseline(frames[None, :alpha], days[None], climatology_mm)[0]
+        yield Forecast(int(start), frames[alpha:], mean, None)

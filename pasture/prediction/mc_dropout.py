@@ -1,0 +1,119 @@
+"""Monte Carlo dropout: K stochastic passes give a per-pixel mean and variance per lead time.
+
+Only running moments are kept (Chan et al.'s parallel update), never the K samples. The fast
+path computes the deterministic stem (everything before the first dropout) once and pushes the
+K passes through the rest in batches; `naive_mc_forecast` is the K-separate-passes reference the
+benchmark compares it with.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from pasture.prediction.tiling import Tiling
+
+
+class RunningMoments:
+    """Mean and variance over samples arriving in batches along axis 0."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.mean: torch.Tensor | None = None
+        self.m2: torch.Tensor | None = None
+
+    def update(self, samples: torch.Tensor) -> None:
+        samples = samples.double()
+        n = samples.shape[0]
+        batch_mean = samples.mean(dim=0)
+        batch_m2 = torch.square(samples - batch_mean).sum(dim=0)
+        if self.mean is None:
+            self.count, self.mean, self.m2 = n, batch_mean, batch_m2
+            return
+        total = self.count + n
+        delta = batch_mean - self.mean
+        self.mean = self.mean + delta * (n / total)
+        self.m2 = self.m2 + batch_m2 + torch.square(delta) * (self.count * n / total)
+        self.count = total
+
+    @property
+    def variance(self) -> torch.Tensor:
+        """Sample variance (K - 1 in the denominator); zeros for a single sample."""
+        if self.mean is None:
+            raise ValueError("no samples yet")
+        return self.m2 / max(self.count - 1, 1)
+
+
+def stochastic_mode(model: nn.Module) -> None:
+    """BatchNorm in inference mode, dropout on: the paper's MC dropout set-up."""
+    model.eval()
+    for module in model.modules():
+        if isinstance(module, nn.modules.dropout._DropoutNd):
+            module.train()
+
+
+def deterministic_forecast(model: nn.Module, inputs: torch.Tensor,
+                           future: torch.Tensor) -> torch.Tensor:
+    """One pass with dropout off (the paper's "without UE")."""
+    model.eval()
+    with torch.inference_mode():
+        return model(inputs, future)
+
+
+def mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor, samples: int,
+                chunk: int = 32, generator_seed: int | None = None,
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and variance (B, T_out, M, N) of `samples` stochastic passes, batched by `chunk`."""
+    if samples < 2:
+        raise ValueError(f"MC dropout needs at least 2 samples, got {samples}")
+    if generator_seed is not None:
+        torch.manual_seed(generator_seed)
+    stochastic_mode(model)
+    moments = RunningMoments()
+    batch = inputs.shape[0]
+    with torch.inference_mode():
+        stemmed = model.stem(inputs, future)
+        done = 0
+        while done < samples:
+            size = min(chunk, samples - done)
+            repeat = (size,) + (1,) * (stemmed.dim() - 1)
+            out = model.from_stem(stemmed.repeat(repeat), inputs.repeat(
+                (size,) + (1,) * (inputs.dim() - 1)), future.repeat((size, 1, 1)))
+            moments.update(out.unflatten(0, (size, batch)))
+            done += size
+    return moments.mean.float(), moments.variance.float()
+
+
+def naive_mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor,
+                      samples: int, generator_seed: int | None = None,
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+    """K separate full forward passes: the reference the batched path must match."""
+    if generator_seed is not None:
+        torch.manual_seed(generator_seed)
+    stochastic_mode(model)
+    moments = RunningMoments()
+    with torch.inference_mode():
+        for _ in range(samples):
+            moments.update(model(inputs, future)[None])
+    return moments.mean.float(), moments.variance.float()
+
+
+def forecast_field(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor,
+                   samples: int, chunk: int, tiling: Tiling | None,
+                   ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """A whole field (B, T_in, C, M, N): mean and variance (None with `samples` 0, the
+    deterministic forecast), either fully convolutional (`tiling` None) or by blended windows."""
+    rows, cols = inputs.shape[-2:]
+    if tiling is not None:
+        windows = tiling.split(inputs)
+        per_window = future.repeat_interleave(windows.shape[0] // inputs.shape[0], dim=0)
+        inputs_used, future_used = windows, per_window
+    else:
+        inputs_used, future_used = inputs, future
+    if samples == 0:
+        mean, variance = deterministic_forecast(model, inputs_used, future_used), None
+    else:
+        mean, variance = mc_forecast(model, inputs_used, future_used, samples, chunk)
+    if tiling is None:
+        return mean, variance
+    return tiling.blend(mean, variance, rows, cols)

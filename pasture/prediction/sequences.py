@@ -1,0 +1,175 @@
+"""Sequences of heightmaps: alpha input frames at stride delta, then alpha target frames.
+
+Normalisation statistics and the day-of-year climatology come from training frames only, so
+changing which years are held out for validation or test never changes what a model sees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import torch
+
+DAYS_IN_YEAR = 365
+
+
+def calendar_days(dates: pd.Series | np.ndarray) -> np.ndarray:
+    """Day of a 365-day calendar (1..365): in leap years February 29 shares February 28's day
+    and later days move back by one, so fixed-date management (mowing on 15 May) falls on the
+    same day every year."""
+    stamps = pd.DatetimeIndex(pd.to_datetime(dates))
+    day = stamps.day_of_year.to_numpy().astype(np.int64)
+    late_in_leap_year = stamps.is_leap_year & (stamps.month > 2)
+    return day - late_in_leap_year.astype(np.int64) - (
+        stamps.is_leap_year & (stamps.month == 2) & (stamps.day == 29)).astype(np.int64)
+
+
+def frame_offsets(alpha: int, delta: int) -> np.ndarray:
+    """Offsets (days) of the 2 alpha frames of a sequence from its first frame."""
+    return delta * np.arange(2 * alpha)
+
+
+def sequence_starts(index: pd.DataFrame, split: str, alpha: int, delta: int) -> np.ndarray:
+    """First frames of every sequence whose frames are consecutive days of one site, all in
+    `split` (index: the heightmaps' table with columns frame, date, site, split)."""
+    offsets = frame_offsets(alpha, delta)
+    span = int(offsets[-1])
+    frames = len(index)
+    if frames <= span:
+        return np.zeros(0, dtype=np.int64)
+    dates = pd.to_datetime(index["date"]).to_numpy()
+    sites = index["site"].to_numpy()
+    in_split = index["split"].to_numpy() == split
+    first = np.arange(frames - span)
+    last = first + span
+    contiguous = (sites[first] == sites[last]) & (
+        (dates[last] - dates[first]) == np.timedelta64(span, "D")
+    )
+    every_in_split = np.ones(len(first), dtype=bool)
+    for offset in offsets:
+        every_in_split &= in_split[first + offset]
+    return first[contiguous & every_in_split]
+
+
+def climatology_table(index: pd.DataFrame, split: str = "train") -> np.ndarray:
+    """Mean field height (mm) per calendar day 1..365 (`calendar_days`) over the `split`
+    frames."""
+    rows = index[index["split"] == split]
+    means = rows.groupby(calendar_days(rows["date"]))["mean_mm"].mean()
+    table = means.reindex(range(1, DAYS_IN_YEAR + 1)).ffill().bfill().to_numpy(np.float64)
+    if np.isnan(table).any():
+        raise ValueError(f"no {split} frames to build a day-of-year climatology from")
+    return table
+
+
+@dataclass(frozen=True)
+class FeatureEncoder:
+    """Turns frames (mm) and days of year into model tensors and back.
+
+    `condition="climatology"` adds, for every frame, the training-years mean height on its day of
+    year as a constant channel (inputs) or value (future steps): the calendar knowledge a farmer
+    has (mowing dates, seasonal growth) that no 15-frame window shows. `"none"` is the paper's
+    heights-only input.
+    """
+
+    alpha: int
+    delta: int
+    mean_mm: float
+    std_mm: float
+    climatology_mm: tuple[float, ...]
+    condition: str = "climatology"
+
+    @classmethod
+    def fit(cls, heights: np.ndarray, index: pd.DataFrame, alpha: int, delta: int,
+            condition: str) -> FeatureEncoder:
+        """Statistics from the training frames only."""
+        train_frames = index.loc[index["split"] == "train", "frame"].to_numpy()
+        if len(train_frames) == 0:
+            raise ValueError("no training frames: the height stage's split has no 'train' years")
+        total, total_sq, count = 0.0, 0.0, 0
+        for chunk in np.array_split(train_frames, max(1, len(train_frames) // 256)):
+            values = np.asarray(heights[chunk], dtype=np.float64)
+            total += values.sum()
+            total_sq += np.square(values).sum()
+            count += values.size
+        mean = total / count
+        std = float(np.sqrt(max(total_sq / count - mean**2, 1e-12)))
+        return cls(alpha, delta, float(mean), std, tuple(climatology_table(index)), condition)
+
+    @property
+    def input_channels(self) -> int:
+        return 2 if self.condition == "climatology" else 1
+
+    @property
+    def future_channels(self) -> int:
+        return 1 if self.condition == "climatology" else 0
+
+    def normalise(self, heights_mm: np.ndarray) -> np.ndarray:
+        return (heights_mm - self.mean_mm) / self.std_mm
+
+    def to_mm(self, values: np.ndarray) -> np.ndarray:
+        return values * self.std_mm + self.mean_mm
+
+    def encode(self, input_frames_mm: np.ndarray,
+               days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """input frames (B, alpha, M, N) in mm and the calendar days (B, 2 alpha) of all frames to
+        `inputs` (B, alpha, C, M, N) and `future` (B, alpha, C_f), float32."""
+        heights = self.normalise(np.asarray(input_frames_mm, dtype=np.float64))
+        channels = [heights]
+        future = np.zeros((*days_of_year.shape[:1], self.alpha, 0))
+        if self.condition == "climatology":
+            clim = self.normalise(np.asarray(self.climatology_mm)[days_of_year - 1])
+            channels.append(np.broadcast_to(clim[:, : self.alpha, None, None], heights.shape))
+            future = clim[:, self.alpha:, None]
+        inputs = np.stack(channels, axis=2)
+        return (torch.from_numpy(inputs.astype(np.float32)),
+                torch.from_numpy(future.astype(np.float32)))
+
+    def as_dict(self) -> dict[str, object]:
+        return {"alpha": self.alpha, "delta": self.delta, "mean_mm": self.mean_mm,
+                "std_mm": self.std_mm, "climatology_mm": list(self.climatology_mm),
+                "condition": self.condition}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, object]) -> FeatureEncoder:
+        return cls(int(values["alpha"]), int(values["delta"]), float(values["mean_mm"]),
+                   float(values["std_mm"]), tuple(float(v) for v in values["climatology_mm"]),
+                   str(values["condition"]))
+
+
+class SequenceSampler:
+    """Random (or fixed) sequences, optionally cropped to square windows, as model tensors."""
+
+    def __init__(self, heights: np.ndarray, days_of_year: np.ndarray, starts: np.ndarray,
+                 encoder: FeatureEncoder, crop: int | None) -> None:
+        if len(starts) == 0:
+            raise ValueError("no complete sequences in this split for the chosen alpha and delta")
+        self.heights, self.days_of_year, self.starts = heights, days_of_year, starts
+        self.encoder, self.crop = encoder, crop
+        self.offsets = frame_offsets(encoder.alpha, encoder.delta)
+
+    def batch(self, rng: np.random.Generator,
+              size: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(inputs, future, targets) of `size` random sequences and windows."""
+        chosen = rng.choice(self.starts, size=size)
+        rows, cols = self.heights.shape[1:]
+        crop_r = min(self.crop or rows, rows)
+        crop_c = min(self.crop or cols, cols)
+        tops = rng.integers(0, rows - crop_r + 1, size=size)
+        lefts = rng.integers(0, cols - crop_c + 1, size=size)
+        frames = chosen[:, None] + self.offsets[None]
+        windows = np.stack([
+            self.heights[frame_row][:, top:top + crop_r, left:left + crop_c]
+            for frame_row, top, left in zip(frames, tops, lefts, strict=True)
+        ])
+        return self.tensors(windows, self.days_of_year[frames])
+
+    def tensors(self, windows_mm: np.ndarray,
+                days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        alpha = self.encoder.alpha
+        inputs, future = self.encoder.encode(windows_mm[:, :alpha], days_of_year)
+        targets = torch.from_numpy(
+            self.encoder.normalise(windows_mm[:, alpha:].astype(np.float64)).astype(np.float32))
+        return inputs, future, targets

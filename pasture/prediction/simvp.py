@@ -1,0 +1,97 @@
+"""Name `simvp`: a SimVP-style forecaster that predicts every output frame in one pass.
+
+Patches of p x p pixels are folded into channels and the input frames stacked along channels, so
+temporal mixing happens in cheap convolutions at 1/p of the resolution (literature: such models
+match or beat ConvLSTMs on smooth physical fields at a fraction of the FLOPs). Channel dropout
+follows every layer but the last, for MC dropout, as in the paper's model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from pasture.prediction.layers import LevelBranch, anchor, broadcast_channels, conv_block, pad_to_multiple
+
+
+@dataclass(frozen=True)
+class SimVPConfig:
+    input_channels: int
+    future_channels: int
+    output_steps: int
+    input_steps: int
+    patch: int = 4
+    hidden: int = 64
+    blocks: int = 4
+    kernel: int = 5
+    dropout: float = 0.4
+    climatology_anchor: bool = False
+    level_branch: int = 0           # width of the field-level MLP; 0: none (the paper)
+
+
+class MixingBlock(nn.Module):
+    """Depthwise spatial mixing then a pointwise MLP over (time x feature) channels, residual."""
+
+    def __init__(self, channels: int, kernel: int, dropout: nn.Module) -> None:
+        super().__init__()
+        self.spatial = nn.Conv2d(channels, channels, kernel, padding=kernel // 2,
+                                 groups=channels, padding_mode="replicate")
+        self.norm = nn.BatchNorm2d(channels)
+        self.expand = nn.Conv2d(channels, 4 * channels, 1)
+        self.project = nn.Conv2d(4 * channels, channels, 1)
+        self.dropout = dropout
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        mixed = self.norm(self.spatial(features))
+        mixed = self.dropout(F.gelu(self.expand(mixed)))
+        return features + self.dropout(self.project(mixed))
+
+
+class SimVP(nn.Module):
+    def __init__(self, config: SimVPConfig) -> None:
+        super().__init__()
+        self.config = config
+        area = config.patch * config.patch
+        folded_in = config.input_steps * config.input_channels * area
+        self.stem_block = conv_block(folded_in + config.output_steps * config.future_channels,
+                                     config.hidden)
+        self.dropout = nn.Dropout2d(config.dropout)
+        self.mixing = nn.Sequential(
+            *(MixingBlock(config.hidden, config.kernel, self.dropout) for _ in range(config.blocks))
+        )
+        self.refine = conv_block(config.hidden, config.hidden)
+        self.head = nn.Conv2d(config.hidden, config.output_steps * area, 1)
+        nn.init.zeros_(self.head.weight)  # start exactly at the anchor
+        nn.init.zeros_(self.head.bias)
+        self.level = (LevelBranch(config.input_steps, config.output_steps, config.input_channels,
+                                  config.future_channels, config.level_branch, config.dropout)
+                      if config.level_branch else None)
+
+    def stem(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
+        """The deterministic part (before the first dropout): computed once per MC forecast."""
+        patch = self.config.patch
+        padded = pad_to_multiple(inputs, patch)
+        batch = padded.shape[0]
+        folded = F.pixel_unshuffle(padded.flatten(1, 2), patch)
+        if self.config.future_channels:
+            height, width = folded.shape[-2:]
+            folded = torch.cat([folded, broadcast_channels(future.flatten(1, 2), height, width)],
+                               dim=1)
+        return self.stem_block(folded.reshape(batch, -1, *folded.shape[-2:]))
+
+    def from_stem(self, stemmed: torch.Tensor, inputs: torch.Tensor,
+                  future: torch.Tensor) -> torch.Tensor:
+        features = self.mixing(self.dropout(stemmed))
+        features = self.dropout(self.refine(features))
+        frames = F.pixel_shuffle(self.head(features), self.config.patch)
+        height, width = inputs.shape[-2:]
+        change = frames[:, :, :height, :width]
+        if self.level is not None:
+            change = change + self.level(inputs, future)
+        return anchor(inputs, future, self.config.climatology_anchor) + change
+
+    def forward(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
+        return self.from_stem(self.stem(inputs, future), inputs, future)

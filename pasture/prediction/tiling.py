@@ -1,0 +1,96 @@
+"""Forecasting a field of any size with a model trained on small windows.
+
+The map is reflect-padded, cut into overlapping square windows, and the per-window forecasts
+are blended back with a smooth window that is positive everywhere, so the blend has no seams.
+Means blend linearly; variances blend as a mixture (blended second moment minus squared mean),
+which keeps the spread smooth across window borders too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+
+def blend_window(size: int) -> np.ndarray:
+    """A 2-D Hann window sampled at cell centres: smooth, zero-free, and at a stride of half
+    the size the overlapping windows sum to a constant (a partition of unity)."""
+    one_d = np.sin(np.pi * (np.arange(size) + 0.5) / size) ** 2
+    return np.outer(one_d, one_d)
+
+
+def _positions(length: int, tile: int, stride: int) -> list[int]:
+    if length <= tile:
+        return [0]
+    positions = list(range(0, length - tile + 1, stride))
+    if positions[-1] != length - tile:
+        positions.append(length - tile)
+    return positions
+
+
+@dataclass(frozen=True)
+class Tiling:
+    tile: int = 32
+    stride: int = 16
+    pad: int = 16
+
+    def __post_init__(self) -> None:
+        if not 0 < self.stride <= self.tile:
+            raise ValueError(f"tiling stride must be in 1..tile ({self.tile}), got {self.stride}")
+        if self.pad < 0:
+            raise ValueError(f"tiling pad must be >= 0, got {self.pad}")
+
+    def layout(self, rows: int, cols: int) -> list[tuple[int, int]]:
+        """Top-left corners of the windows on the padded map."""
+        padded_r, padded_c = rows + 2 * self.pad, cols + 2 * self.pad
+        return [(r, c) for r in _positions(padded_r, self.tile, self.stride)
+                for c in _positions(padded_c, self.tile, self.stride)]
+
+    def _pad(self, maps: torch.Tensor) -> torch.Tensor:
+        if not self.pad:
+            return maps
+        shape = maps.shape
+        flat = maps.reshape(-1, 1, *shape[-2:])
+        mode = "reflect" if min(shape[-2:]) > self.pad else "replicate"
+        padded = F.pad(flat, (self.pad,) * 4, mode=mode)
+        return padded.reshape(*shape[:-2], *padded.shape[-2:])
+
+    def split(self, maps: torch.Tensor) -> torch.Tensor:
+        """(B, ..., M, N) to windows (B * W, ..., tile, tile), window index fastest."""
+        rows, cols = maps.shape[-2:]
+        padded = self._pad(maps)
+        size_r = min(self.tile, padded.shape[-2])
+        size_c = min(self.tile, padded.shape[-1])
+        windows = [padded[..., r:r + size_r, c:c + size_c] for r, c in self.layout(rows, cols)]
+        return torch.stack(windows, dim=1).flatten(0, 1)
+
+    def blend(self, mean: torch.Tensor, variance: torch.Tensor | None, rows: int,
+              cols: int) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Window forecasts (B * W, T, tile, tile) back to (B, T, rows, cols)."""
+        corners = self.layout(rows, cols)
+        size_r, size_c = mean.shape[-2:]
+        weight = torch.as_tensor(blend_window(max(size_r, size_c))[:size_r, :size_c],
+                                 dtype=torch.float64)
+        mean = mean.double().unflatten(0, (-1, len(corners)))
+        batch, steps = mean.shape[0], mean.shape[2]
+        padded = (rows + 2 * self.pad, cols + 2 * self.pad)
+        total = mean.new_zeros(batch, steps, *padded)
+        second = mean.new_zeros(batch, steps, *padded) if variance is not None else None
+        weights = mean.new_zeros(padded)
+        if variance is not None:
+            variance = variance.double().unflatten(0, (-1, len(corners)))
+        for index, (r, c) in enumerate(corners):
+            cells = (..., slice(r, r + size_r), slice(c, c + size_c))
+            total[cells] += weight * mean[:, index]
+            if second is not None:
+                second[cells] += weight * (variance[:, index] + mean[:, index] ** 2)
+            weights[cells] += weight
+        inside = (..., slice(self.pad, self.pad + rows), slice(self.pad, self.pad + cols))
+        blended = total[inside] / weights[inside]
+        if second is None:
+            return blended, None
+        blended_variance = torch.clamp(second[inside] / weights[inside] - blended**2, min=0.0)
+        return blended, blended_variance

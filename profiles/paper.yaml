@@ -1,0 +1,31 @@
+# The paper's full sizes, for a GPU machine: `make run-paper` runs `dvc exp run` with every value
+# below set on top of params.yaml (`pasture profile paper` prints the -S arguments). Kept from the
+# default profile on purpose: validation years for early stopping (never the test years), training
+# statistics only, and the climatology conditioning (set sequences.condition: none and
+# climatology_anchor: false for the heights-only input of the paper).
+train:
+  loop:
+    crop: 32                      # the paper's 32 x 32 tiles
+    max_epochs: 40
+    patience: 10
+    batch_size: 256               # paper: 3072 tiles on 8 GPUs
+    batches_per_epoch: 200
+    validation_batches: 32
+    learning_rate: 0.001
+    threads: 8
+  convlstm_unet:
+    channels: [32, 64, 128]
+    encoder_layers: 2
+    decoder_layers: 2
+    dropout: 0.4
+    loop: {}                      # no per-model shortening
+  simvp:
+    hidden: 256
+    blocks: 8
+    dropout: 0.4
+evaluate:
+  mc_samples: 500
+  mc_chunk: 50
+  forecast_every_days: 1          # every test day, as the paper
+  tiling: {tile: 32, stride: 16, pad: 16}
+  calibration: {level: 0.9, forecast_every_days: 2, max_pixels: 1000000}

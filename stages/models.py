@@ -1,0 +1,85 @@
+"""Trained-model folders (`data/models/<model>-delta<d>/`): weights and what rebuilds them.
+
+`weights.pt` holds only tensors and loads with `torch.load(..., weights_only=True)`; the
+architecture, its hyperparameters and the feature encoder are plain JSON beside it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.sequences import FeatureEncoder
+
+MODEL_ROOT = Path("data/models")
+CHECKPOINT_ROOT = Path(".state/checkpoints")
+
+
+def model_folder(model: str, delta: int) -> Path:
+    return MODEL_ROOT / f"{model}-delta{delta}"
+
+
+def run_label(model: str, delta: int) -> str:
+    """The DVC stage name of a training run (matrix stage `train`)."""
+    return f"train@{delta}-{model}"
+
+
+@dataclass(frozen=True)
+class TrainedModel:
+    name: str
+    module: nn.Module
+    encoder: FeatureEncoder
+    description: dict
+
+
+def save_trained(folder: Path, name: str, shape: SequenceShape, hyperparameters: dict,
+                 encoder: FeatureEncoder, weights: dict[str, torch.Tensor],
+                 summary: dict) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.save(weights, folder / "weights.pt")
+    description = {"model": name, "shape": shape.__dict__, "hyperparameters": hyperparameters,
+                   "encoder": encoder.as_dict(), "training": summary}
+    (folder / "model.json").write_text(json.dumps(description, indent=2, sort_keys=True) + "\n")
+
+
+def load_trained(folder: Path) -> TrainedModel:
+    """Rebuild a trained model from its folder (the output of one `train` stage)."""
+    try:
+        description = json.loads((folder / "model.json").read_text())
+        weights = torch.load(folder / "weights.pt", weights_only=True)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(
+            f"{folder}: no trained model here ({exc.filename} missing); run `dvc repro` "
+            "to train it") from None
+    shape = SequenceShape(**description["shape"])
+    module = build_model(description["model"], shape, description["hyperparameters"])
+    module.load_state_dict(weights)
+    return TrainedModel(description["model"], module,
+                        FeatureEncoder.from_dict(description["encoder"]), description)
+
+
+class CheckpointFile:
+    """The last checkpoint of a training run, replaced atomically after every epoch."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def load(self) -> dict | None:
+        if not self.path.exists():
+            return None
+        return torch.load(self.path, weights_only=True)
+
+    def save(self, checkpoint: dict) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = self.path.with_name(self.path.name + f".tmp-{os.getpid()}")
+        torch.save(checkpoint, temporary)
+        os.replace(temporary, self.path)
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)

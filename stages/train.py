@@ -1,0 +1,160 @@
+"""Stage `train` (one per delta and model, a DVC matrix): fit a forecaster on the training
+years with early stopping on the validation years, tracked in MLflow.
+
+Resumable: a checkpoint is written after every epoch under .state/checkpoints/; a run that was
+killed continues from it when started again with the same params and data (the checkpoint
+carries a fingerprint of both). The final model is logged and registered in MLflow's registry.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.sequences import (
+    FeatureEncoder,
+    SequenceSampler,
+    calendar_days,
+    sequence_starts,
+)
+from pasture.prediction.training import TrainConfig, TrainState, train
+from stages.common import Progress, run
+from stages.io import open_heightmaps, staged_outputs, write_json
+from stages.models import CHECKPOINT_ROOT, CheckpointFile, model_folder, run_label, save_trained
+from stages.params import Params, ParamsError
+from stages.tracking import configure_tracking, flatten, git_commit
+
+HEIGHTMAPS = Path("data/processed/heightmaps")
+LOCK_FILE = Path("dvc.lock")
+
+
+def dataset_hash(lock_file: Path = LOCK_FILE, path: str = str(HEIGHTMAPS)) -> str:
+    """DVC's hash of the heightmaps as recorded in dvc.lock ("untracked" without a lock)."""
+    if not lock_file.exists():
+        return "untracked"
+    stages = (yaml.safe_load(lock_file.read_text()) or {}).get("stages", {})
+    for stage in stages.values():
+        for out in stage.get("outs", []):
+            if out.get("path") == path:
+                return str(out.get("md5", "untracked"))
+    return "untracked"
+
+
+def parse_arguments(argv: list[str], params: Params) -> tuple[int, str]:
+    parser = argparse.ArgumentParser(prog="python -m stages.train")
+    parser.add_argument("--delta", type=int, required=True)
+    parser.add_argument("--model", required=True)
+    arguments = parser.parse_args(argv)
+    if arguments.delta not in params.sequences.deltas:
+        raise ParamsError(f"--delta {arguments.delta} is not in sequences.deltas "
+                          f"{params.sequences.deltas}")
+    if arguments.model not in params.train.models:
+        raise ParamsError(f"--model {arguments.model} is not in train.models "
+                          f"{params.train.models}")
+    return arguments.delta, arguments.model
+
+
+def main(params: Params, argv: list[str] | None = None) -> None:
+    delta, name = parse_arguments(sys.argv[1:] if argv is None else argv, params)
+    loop, sequences = params.train.loop_for(name), params.sequences
+    torch.set_num_threads(loop.threads)
+    maps = open_heightmaps(HEIGHTMAPS)
+    index = maps.index
+    days_of_year = calendar_days(index["date"])
+    encoder = FeatureEncoder.fit(maps.heights, index, sequences.alpha, delta, sequences.condition)
+    samplers = {
+        split: SequenceSampler(maps.heights, days_of_year,
+                               sequence_starts(index, split, sequences.alpha, delta), encoder,
+                               loop.crop)
+        for split in ("train", "validation")
+    }
+    shape = SequenceShape(encoder.input_channels, encoder.future_channels, sequences.alpha,
+                          sequences.alpha)
+    hyperparameters = params.train.hyperparameters(name)
+    torch.manual_seed(loop.seed)
+    model = build_model(name, shape, hyperparameters)
+    config = TrainConfig(**{key: value for key, value in loop.model_dump().items()
+                            if key not in ("crop", "threads")})
+    data_hash = dataset_hash()
+    logged = {"model": name, "delta": delta, "sequences": sequences.model_dump(),
+              "loop": loop.model_dump(), "hyperparameters": hyperparameters}
+    fingerprint = hashlib.sha256(
+        json.dumps({**logged, "data": data_hash}, sort_keys=True).encode()).hexdigest()
+    checkpoints = CheckpointFile(CHECKPOINT_ROOT / f"{name}-delta{delta}" / "last.pt")
+    resume = checkpoints.load()
+    if resume is not None and resume["extra"].get("fingerprint") != fingerprint:
+        print(f"{checkpoints.path}: checkpoint of other params or data, starting afresh",
+              file=sys.stderr)
+        resume = None
+    label = run_label(name, delta)
+
+    configure_tracking(params.tracking.experiment)
+    import mlflow
+
+    run_id = resume["extra"]["mlflow_run_id"] if resume is not None else None
+    with mlflow.start_run(run_id=run_id, run_name=None if run_id else label) as active:
+        if resume is None:
+            mlflow.set_tags({"stage": label, "git_commit": git_commit(),
+                             "dataset_dvc_md5": data_hash, "model": name})
+            mlflow.log_params(flatten(logged))
+            mlflow.log_params({"parameters": sum(p.numel() for p in model.parameters())})
+        else:
+            print(f"resuming {label} after epoch {resume['state']['epoch']}", file=sys.stderr)
+        progress = Progress(config.max_epochs, f"{label} (epochs)")
+        if resume is not None:
+            progress.advance(resume["state"]["epoch"])
+
+        def log_epoch(state: TrainState) -> None:
+            mlflow.log_metrics({"train_loss": state.train_loss[-1],
+                                "validation_loss": state.validation_loss[-1]},
+                               step=state.epoch)
+            progress.advance()
+
+        state, best = train(
+            model, samplers["train"], samplers["validation"], config,
+            save=checkpoints.save, resume=resume, on_epoch=log_epoch,
+            extra={"fingerprint": fingerprint, "mlflow_run_id": active.info.run_id},
+        )
+        model.load_state_dict(best)
+        summary = {
+            "best_epoch": state.best_epoch + 1, "epochs": state.epoch,
+            "best_validation_loss": state.best_validation,
+            "seconds": round(state.seconds, 3),
+            "sequences_per_second": state.sequences_seen / max(state.seconds, 1e-9),
+            "parameters": sum(p.numel() for p in model.parameters()),
+        }
+        folder = model_folder(name, delta)
+        metrics_path = Path("metrics/train") / f"{name}-delta{delta}.json"
+        curve_path = Path("plots/train") / f"{name}-delta{delta}.csv"
+        with staged_outputs() as outputs:
+            save_trained(outputs.path(folder), name, shape, hyperparameters, encoder, best,
+                         summary)
+            write_json(summary, outputs.path(metrics_path))
+            curve = outputs.path(curve_path)
+            rows = ["epoch,train_loss,validation_loss"] + [
+                f"{epoch + 1},{train_loss},{val_loss}" for epoch, (train_loss, val_loss)
+                in enumerate(zip(state.train_loss, state.validation_loss, strict=True))]
+            curve.write_text("\n".join(rows) + "\n")
+        mlflow.log_metrics({"best_validation_loss": state.best_validation,
+                            "epochs": state.epoch, "best_epoch": state.best_epoch + 1})
+        mlflow.log_artifact(str(folder / "weights.pt"), artifact_path="best_checkpoint")
+        mlflow.log_artifact(str(folder / "model.json"), artifact_path="best_checkpoint")
+        model.eval()
+        mlflow.pytorch.log_model(
+            model, name="model", serialization_format="pickle",
+            pip_requirements=[f"torch=={torch.__version__.split('+')[0]}"],
+            registered_model_name=f"pasture-{name}-delta{delta}",
+        )
+    checkpoints.remove()
+
+
+if __name__ == "__main__":
+    run(main)
