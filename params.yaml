@@ -101,10 +101,10 @@ train:
 
 evaluate:
   mc_samples: 10                  # K stochastic passes per forecast (paper 500)
-  mc_chunk: 10
+  mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
-  calibration: {level: 0.9, forecast_every_days: 45, max_pixels: 200000}
+  calibration: {level: 0.9, forecast_every_days: 15, max_pixels: 200000}
   map_leads: [5, 15]
   scatter_pixels: 20000
   seed: 11

@@ -3,6 +3,7 @@
 Side by side, in one process, on one input:
   naive   K separate forward passes over the paper's tiles (32 x 32 windows at stride 16 on the
           16-px reflect-padded field: 49 per 100 x 100 map), blended as the authors do;
+  naive field  K separate forward passes over the whole field (no tiles, no batching);
   batched the same tiles, the deterministic stem computed once and the K passes in batches;
   field   the fully convolutional path: the whole field at once, stem once, K batched.
 Prints seconds per forecast and the speed-up over `naive`, and training sequences per second.
@@ -36,6 +37,15 @@ def naive_tiled(model, inputs, future, samples: int, tiling: Tiling):
         for _ in range(samples):
             moments.update(model(windows, per_window)[None])
     return tiling.blend(moments.mean, moments.variance, rows, cols)
+
+
+def naive_field(model, inputs, future, samples: int):
+    stochastic_mode(model)
+    moments = RunningMoments()
+    with torch.inference_mode():
+        for _ in range(samples):
+            moments.update(model(inputs, future)[None])
+    return moments.mean, moments.variance
 
 
 def seconds(function) -> float:
@@ -72,10 +82,13 @@ def main() -> None:
           f"{alpha} frames, {arguments.size} x {arguments.size}, K = {k}, chunk {chunk}, "
           f"{arguments.threads} threads")
     naive = seconds(lambda: naive_tiled(model, inputs, future, k, tiling))
+    plain_field = seconds(lambda: naive_field(model, inputs, future, k))
     batched = seconds(lambda: forecast_field(model, inputs, future, k, chunk, tiling))
     field = seconds(lambda: forecast_field(model, inputs, future, k, chunk, None))
     print(f"naive   (K passes over {len(tiling.layout(arguments.size, arguments.size))} tiles): "
           f"{naive:8.2f} s per forecast")
+    print(f"naive field (K whole-field passes): {plain_field:8.2f} s per forecast  "
+          f"x{naive / plain_field:5.1f} vs naive")
     print(f"batched (tiles, stem once):        {batched:8.2f} s per forecast  "
           f"x{naive / batched:5.1f} vs naive")
     print(f"field   (whole field, stem once):  {field:8.2f} s per forecast  "

@@ -14,6 +14,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from pasture.errors import InputError
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 
@@ -54,9 +55,8 @@ def load_trained(folder: Path) -> TrainedModel:
         description = json.loads((folder / "model.json").read_text())
         weights = torch.load(folder / "weights.pt", weights_only=True)
     except FileNotFoundError as exc:
-        raise FileNotFoundError(
-            f"{folder}: no trained model here ({exc.filename} missing); run `dvc repro` "
-            "to train it") from None
+        raise InputError(str(folder), f"no trained model here ({Path(exc.filename).name} "
+                         "missing); `dvc repro` trains it") from None
     shape = SequenceShape(**description["shape"])
     module = build_model(description["model"], shape, description["hyperparameters"])
     module.load_state_dict(weights)

@@ -221,7 +221,7 @@ def test_trained_models_are_registered_in_mlflow_and_load_back_as_their_class(pr
     assert info["tags"]["dataset_dvc_md5"] == maps_md5
     assert len(info["tags"]["git_commit"]) >= 40
     assert info["steps"] == [1, 2]
-    assert {"best_checkpoint", "model"} <= set(info["artifacts"])
+    assert "best_checkpoint" in info["artifacts"]  # the model itself: models:/ above
 
 
 def test_a_killed_training_resumes_from_its_checkpoint(project):

@@ -22,11 +22,14 @@ def blend_window(size: int) -> np.ndarray:
     return np.outer(one_d, one_d)
 
 
-def _positions(length: int, tile: int, stride: int) -> list[int]:
+def _positions(length: int, tile: int, stride: int, covered_to: int) -> list[int]:
+    """Window starts at `stride` within a padded axis of `length` cells, until the field
+    (which ends at `covered_to`) is covered: 7 windows of 32 at stride 16 on a 100-cell axis
+    padded by 16, as the paper's 49 tiles."""
     if length <= tile:
         return [0]
     positions = list(range(0, length - tile + 1, stride))
-    if positions[-1] != length - tile:
+    if positions[-1] + tile < covered_to:
         positions.append(length - tile)
     return positions
 
@@ -46,8 +49,8 @@ class Tiling:
     def layout(self, rows: int, cols: int) -> list[tuple[int, int]]:
         """Top-left corners of the windows on the padded map."""
         padded_r, padded_c = rows + 2 * self.pad, cols + 2 * self.pad
-        return [(r, c) for r in _positions(padded_r, self.tile, self.stride)
-                for c in _positions(padded_c, self.tile, self.stride)]
+        return [(r, c) for r in _positions(padded_r, self.tile, self.stride, self.pad + rows)
+                for c in _positions(padded_c, self.tile, self.stride, self.pad + cols)]
 
     def _pad(self, maps: torch.Tensor) -> torch.Tensor:
         if not self.pad:
