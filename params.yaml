@@ -72,7 +72,7 @@ train:
   loop:                           # shared by the models; each may override in its own `loop`
     seed: 7
     crop: 16                      # training window side in px (paper tiles: 32)
-    max_epochs: 30
+    max_epochs: 40
     patience: 10                  # early stopping on the validation years (paper 10)
     batch_size: 64
     batches_per_epoch: 50
@@ -88,7 +88,7 @@ train:
     dropout: 0.1
     climatology_anchor: true      # residual from the shifted-climatology forecast
     level_branch: 128             # field-level MLP beside the convolutions; 0: none (paper)
-    loop: {max_epochs: 10, batches_per_epoch: 16, validation_batches: 4}   # 10x slower/sequence
+    loop: {max_epochs: 14, batches_per_epoch: 16, validation_batches: 4}   # 10x slower/sequence
   simvp:
     patch: 4
     hidden: 64

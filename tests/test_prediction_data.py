@@ -177,3 +177,15 @@ def test_an_interrupted_training_resumed_from_its_checkpoint_equals_an_uninterru
     for key, value in uninterrupted.state_dict().items():
         torch.testing.assert_close(resumed.state_dict()[key], value, rtol=0, atol=0)
     assert state.train_loss[-1] < state.train_loss[0] * 1.5
+
+
+def test_scored_forecasts_never_go_below_bare_ground():
+    from pasture.evaluation.forecasts import baseline_forecasts
+
+    cut = np.maximum(60 - 12 * np.arange(12.0), 0)[:, None, None] * np.ones((12, 2, 2))
+    days = np.arange(1, 13)
+    forecast = next(baseline_forecasts(linear_trend, np.zeros(365), cut.astype(np.float32),
+                                       days, np.array([0]), alpha=3, delta=2))
+    # inputs 60, 36, 12 mm: the line goes on to -12, -36, -60 mm
+    np.testing.assert_array_equal(forecast.mean_mm, 0.0)
+    np.testing.assert_array_equal(forecast.truth_mm, 0.0)

@@ -1,4 +1,7 @@
-"""Forecasts of whole fields over a set of sequence starts, for scoring and figures."""
+"""Forecasts of whole fields over a set of sequence starts, for scoring and figures.
+
+Every forecast mean is clipped at 0 mm, as the heightmaps are: a sward has no negative height,
+and a linear trend or a shifted climatology would otherwise predict one after a mowing."""
 
 from __future__ import annotations
 
@@ -41,7 +44,7 @@ def model_forecasts(module: nn.Module, encoder: FeatureEncoder, heights: np.ndar
         inputs, future = encoder.encode(frames[None, :alpha], days[None])
         torch.manual_seed(seed * 1_000_003 + int(start))
         mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling)
-        mean_mm = encoder.to_mm(mean[0].double().numpy())
+        mean_mm = np.maximum(encoder.to_mm(mean[0].double().numpy()), 0.0)
         std_mm = (None if variance is None
                   else np.sqrt(variance[0].double().numpy()) * encoder.std_mm)
         yield Forecast(int(start), frames[alpha:], mean_mm, std_mm)
@@ -53,4 +56,4 @@ def baseline_forecasts(baseline: Baseline, climatology_mm: np.ndarray, heights: 
     for start in starts:
         frames, days = sequence_frames(heights, days_of_year, int(start), alpha, delta)
         mean = baseline(frames[None, :alpha], days[None], climatology_mm)[0]
-        yield Forecast(int(start), frames[alpha:], mean, None)
+        yield Forecast(int(start), frames[alpha:], np.maximum(mean, 0.0), None)
