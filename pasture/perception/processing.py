@@ -1,0 +1,240 @@
+"""From a point cloud to a heightmap: crop, fit the ground plane on the mowed perimeter, take
+each point's height above it, rasterise per cell (max or a percentile), fill empty cells and
+filter (3 x 3 median, then 3 x 3 mean, as the paper).
+
+Points are (n, 3) float arrays of x, y, z in metres; heights come out in metres too. Problems with
+the cloud raise `PointCloudError`, which the stage turns into an error naming the file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+
+class PointCloudError(ValueError):
+    """The cloud cannot give a heightmap (empty, non-finite, degenerate ground...)."""
+
+
+def check_points(points: np.ndarray, what: str = "point cloud") -> np.ndarray:
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise PointCloudError(f"{what}: expected (n, 3) x, y, z coordinates, got {points.shape}")
+    if len(points) == 0:
+        raise PointCloudError(f"{what} is empty")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        raise PointCloudError(f"{what}: {int(bad.sum())} points have NaN or infinite "
+                              f"coordinates (first at index {int(np.argmax(bad))})")
+    return points
+
+
+@dataclass(frozen=True)
+class Plane:
+    """n . p + d = 0 with a unit normal n pointing up (n_z > 0)."""
+
+    normal: tuple[float, float, float]
+    offset: float
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance of each point above the plane."""
+        return np.asarray(points, np.float64) @ np.asarray(self.normal) + self.offset
+
+    @property
+    def tilt_deg(self) -> float:
+        return float(np.degrees(np.arccos(min(1.0, abs(self.normal[2])))))
+
+    @classmethod
+    def through(cls, normal: np.ndarray, point: np.ndarray) -> Plane:
+        normal = np.asarray(normal, np.float64)
+        normal = normal / np.linalg.norm(normal)
+        if normal[2] < 0:
+            normal = -normal
+        if normal[2] <= 1e-6:
+            raise PointCloudError("ground plane fit: the plane is vertical, not a ground")
+        return cls(tuple(float(v) for v in normal), float(-normal @ point))
+
+
+def _require_spread(points: np.ndarray, what: str) -> None:
+    if len(points) < 3:
+        raise PointCloudError(f"{what}: {len(points)} points, a plane needs at least 3")
+    centred = points[:, :2] - points[:, :2].mean(axis=0)
+    singular = np.linalg.svd(centred, compute_uv=False)
+    if singular[-1] <= 1e-9 * max(singular[0], 1e-12) or singular[-1] < 1e-9:
+        raise PointCloudError(f"{what}: the points lie on one line, the ground plane is "
+                              "undetermined")
+
+
+def fit_least_squares(points: np.ndarray) -> Plane:
+    """z = a x + b y + c from the centred normal equations (the paper's fit): vertical
+    residuals, right for a nearly level ground."""
+    points = check_points(points, "perimeter points")
+    _require_spread(points, "perimeter points")
+    centre = points.mean(axis=0)
+    centred = points - centre
+    xy = centred[:, :2]
+    a, b = np.linalg.solve(xy.T @ xy, xy.T @ centred[:, 2])
+    return Plane.through(np.array([-a, -b, 1.0]), centre)
+
+
+def fit_orthogonal(points: np.ndarray) -> Plane:
+    """Total least squares: the normal is the direction of least variance of the centred
+    points (perpendicular residuals, unbiased for a tilted ground)."""
+    points = check_points(points, "perimeter points")
+    _require_spread(points, "perimeter points")
+    centre = points.mean(axis=0)
+    _, _, vectors = np.linalg.svd(points - centre, full_matrices=False)
+    return Plane.through(vectors[-1], centre)
+
+
+def fit_ransac(points: np.ndarray, threshold_m: float = 0.01, iterations: int = 200,
+               seed: int = 0) -> Plane:
+    """RANSAC for uneven ground or grass on the perimeter: the plane through 3 random points with
+    most points within `threshold_m`, refitted orthogonally on those inliers."""
+    points = check_points(points, "perimeter points")
+    _require_spread(points, "perimeter points")
+    rng = np.random.default_rng(seed)
+    best_inliers = np.zeros(len(points), dtype=bool)
+    for _ in range(iterations):
+        sample = points[rng.choice(len(points), size=3, replace=False)]
+        normal = np.cross(sample[1] - sample[0], sample[2] - sample[0])
+        length = np.linalg.norm(normal)
+        if length < 1e-12 or abs(normal[2]) < 1e-6 * length:
+            continue
+        normal = normal / length
+        inliers = np.abs((points - sample[0]) @ normal) <= threshold_m
+        if inliers.sum() > best_inliers.sum():
+            best_inliers = inliers
+    if best_inliers.sum() < 3:
+        raise PointCloudError("ground plane fit (ransac): no three perimeter points agree on a "
+                              "plane; raise the threshold")
+    return fit_orthogonal(points[best_inliers])
+
+
+PLANE_FITS: dict[str, Callable[[np.ndarray], Plane]] = {
+    "least_squares": fit_least_squares,
+    "orthogonal": fit_orthogonal,
+    "ransac": fit_ransac,
+}
+
+
+@dataclass(frozen=True)
+class RasterGrid:
+    """The map grid: `rows` cells along x from `origin_x`, `cols` along y from `origin_y`."""
+
+    rows: int
+    cols: int
+    extent_x_m: float
+    extent_y_m: float
+    origin_x_m: float = 0.0
+    origin_y_m: float = 0.0
+
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        x, y = points[:, 0], points[:, 1]
+        return ((x >= self.origin_x_m) & (x < self.origin_x_m + self.extent_x_m)
+                & (y >= self.origin_y_m) & (y < self.origin_y_m + self.extent_y_m))
+
+    def cells(self, points: np.ndarray) -> np.ndarray:
+        """Flat cell index of points inside the grid."""
+        i = np.floor((points[:, 0] - self.origin_x_m) / self.extent_x_m * self.rows)
+        j = np.floor((points[:, 1] - self.origin_y_m) / self.extent_y_m * self.cols)
+        i = np.clip(i.astype(np.int64), 0, self.rows - 1)
+        j = np.clip(j.astype(np.int64), 0, self.cols - 1)
+        return i * self.cols + j
+
+
+def rasterise(cells: np.ndarray, values: np.ndarray, grid: RasterGrid,
+              statistic: str | float) -> np.ndarray:
+    """Per-cell max (`"max"`) or percentile (a number in 0..100, linear interpolation) of the
+    values; NaN where a cell has no point."""
+    size = grid.rows * grid.cols
+    out = np.full(size, np.nan)
+    if len(values) == 0:
+        return out.reshape(grid.rows, grid.cols)
+    if statistic == "max":
+        maxima = np.full(size, -np.inf)
+        np.maximum.at(maxima, cells, values)
+        out = np.where(np.isfinite(maxima), maxima, np.nan)
+        return out.reshape(grid.rows, grid.cols)
+    q = float(statistic) / 100.0
+    if not 0.0 <= q <= 1.0:
+        raise ValueError(f"percentile must be in 0..100, got {statistic}")
+    order = np.lexsort((values, cells))
+    sorted_cells, sorted_values = cells[order], values[order]
+    counts = np.bincount(sorted_cells, minlength=size)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    occupied = np.flatnonzero(counts)
+    rank = q * (counts[occupied] - 1)
+    low = np.floor(rank).astype(np.int64)
+    high = np.minimum(low + 1, counts[occupied] - 1)
+    weight = rank - low
+    base = starts[occupied]
+    out[occupied] = ((1 - weight) * sorted_values[base + low]
+                     + weight * sorted_values[base + high])
+    return out.reshape(grid.rows, grid.cols)
+
+
+def fill_empty(raster: np.ndarray) -> np.ndarray:
+    """Empty (NaN) cells take the value of the nearest occupied cell."""
+    empty = np.isnan(raster)
+    if empty.all():
+        raise PointCloudError("no points fall inside the plot: every map cell is empty")
+    if not empty.any():
+        return raster.copy()
+    _, (rows, cols) = ndimage.distance_transform_edt(empty, return_indices=True)
+    return raster[rows, cols]
+
+
+def smooth(raster: np.ndarray) -> np.ndarray:
+    """The paper's filter: 3 x 3 median, then 3 x 3 mean (edges replicated)."""
+    return ndimage.uniform_filter(ndimage.median_filter(raster, size=3, mode="nearest"),
+                                  size=3, mode="nearest")
+
+
+@dataclass(frozen=True)
+class Heightmap:
+    plane: Plane
+    point_heights_m: np.ndarray     # heights above the plane of the plot's kept points
+    raw_m: np.ndarray               # per-cell statistic, NaN where empty
+    processed_m: np.ndarray         # filled, median then mean filtered
+    ground_noise_m: float           # std of perimeter heights about the plane
+
+
+def heightmap_from_cloud(points: np.ndarray, grid: RasterGrid, statistic: str | float = "max",
+                         fit: str = "least_squares", crop_margin_m: float = 1.0,
+                         ground_sigmas: float | None = 4.0) -> Heightmap:
+    """The whole processing of one flight's cloud over the plot `grid`.
+
+    The cloud is cropped to the plot plus `crop_margin_m`; points in that margin (the mowed
+    perimeter) fit the ground plane; plot points lower than `ground_sigmas` x the perimeter's
+    spread above the plane are taken as ground returns and dropped (None keeps them).
+    """
+    points = check_points(points)
+    lo_x, lo_y = grid.origin_x_m - crop_margin_m, grid.origin_y_m - crop_margin_m
+    hi_x = grid.origin_x_m + grid.extent_x_m + crop_margin_m
+    hi_y = grid.origin_y_m + grid.extent_y_m + crop_margin_m
+    box = ((points[:, 0] >= lo_x) & (points[:, 0] <= hi_x)
+           & (points[:, 1] >= lo_y) & (points[:, 1] <= hi_y))
+    cropped = points[box]
+    if len(cropped) == 0:
+        raise PointCloudError("no points within the plot and its perimeter")
+    in_plot = grid.inside(cropped)
+    perimeter = cropped[~in_plot]
+    if len(perimeter) == 0:
+        raise PointCloudError(f"no perimeter points: nothing within {crop_margin_m} m outside "
+                              "the plot to fit the ground plane on")
+    try:
+        plane = PLANE_FITS[fit](perimeter)
+    except KeyError:
+        raise ValueError(f"unknown plane fit {fit!r}; known: {', '.join(PLANE_FITS)}") from None
+    ground_noise = float(np.std(plane.height(perimeter)))
+    plot_points = cropped[in_plot]
+    heights = plane.height(plot_points)
+    if ground_sigmas is not None:
+        keep = heights >= ground_sigmas * ground_noise
+        plot_points, heights = plot_points[keep], heights[keep]
+    raw = rasterise(grid.cells(plot_points), heights, grid, statistic)
+    return Heightmap(plane, heights, raw, smooth(fill_empty(raw)), ground_noise)

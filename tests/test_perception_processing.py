@@ -1,0 +1,129 @@
+"""Point clouds to heightmaps on analytic scenes with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pasture.perception.processing import (
+    PointCloudError,
+    RasterGrid,
+    fill_empty,
+    fit_least_squares,
+    fit_orthogonal,
+    fit_ransac,
+    heightmap_from_cloud,
+    rasterise,
+    smooth,
+)
+
+GRID = RasterGrid(rows=10, cols=8, extent_x_m=2.0, extent_y_m=1.6)
+
+
+def ground(n: int, rng: np.random.Generator, lo: float = -1.0, hi: float = 3.0,
+           slope=(0.0, 0.0), sigma: float = 0.0) -> np.ndarray:
+    xy = rng.uniform(lo, hi, (n, 2))
+    z = 0.5 + slope[0] * xy[:, 0] + slope[1] * xy[:, 1] + rng.normal(0, sigma, n) if sigma \
+        else 0.5 + slope[0] * xy[:, 0] + slope[1] * xy[:, 1]
+    return np.column_stack([xy, z])
+
+
+@pytest.mark.parametrize("fit", [fit_least_squares, fit_orthogonal, fit_ransac])
+def test_plane_fits_recover_a_tilted_ground(fit):
+    rng = np.random.default_rng(0)
+    points = ground(2000, rng, slope=(0.05, -0.02), sigma=0.002)
+    plane = fit(points)
+    expected_tilt = np.degrees(np.arctan(np.hypot(0.05, 0.02)))
+    assert plane.tilt_deg == pytest.approx(expected_tilt, abs=0.05)
+    np.testing.assert_allclose(plane.height(points), 0, atol=0.01)
+    normal = np.array(plane.normal)
+    np.testing.assert_allclose(normal / normal[2], [-0.05, 0.02, 1.0], atol=2e-3)
+
+
+def test_ransac_ignores_grass_left_on_the_perimeter():
+    rng = np.random.default_rng(1)
+    points = ground(1500, rng, slope=(0.03, 0.0), sigma=0.002)
+    tufts = points[:300].copy()
+    tufts[:, 2] += rng.uniform(0.05, 0.2, 300)
+    plane = fit_ransac(np.vstack([points, tufts]), threshold_m=0.008)
+    assert plane.tilt_deg == pytest.approx(np.degrees(np.arctan(0.03)), abs=0.05)
+    assert abs(np.median(plane.height(points))) < 0.002
+
+
+@pytest.mark.parametrize("fit", [fit_least_squares, fit_orthogonal, fit_ransac])
+def test_collinear_perimeter_points_are_a_clear_error(fit):
+    t = np.linspace(0, 1, 50)
+    line = np.column_stack([t, 2 * t, 0.1 * t])
+    with pytest.raises(PointCloudError, match="lie on one line"):
+        fit(line)
+
+
+def test_bad_clouds_are_named():
+    with pytest.raises(PointCloudError, match="point cloud is empty"):
+        heightmap_from_cloud(np.zeros((0, 3)), GRID)
+    bad = np.ones((5, 3))
+    bad[3, 1] = np.nan
+    with pytest.raises(PointCloudError, match="1 points have NaN or infinite coordinates "
+                                              r"\(first at index 3\)"):
+        heightmap_from_cloud(bad, GRID)
+    inside_only = np.column_stack([np.full(10, 1.0), np.full(10, 0.8), np.zeros(10)])
+    with pytest.raises(PointCloudError, match="no perimeter points"):
+        heightmap_from_cloud(inside_only, GRID)
+
+
+def test_boxes_on_a_plane_come_back_at_their_heights():
+    """A tilted ground with two flat-topped boxes: per-cell max heights above the fitted plane
+    are the box heights, and bare cells read 0."""
+    rng = np.random.default_rng(2)
+    slope = (0.04, 0.01)
+    points = ground(60_000, rng, lo=-1.0, hi=3.0, slope=slope)
+    x, y = points[:, 0], points[:, 1]
+    in_box_a = (x >= 0.2) & (x < 0.8) & (y >= 0.2) & (y < 0.6)
+    in_box_b = (x >= 1.2) & (x < 1.8) & (y >= 1.0) & (y < 1.4)
+    rise = np.where(in_box_a, 0.15, np.where(in_box_b, 0.30, 0.0))
+    normal = np.array([-slope[0], -slope[1], 1.0])
+    points = points + rise[:, None] * normal / np.linalg.norm(normal)  # boxes stand on the slope
+    result = heightmap_from_cloud(points, GRID, statistic="max", fit="orthogonal",
+                                  ground_sigmas=None)
+    raw = result.raw_m
+    assert raw[1:4, 1:3] == pytest.approx(0.15, abs=1e-6)   # cells fully on box a
+    assert raw[6:9, 5:7] == pytest.approx(0.30, abs=1e-6)
+    assert raw[9, 0] == pytest.approx(0.0, abs=1e-6)
+    assert result.plane.tilt_deg == pytest.approx(np.degrees(np.arctan(np.hypot(*slope))),
+                                                  abs=1e-3)
+
+
+def test_noise_only_ground_has_its_99th_percentile_near_2_33_sigma():
+    rng = np.random.default_rng(3)
+    sigma = 0.004
+    points = ground(200_000, rng, lo=-1.0, hi=3.0, sigma=sigma)
+    result = heightmap_from_cloud(points, GRID, statistic=99, ground_sigmas=None)
+    assert result.ground_noise_m == pytest.approx(sigma, rel=0.03)
+    assert np.percentile(result.point_heights_m, 99) == pytest.approx(2.326 * sigma, rel=0.05)
+
+
+def test_percentile_raster_matches_numpy_per_cell_and_empty_cells_are_nan():
+    rng = np.random.default_rng(4)
+    grid = RasterGrid(rows=3, cols=2, extent_x_m=3.0, extent_y_m=2.0)
+    points = np.column_stack([rng.uniform(0, 3, 400), rng.uniform(0, 1, 400), rng.normal(size=400)])
+    cells = grid.cells(points)
+    for statistic in (50, 90, 99.5):
+        raster = rasterise(cells, points[:, 2], grid, statistic)
+        for cell in range(6):
+            values = points[cells == cell, 2]
+            expected = np.percentile(values, statistic) if len(values) else np.nan
+            np.testing.assert_allclose(raster.ravel()[cell], expected)
+    assert np.isnan(rasterise(cells, points[:, 2], grid, "max")[:, 1]).all()  # y >= 1 is empty
+
+
+def test_filling_and_filtering():
+    raster = np.array([[1.0, np.nan, 3.0], [np.nan, 5.0, np.nan], [7.0, 8.0, 9.0]])
+    filled = fill_empty(raster)
+    assert not np.isnan(filled).any() and filled[0, 0] == 1.0 and filled[1, 1] == 5.0
+    with pytest.raises(PointCloudError, match="every map cell is empty"):
+        fill_empty(np.full((2, 2), np.nan))
+    spike = np.zeros((7, 7))
+    spike[3, 3] = 100.0
+    np.testing.assert_array_equal(smooth(spike), 0.0)  # the median removes a lone spike
+    ramp = np.add.outer(np.arange(7.0), np.arange(7.0))
+    np.testing.assert_allclose(smooth(ramp)[2:-2, 2:-2], ramp[2:-2, 2:-2])  # linear kept
