@@ -1,0 +1,57 @@
+"""Scene build and `paper`-mode flight over the full 25,000-plant 10 m plot.
+
+Prints seconds and peak memory for building the grass mesh and its ray-casting BVH, for the
+flight (34 x 34 poses x 4,096 beams), the canopy gap fraction, and heightmap errors of the
+processed cloud per statistic against the field. Baseline in the same process: casting the same
+rays at the bare ground plane alone (the cost of the rays without the grass).
+Run: `python bench/perception_flight.py`.
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+
+import numpy as np
+
+from pasture.perception.lidar import PaperSensor, RayCaster, fly, gap_fraction, grid_poses
+from pasture.perception.pasture import Mesh, build_pasture, plant_layout
+from pasture.perception.processing import RasterGrid, heightmap_from_cloud
+
+
+def main() -> None:
+    rows = cols = 100
+    x = np.linspace(0, 2 * np.pi, rows)[:, None]
+    y = np.linspace(0, 2 * np.pi, cols)[None, :]
+    field = 0.13 + 0.02 * np.sin(x) * np.cos(y)            # metres, the relief of the GMM maps
+    started = time.perf_counter()
+    layout = plant_layout(25_000, 10.0, 10.0, 5, seed=1)
+    mesh, _ = build_pasture(field, 10.0, 10.0, layout)
+    caster = RayCaster(mesh)
+    built = time.perf_counter() - started
+    sensor = PaperSensor()
+    poses = grid_poses(sensor, 10.0, 10.0)
+    started = time.perf_counter()
+    cloud = fly(caster, sensor, poses, np.random.default_rng(0))
+    flown = time.perf_counter() - started
+    bare = RayCaster(Mesh(mesh.vertices[:4], mesh.triangles[:2], 2))
+    started = time.perf_counter()
+    fly(bare, sensor, poses, np.random.default_rng(0))
+    baseline = time.perf_counter() - started
+    peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
+    print(f"{len(mesh.triangles):,} triangles; build {built:.2f} s; flight of "
+          f"{len(poses)} poses, {len(cloud):,} points: {flown:.2f} s "
+          f"(bare ground {baseline:.2f} s, ratio {flown / baseline:.1f}); "
+          f"build + flight {built + flown:.2f} s; peak RSS {peak_gb:.2f} GB")
+    print(f"gap fraction {gap_fraction(caster, 10.0, 10.0):.3f}")
+    grid = RasterGrid(rows, cols, 10.0, 10.0)
+    for statistic in ("max", 99.5, 99.0, 95.0):
+        started = time.perf_counter()
+        result = heightmap_from_cloud(cloud, grid, statistic=statistic)
+        error = (result.processed_m - field) * 1000
+        print(f"{statistic!s:>5}: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
+              f"{error.mean():6.2f} mm, processing {time.perf_counter() - started:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
