@@ -119,6 +119,36 @@ stages:
       - metrics/evaluate.json:
           cache: false
 
+  lidar:
+    cmd: python -m stages.lidar
+    deps:
+      - data/processed/heightmaps
+      - pasture/perception
+      - stages/lidar.py
+      - stages/pointclouds.py
+    params:
+      - lidar
+    outs:
+      - data/lidar
+
+  perceive:
+    cmd: python -m stages.perceive
+    deps:
+      - data/lidar
+      - data/processed/heightmaps
+      - pasture/perception
+      - stages/perceive.py
+      - stages/pointclouds.py
+    params:
+      - perceive
+    outs:
+      - data/perception
+      - plots/perception:
+          cache: false
+    metrics:
+      - metrics/perception.json:
+          cache: false
+
 plots:
   - plots/height/history.png
   - plots/synthesize/example_maps.png
@@ -141,3 +171,6 @@ plots:
       x: lead
       y:
         plots/evaluate/rmse_delta4.csv: [convlstm_unet, simvp, persistence, climatology, linear_trend]
+  - plots/perception/top_view.png
+  - plots/perception/heightmaps.png
+  - plots/perception/histograms.png

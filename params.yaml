@@ -109,5 +109,27 @@ evaluate:
   scatter_pixels: 20000
   seed: 11
 
+lidar:                            # simulated flights over consecutive test-year days
+  window_start: "06-01"           # first flown day (MM-DD of the test year)
+  window_days: 8                  # paper: 30 (every delta = 4 day of it, and delta = 1 here)
+  plants: 25000                   # 250 per m^2 on 10 m x 10 m, as the paper
+  seed: 5                         # plant positions, yaw, species and blade shapes (all days)
+  margin_m: 1.5                   # mowed bare ring around the plot (the ground-plane points)
+  tilt_deg: 0.0
+  sensor: {horizontal_beams: 512, vertical_beams: 8, half_fov_deg: 15.0, grid_spacing_m: 0.3,
+           height_m: 2.0, noise_m: 0.004, min_range_m: 0.9, max_range_m: 100.0,
+           drop_probability: 0.0}
+  format: laz                     # laz | las | ply
+
+perceive:                         # every LAS/LAZ/PLY in input_dir; your own flights too
+  input_dir: data/lidar
+  statistics: [max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights; the best is kept
+  fit: least_squares              # least_squares (paper) | orthogonal | ransac
+  crop_margin_m: 1.0              # perimeter band outside the plot used for the ground plane
+  ground_sigmas: 4.0              # drop plot points this many perimeter sigmas near the ground
+  max_las_scale_m: 0.001          # refuse LAS files quantised coarser than this
+  percentiles: [50.0, 75.0, 90.0, 95.0, 99.0, 99.5]
+  growth_deltas: [1, 4]           # growth between flights this many days apart
+
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

@@ -310,6 +310,43 @@ class EvaluateParams(Section):
     seed: int = Field(default=11, ge=0)
 
 
+# --- perception ---------------------------------------------------------------------------------
+class SensorParams(Section):
+    """The `paper` sensor: 512 x 8 beams over +-15 deg, teleported over a grid."""
+
+    horizontal_beams: int = Field(default=512, ge=1)
+    vertical_beams: int = Field(default=8, ge=1)
+    half_fov_deg: float = Field(default=15.0, gt=0, lt=90)
+    grid_spacing_m: float = Field(default=0.3, gt=0)
+    height_m: float = Field(default=2.0, gt=0)
+    noise_m: float = Field(default=0.004, ge=0, description="range noise sigma (paper: 4 mm)")
+    min_range_m: float = Field(default=0.9, ge=0)
+    max_range_m: float = Field(default=100.0, gt=0)
+    drop_probability: float = Field(default=0.0, ge=0, lt=1)
+
+
+class LidarParams(Section):
+    window_start: MonthDay = "06-01"
+    window_days: int = Field(default=8, ge=2, description="consecutive test days flown (paper 30)")
+    plants: int = Field(default=25_000, ge=1)
+    seed: int = Field(default=5, ge=0)
+    margin_m: float = Field(default=1.5, gt=0, description="mowed bare ring around the plot")
+    tilt_deg: float = Field(default=0.0, ge=0, lt=30)
+    sensor: SensorParams = SensorParams()
+    format: Literal["laz", "las", "ply"] = "laz"
+
+
+class PerceiveParams(Section):
+    input_dir: str = "data/lidar"
+    statistics: list[Literal["max"] | float] = ["max", 99.5, 99.0, 95.0]
+    fit: Literal["least_squares", "orthogonal", "ransac"] = "least_squares"
+    crop_margin_m: float = Field(default=1.0, gt=0)
+    ground_sigmas: float | None = Field(default=4.0, ge=0)
+    max_las_scale_m: float = Field(default=0.001, gt=0)
+    percentiles: list[float] = [50.0, 75.0, 90.0, 95.0, 99.0, 99.5]
+    growth_deltas: list[int] = [1, 4]
+
+
 # --- mlflow -------------------------------------------------------------------------------------
 class TrackingParams(Section):
     experiment: str = Field(default="pasture", min_length=1)
@@ -323,6 +360,8 @@ class Params(Section):
     sequences: SequenceParams = SequenceParams()
     train: TrainParams = TrainParams()
     evaluate: EvaluateParams = EvaluateParams()
+    lidar: LidarParams = LidarParams()
+    perceive: PerceiveParams = PerceiveParams()
     tracking: TrackingParams = TrackingParams()
 
     @model_validator(mode="after")

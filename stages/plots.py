@@ -162,3 +162,42 @@ def lead_boxplot_figure(samples: dict, delta: int, path: Path) -> None:
              title=f"delta = {delta}: mean height per lead time (test forecasts)")
     axis.legend(fontsize=7, ncol=3)
     _save(figure, path)
+
+
+def perception_figures(points: np.ndarray, raw_mm: np.ndarray, processed_mm: np.ndarray,
+                       truth_mm: np.ndarray | None, point_heights_mm: np.ndarray, title: str,
+                       folder: Path) -> None:
+    """A top view of the cloud coloured by height, raw / processed / true heightmaps, and the
+    paper's histogram of raw point heights against processed map values."""
+    rng = np.random.default_rng(0)
+    sample = points[rng.choice(len(points), size=min(len(points), 300_000), replace=False)]
+    figure, axis = plt.subplots(figsize=(6, 5.5))
+    shown = axis.scatter(sample[:, 0], sample[:, 1], c=sample[:, 2] * 1000, s=0.2,
+                         cmap="viridis", vmin=np.percentile(sample[:, 2] * 1000, 1),
+                         vmax=np.percentile(sample[:, 2] * 1000, 99.5))
+    figure.colorbar(shown, ax=axis, label="z (mm)")
+    axis.set(title=f"point cloud, top view: {title}", xlabel="x (m)", ylabel="y (m)",
+             aspect="equal")
+    _save(figure, folder / "top_view.png")
+    panels = [("raw", raw_mm), ("processed", processed_mm)]
+    if truth_mm is not None:
+        panels += [("true field", truth_mm), ("processed - true", processed_mm - truth_mm)]
+    figure, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), squeeze=False)
+    for axis, (label, image) in zip(axes[0], panels, strict=True):
+        error = label.endswith("true") and label != "true field"
+        limit = float(np.nanmax(np.abs(image))) if error else None
+        shown = axis.imshow(image.T, origin="lower", cmap="RdBu_r" if error else "viridis",
+                            vmin=-limit if error else None, vmax=limit)
+        figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
+        axis.set(title=label, xticks=[], yticks=[])
+    figure.suptitle(title)
+    _save(figure, folder / "heightmaps.png")
+    figure, axis = plt.subplots(figsize=(7, 4))
+    bins = np.linspace(0, max(np.percentile(point_heights_mm, 99.9), 1.0), 80)
+    axis.hist(point_heights_mm, bins=bins, density=True, alpha=0.5, label="raw point heights")
+    axis.hist(processed_mm.ravel(), bins=bins, density=True, alpha=0.5, label="processed map")
+    if truth_mm is not None:
+        axis.hist(truth_mm.ravel(), bins=bins, density=True, alpha=0.5, label="true field")
+    axis.set(xlabel="height (mm)", ylabel="density", title=f"raw against processed: {title}")
+    axis.legend()
+    _save(figure, folder / "histograms.png")

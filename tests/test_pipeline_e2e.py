@@ -46,6 +46,8 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params["evaluate"].update(mc_samples=3, mc_chunk=2, forecast_every_days=40,
                               scatter_pixels=500, tiling={"tile": 16, "stride": 8, "pad": 8})
     params["evaluate"]["calibration"].update(forecast_every_days=60, max_pixels=1000)
+    params["lidar"].update(window_start="06-01", window_days=5, plants=3000)
+    params["lidar"]["sensor"].update(horizontal_beams=64, vertical_beams=4, grid_spacing_m=0.5)
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = project_environment(project, home)
     return project, env, home
@@ -57,7 +59,8 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     result = dvc(project, env, "repro")
     assert result.returncode == 0, result.stdout + result.stderr
     for stage in ("weather", "growth", "height", "synthesize", "train@1-convlstm_unet",
-                  "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate"):
+                  "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate",
+                  "lidar", "perceive"):
         assert f"Running stage '{stage}'" in result.stdout
     height = json.loads((project / "metrics/height.json").read_text())
     assert height["sites"] == ["central-iowa"] and height["years"] == [2017, 2020]
@@ -71,7 +74,8 @@ def test_repro_runs_the_whole_dag_hermetically(project):
                  "plots/synthesize/mean_vs_history.png", "plots/evaluate/maps_delta1.png",
                  "plots/evaluate/predicted_true_delta2.png",
                  "plots/evaluate/error_spread_delta1.png",
-                 "plots/evaluate/mean_by_lead_delta2.png"):
+                 "plots/evaluate/mean_by_lead_delta2.png", "plots/perception/top_view.png",
+                 "plots/perception/heightmaps.png", "plots/perception/histograms.png"):
         assert (project / plot).read_bytes()[:4] == b"\x89PNG"
     # nothing written outside the repository
     assert list(home.iterdir()) == []
@@ -266,3 +270,43 @@ def test_a_killed_training_resumes_from_its_checkpoint(project):
     final = torch.load(weights, weights_only=True)
     for key, value in uninterrupted.items():
         torch.testing.assert_close(final[key], value, rtol=0, atol=0)
+
+
+def test_flights_become_heightmaps_scored_against_the_true_field(project):
+    project, env, home = project
+    metrics = json.loads((project / "metrics/perception.json").read_text())
+    assert metrics["clouds"] == 5 and sorted(metrics["percentiles"])[0] == "2020-06-01"
+    assert set(metrics["by_statistic"]) == {"max", "p99.5", "p99", "p95"}
+    assert metrics["heightmap"] == metrics["by_statistic"][metrics["statistic"]]
+    assert 0 < metrics["heightmap"]["rmse_mm"] < 80
+    assert 0 < metrics["gap_fraction"] < 1 and metrics["points_per_flight"] > 1000
+    assert set(metrics["growth_error_pct"]["p99"]) == {"delta_1", "delta_4"}
+    maps = np.load(project / "data/perception/heightmaps.npy")
+    assert maps.shape == (5, 24, 20)
+
+
+def test_a_cloud_without_perimeter_points_stops_perceive_and_writes_nothing(project):
+    project, env, home = project
+    sys.path.insert(0, str(project))
+    from stages.pointclouds import write_cloud
+
+    bad = project / "bad-flights"
+    bad.mkdir()
+    inside = np.column_stack([np.random.default_rng(0).uniform(1, 9, (500, 2)),
+                              np.full(500, 0.1)])
+    write_cloud(inside, bad / "inside-only.ply")
+    metrics = project / "metrics/perception.json"
+    before = sha256(metrics)
+    params_file = project / "params.yaml"
+    original = params_file.read_text()
+    params = yaml.safe_load(original)
+    params["perceive"]["input_dir"] = "bad-flights"
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    try:
+        result = subprocess.run([sys.executable, "-m", "stages.perceive"], cwd=project, env=env,
+                                capture_output=True, text=True)
+    finally:
+        params_file.write_text(original)
+    assert result.returncode == 2
+    assert "bad-flights/inside-only.ply: no perimeter points" in result.stderr
+    assert sha256(metrics) == before
