@@ -68,7 +68,7 @@ def main(params: Params) -> None:
             cloud = fly(caster, sensor, poses, rng)
             seconds = time.perf_counter() - started
             name = f"{pd.Timestamp(day.date).date()}.{settings.format}"
-            write_cloud(cloud, folder / name)
+            write_cloud(cloud, folder / name, acquired=pd.Timestamp(day.date).date())
             rows.append({"file": name, "date": pd.Timestamp(day.date), "frame": int(day.frame),
                          "points": len(cloud), "seconds": seconds,
                          "gap_fraction": gap_fraction(caster, extent_x, extent_y),

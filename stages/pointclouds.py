@@ -4,6 +4,7 @@ so the scale must be fine next to the range noise."""
 
 from __future__ import annotations
 
+import datetime
 from pathlib import Path
 
 import numpy as np
@@ -14,13 +15,16 @@ SUFFIXES = (".las", ".laz", ".ply")
 LAS_SCALE_M = 0.0001   # 0.1 mm: quantisation far below a 4 mm range noise
 
 
-def write_cloud(points: np.ndarray, path: Path) -> None:
-    """Write (n, 3) metres as LAS/LAZ (by suffix, 0.1 mm scale) or PLY."""
+def write_cloud(points: np.ndarray, path: Path, acquired: datetime.date | None = None) -> None:
+    """Write (n, 3) metres as LAS/LAZ (by suffix, 0.1 mm scale) or PLY. `acquired` is the LAS
+    header's date (default today); simulated flights pass their day, so the bytes depend only
+    on params and seed."""
     suffix = path.suffix.lower()
     if suffix in (".las", ".laz"):
         import laspy
 
         header = laspy.LasHeader(point_format=0, version="1.2")
+        header.date = acquired or datetime.date.today()
         header.scales = np.full(3, LAS_SCALE_M)
         header.offsets = np.floor(points.min(axis=0)) if len(points) else np.zeros(3)
         data = laspy.LasData(header)

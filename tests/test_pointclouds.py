@@ -44,3 +44,16 @@ def test_missing_broken_and_unknown_files_are_named(tmp_path):
     text.write_text("0 0 0\n")
     with pytest.raises(InputError, match="cloud.xyz: unknown point-cloud format"):
         read_cloud(text, 0.001)
+
+
+def test_the_same_cloud_and_day_give_the_same_bytes(tmp_path):
+    import datetime
+
+    points = np.random.default_rng(1).uniform(0, 1, (100, 3))
+    day = datetime.date(2020, 6, 1)
+    write_cloud(points, tmp_path / "a.laz", acquired=day)
+    write_cloud(points, tmp_path / "b.laz", acquired=day)
+    assert (tmp_path / "a.laz").read_bytes() == (tmp_path / "b.laz").read_bytes()
+    import laspy
+
+    assert laspy.read(str(tmp_path / "a.laz")).header.date == day  # not the writing day
