@@ -18,34 +18,22 @@ import time
 
 import torch
 
-from pasture.prediction.mc_dropout import RunningMoments, forecast_field, stochastic_mode
+from pasture.prediction.mc_dropout import forecast_field, naive_mc_forecast
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.tiling import Tiling
 from stages.params import ConvLSTMUNetParams, SimVPParams, load_params
 
-PAPER = {"convlstm_unet": ConvLSTMUNetParams().model_dump(), "simvp": SimVPParams().model_dump()}
+PAPER = {"convlstm_unet": ConvLSTMUNetParams().model_dump(exclude={"loop"}),
+         "simvp": SimVPParams().model_dump(exclude={"loop"})}
 
 
 def naive_tiled(model, inputs, future, samples: int, tiling: Tiling):
-    """K full forward passes, one after another, each over all tiles."""
+    """K full forward passes, one after another, each over all tiles, then blended."""
     rows, cols = inputs.shape[-2:]
     windows = tiling.split(inputs)
-    per_window = future.repeat_interleave(windows.shape[0], dim=0)
-    stochastic_mode(model)
-    moments = RunningMoments()
-    with torch.inference_mode():
-        for _ in range(samples):
-            moments.update(model(windows, per_window)[None])
-    return tiling.blend(moments.mean, moments.variance, rows, cols)
-
-
-def naive_field(model, inputs, future, samples: int):
-    stochastic_mode(model)
-    moments = RunningMoments()
-    with torch.inference_mode():
-        for _ in range(samples):
-            moments.update(model(inputs, future)[None])
-    return moments.mean, moments.variance
+    per_window = future.repeat_interleave(windows.shape[0] // inputs.shape[0], dim=0)
+    mean, variance = naive_mc_forecast(model, windows, per_window, samples)
+    return tiling.blend(mean, variance, rows, cols)
 
 
 def seconds(function) -> float:
@@ -82,7 +70,7 @@ def main() -> None:
           f"{alpha} frames, {arguments.size} x {arguments.size}, K = {k}, chunk {chunk}, "
           f"{arguments.threads} threads")
     naive = seconds(lambda: naive_tiled(model, inputs, future, k, tiling))
-    plain_field = seconds(lambda: naive_field(model, inputs, future, k))
+    plain_field = seconds(lambda: naive_mc_forecast(model, inputs, future, k))
     batched = seconds(lambda: forecast_field(model, inputs, future, k, chunk, tiling))
     field = seconds(lambda: forecast_field(model, inputs, future, k, chunk, None))
     print(f"naive   (K passes over {len(tiling.layout(arguments.size, arguments.size))} tiles): "

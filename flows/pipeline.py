@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 from prefect import flow, get_run_logger, task
-from prefect.futures import PrefectFuture
 
 
 def stage_dependencies(root: Path) -> dict[str, list[str]]:

@@ -19,9 +19,9 @@ from pasture.prediction.calibration import spread_scales, standardised_errors
 from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
 from pasture.prediction.tiling import Tiling
 from stages.common import Progress, run
-from stages.io import open_heightmaps, staged_outputs, write_json
-from stages.models import load_trained, model_folder
-from stages.params import Params
+from stages.io import Heightmaps, open_heightmaps, staged_outputs, write_json
+from stages.models import TrainedModel, load_trained, model_folder
+from stages.params import EvaluateParams, Params
 from stages.plots import (
     error_against_spread_figure,
     lead_boxplot_figure,
@@ -60,10 +60,10 @@ class FigureSamples:
         self.truth_means.append(forecast.truth_mm.mean(axis=(1, 2)))
 
 
-def calibrate(trained, maps, days_of_year, starts, params: Params, rng) -> np.ndarray:
+def calibrate(trained: TrainedModel, maps: Heightmaps, days_of_year: np.ndarray,
+              starts: np.ndarray, settings: EvaluateParams, tiling: Tiling | None,
+              rng: np.random.Generator) -> np.ndarray:
     """Per-lead spread factors from MC forecasts of validation sequences."""
-    settings = params.evaluate
-    tiling = Tiling(**settings.tiling.model_dump()) if settings.tiling else None
     per_forecast = max(1, settings.calibration.max_pixels // max(len(starts), 1))
     samples = [
         standardised_errors(f.mean_mm[None], f.std_mm[None], f.truth_mm[None], per_forecast, rng)
@@ -98,7 +98,8 @@ def main(params: Params) -> None:
         progress = Progress(len(params.train.models) * 2 + 1, f"evaluate delta {delta} (models)")
         for name in params.train.models:
             trained = load_trained(model_folder(name, delta))
-            scales = calibrate(trained, maps, days_of_year, validation_starts, params, rng)
+            scales = calibrate(trained, maps, days_of_year, validation_starts, settings,
+                               tiling, rng)
             progress.advance()
             raw = MetricAccumulator(alpha, with_uncertainty=True)
             calibrated = MetricAccumulator(alpha, with_uncertainty=True)

@@ -16,7 +16,13 @@ import numpy as np
 import pandas as pd
 
 from pasture.errors import InputError
-from pasture.perception.processing import PointCloudError, RasterGrid, heightmap_from_cloud
+from pasture.perception.processing import (
+    PointCloudError,
+    RasterGrid,
+    growth_errors,
+    heightmap,
+    plot_heights,
+)
 from stages.common import Progress, run
 from stages.io import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
 from stages.params import Params
@@ -27,29 +33,6 @@ HEIGHTMAPS = Path("data/processed/heightmaps")
 OUTPUT = Path("data/perception")
 METRICS = Path("metrics/perception.json")
 PLOTS = Path("plots/perception")
-
-
-def growth_errors(percentiles: pd.DataFrame, truth_mean: pd.Series,
-                  deltas: list[int]) -> dict[str, dict[str, float]]:
-    """100 x sum |measured growth - true growth| / sum |true growth| over flight pairs `delta`
-    days apart, per percentile of point heights (the paper's field comparison)."""
-    dates = pd.to_datetime(percentiles.index)
-    result: dict[str, dict[str, float]] = {}
-    for column in percentiles.columns:
-        per_delta = {}
-        for delta in deltas:
-            pairs = [(a, b) for a in range(len(dates)) for b in range(len(dates))
-                     if (dates[b] - dates[a]).days == delta]
-            if not pairs:
-                continue
-            measured = np.array([percentiles[column].iloc[b] - percentiles[column].iloc[a]
-                                 for a, b in pairs])
-            true = np.array([truth_mean.iloc[b] - truth_mean.iloc[a] for a, b in pairs])
-            if np.abs(true).sum() > 0:
-                per_delta[f"delta_{delta}"] = float(
-                    100 * np.abs(measured - true).sum() / np.abs(true).sum())
-        result[column] = per_delta
-    return result
 
 
 def main(params: Params) -> None:
@@ -68,24 +51,30 @@ def main(params: Params) -> None:
     statistics = [s if s == "max" else float(s) for s in settings.statistics]
     names = [s if s == "max" else f"p{s:g}" for s in statistics]
     processed = {name: [] for name in names}
-    raw_best, heights_of, truths, rows, tilts, seconds = {}, {}, [], [], [], []
+    middle = len(files) // 2
+    figure_cloud: dict[str, object] = {}
+    truths, rows, percentile_rows, tilts, seconds = [], [], [], [], []
     progress = Progress(len(files), "perceive (clouds)")
-    for path in files:
+    for position, path in enumerate(files):
         started = time.perf_counter()
         points = read_cloud(path, settings.max_las_scale_m)
         try:
-            results = {name: heightmap_from_cloud(points, grid, statistic, settings.fit,
-                                                  settings.crop_margin_m, settings.ground_sigmas)
+            plot = plot_heights(points, grid, settings.fit, settings.crop_margin_m,
+                                settings.ground_sigmas)
+            results = {name: heightmap(plot, grid, statistic)
                        for name, statistic in zip(names, statistics, strict=True)}
         except PointCloudError as exc:
             raise InputError(str(path), str(exc)) from None
         seconds.append(time.perf_counter() - started)
-        first = results[names[0]]
-        tilts.append(first.plane.tilt_deg)
+        tilts.append(plot.plane.tilt_deg)
         for name, result in results.items():
             processed[name].append(result.processed_m * 1000)
-        raw_best[path.name] = {name: r.raw_m * 1000 for name, r in results.items()}
-        heights_of[path.name] = first.point_heights_m * 1000
+        heights_mm = plot.heights_m * 1000
+        percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
+                                for p in settings.percentiles})
+        if position == middle:
+            figure_cloud = {"points": points, "point_heights_mm": heights_mm,
+                            "raw_mm": {name: r.raw_m * 1000 for name, r in results.items()}}
         known = path.name in flights.index
         frame = int(flights.loc[path.name, "frame"]) if known else -1
         truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
@@ -107,8 +96,7 @@ def main(params: Params) -> None:
         else names[0]
     index = pd.DataFrame(rows).assign(statistic=best)
     percentile_table = pd.DataFrame(
-        {f"p{p:g}": [float(np.percentile(heights_of[r["file"]], p)) for r in rows]
-         for p in settings.percentiles},
+        percentile_rows,
         index=[str(pd.Timestamp(r["date"]).date()) if known_date(r) else r["file"]
                for r in rows])
     metrics: dict[str, object] = {
@@ -120,11 +108,15 @@ def main(params: Params) -> None:
     }
     if scored:
         dated = [i for i in scored if known_date(rows[i])]
-        truth_mean = pd.Series([float(truths[i].mean()) for i in dated],
-                               index=[percentile_table.index[i] for i in dated])
-        metrics["truth_mean_mm"] = truth_mean.to_dict()
-        growth = growth_errors(percentile_table.iloc[dated], truth_mean, settings.growth_deltas)
-        metrics["growth_error_pct"] = growth
+        truth_mean = np.array([truths[i].mean() for i in dated])
+        metrics["truth_mean_mm"] = dict(zip(percentile_table.index[dated],
+                                            truth_mean.tolist(), strict=True))
+        dates = pd.to_datetime([rows[i]["date"] for i in dated])
+        days = ((dates - dates.min()) / pd.Timedelta(days=1)).to_numpy().astype(np.int64)
+        series = {name: percentile_table[name].to_numpy()[dated]
+                  for name in percentile_table.columns}
+        metrics["growth_error_pct"] = growth_errors(series, truth_mean, days,
+                                                    settings.growth_deltas)
     if not flights.empty:
         metrics |= {"gap_fraction": float(flights["gap_fraction"].mean()),
                     "points_per_flight": float(flights["points"].mean()),
@@ -140,12 +132,10 @@ def main(params: Params) -> None:
         write_json(metrics, outputs.path(METRICS))
         plots = outputs.path(PLOTS)
         plots.mkdir()
-        middle = len(files) // 2
         perception_figures(
-            points=read_cloud(files[middle], settings.max_las_scale_m),
-            raw_mm=raw_best[files[middle].name][best],
-            processed_mm=processed[best][middle],
-            truth_mm=truths[middle], point_heights_mm=heights_of[files[middle].name],
+            points=figure_cloud["points"], raw_mm=figure_cloud["raw_mm"][best],
+            processed_mm=processed[best][middle], truth_mm=truths[middle],
+            point_heights_mm=figure_cloud["point_heights_mm"],
             title=f"{files[middle].name} ({best})", folder=plots)
 
 

@@ -14,7 +14,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 import yaml
 
@@ -95,6 +94,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
               file=sys.stderr)
         resume = None
     label = run_label(name, delta)
+    parameters = sum(p.numel() for p in model.parameters())
 
     configure_tracking(params.tracking.experiment)
     import mlflow
@@ -105,7 +105,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
             mlflow.set_tags({"stage": label, "git_commit": git_commit(),
                              "dataset_dvc_md5": data_hash, "model": name})
             mlflow.log_params(flatten(logged))
-            mlflow.log_params({"parameters": sum(p.numel() for p in model.parameters())})
+            mlflow.log_params({"parameters": parameters})
         else:
             print(f"resuming {label} after epoch {resume['state']['epoch']}", file=sys.stderr)
         progress = Progress(config.max_epochs, f"{label} (epochs)")
@@ -129,7 +129,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
             "best_validation_loss": state.best_validation,
             "seconds": round(state.seconds, 3),
             "sequences_per_second": state.sequences_seen / max(state.seconds, 1e-9),
-            "parameters": sum(p.numel() for p in model.parameters()),
+            "parameters": parameters,
         }
         folder = model_folder(name, delta)
         metrics_path = Path("metrics/train") / f"{name}-delta{delta}.json"

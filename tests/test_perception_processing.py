@@ -127,3 +127,16 @@ def test_filling_and_filtering():
     np.testing.assert_array_equal(smooth(spike), 0.0)  # the median removes a lone spike
     ramp = np.add.outer(np.arange(7.0), np.arange(7.0))
     np.testing.assert_allclose(smooth(ramp)[2:-2, 2:-2], ramp[2:-2, 2:-2])  # linear kept
+
+
+def test_growth_errors_compare_percentile_growth_with_true_growth_per_delta():
+    from pasture.perception.processing import growth_errors
+
+    truth = np.array([100.0, 110.0, 120.0, 130.0, 140.0])
+    days = np.array([0, 1, 2, 3, 4])
+    exact = truth + 7.0                      # offset, but the right growth
+    off = truth * 1.1                        # 10% too much growth
+    errors = growth_errors({"exact": exact, "off": off}, truth, days, [1, 4])
+    assert errors["exact"] == {"delta_1": pytest.approx(0.0), "delta_4": pytest.approx(0.0)}
+    assert errors["off"] == {"delta_1": pytest.approx(10.0), "delta_4": pytest.approx(10.0)}
+    assert growth_errors({"x": exact}, truth, days, [9]) == {"x": {}}

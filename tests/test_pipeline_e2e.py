@@ -287,7 +287,6 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
 
 def test_a_cloud_without_perimeter_points_stops_perceive_and_writes_nothing(project):
     project, env, home = project
-    sys.path.insert(0, str(project))
     from stages.pointclouds import write_cloud
 
     bad = project / "bad-flights"

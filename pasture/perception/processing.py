@@ -195,6 +195,16 @@ def smooth(raster: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class PlotHeights:
+    """A flight's plot points as heights above the fitted ground, ready to rasterise."""
+
+    plane: Plane
+    cells: np.ndarray               # flat map cell of each kept point
+    heights_m: np.ndarray           # heights above the plane of the plot's kept points
+    ground_noise_m: float           # std of perimeter heights about the plane
+
+
+@dataclass(frozen=True)
 class Heightmap:
     plane: Plane
     point_heights_m: np.ndarray     # heights above the plane of the plot's kept points
@@ -203,15 +213,12 @@ class Heightmap:
     ground_noise_m: float           # std of perimeter heights about the plane
 
 
-def heightmap_from_cloud(points: np.ndarray, grid: RasterGrid, statistic: str | float = "max",
-                         fit: str = "least_squares", crop_margin_m: float = 1.0,
-                         ground_sigmas: float | None = 4.0) -> Heightmap:
-    """The whole processing of one flight's cloud over the plot `grid`.
-
-    The cloud is cropped to the plot plus `crop_margin_m`; points in that margin (the mowed
-    perimeter) fit the ground plane; plot points lower than `ground_sigmas` x the perimeter's
-    spread above the plane are taken as ground returns and dropped (None keeps them).
-    """
+def plot_heights(points: np.ndarray, grid: RasterGrid, fit: str = "least_squares",
+                 crop_margin_m: float = 1.0, ground_sigmas: float | None = 4.0) -> PlotHeights:
+    """Crop the cloud to the plot plus `crop_margin_m`, fit the ground plane on the points in
+    that margin (the mowed perimeter) and take the plot points' heights above it; plot points
+    lower than `ground_sigmas` x the perimeter's spread are ground returns and dropped (None
+    keeps them)."""
     points = check_points(points)
     lo_x, lo_y = grid.origin_x_m - crop_margin_m, grid.origin_y_m - crop_margin_m
     hi_x = grid.origin_x_m + grid.extent_x_m + crop_margin_m
@@ -236,5 +243,39 @@ def heightmap_from_cloud(points: np.ndarray, grid: RasterGrid, statistic: str | 
     if ground_sigmas is not None:
         keep = heights >= ground_sigmas * ground_noise
         plot_points, heights = plot_points[keep], heights[keep]
-    raw = rasterise(grid.cells(plot_points), heights, grid, statistic)
-    return Heightmap(plane, heights, raw, smooth(fill_empty(raw)), ground_noise)
+    return PlotHeights(plane, grid.cells(plot_points), heights, ground_noise)
+
+
+def heightmap(plot: PlotHeights, grid: RasterGrid, statistic: str | float) -> Heightmap:
+    """Rasterise with one statistic, fill and filter."""
+    raw = rasterise(plot.cells, plot.heights_m, grid, statistic)
+    return Heightmap(plot.plane, plot.heights_m, raw, smooth(fill_empty(raw)),
+                     plot.ground_noise_m)
+
+
+def heightmap_from_cloud(points: np.ndarray, grid: RasterGrid, statistic: str | float = "max",
+                         fit: str = "least_squares", crop_margin_m: float = 1.0,
+                         ground_sigmas: float | None = 4.0) -> Heightmap:
+    """The whole processing of one flight's cloud over the plot `grid` (see `plot_heights`)."""
+    return heightmap(plot_heights(points, grid, fit, crop_margin_m, ground_sigmas), grid,
+                     statistic)
+
+
+def growth_errors(percentiles: dict[str, np.ndarray], truth_mean: np.ndarray,
+                  days: np.ndarray, deltas: list[int]) -> dict[str, dict[str, float]]:
+    """100 x sum |measured growth - true growth| / sum |true growth| over flight pairs `delta`
+    days apart, per percentile series of point heights (the paper's field comparison);
+    `days` are the flights' day numbers, `truth_mean` the true field mean per flight."""
+    days = np.asarray(days)
+    result: dict[str, dict[str, float]] = {}
+    for name, series in percentiles.items():
+        per_delta = {}
+        for delta in deltas:
+            first, second = np.nonzero(days[None, :] - days[:, None] == delta)
+            true = truth_mean[second] - truth_mean[first]
+            if len(first) and np.abs(true).sum() > 0:
+                measured = series[second] - series[first]
+                per_delta[f"delta_{delta}"] = float(
+                    100 * np.abs(measured - true).sum() / np.abs(true).sum())
+        result[name] = per_delta
+    return result

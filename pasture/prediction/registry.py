@@ -4,24 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
-import torch
 from torch import nn
 
 from pasture.prediction.convlstm import ConvLSTMUNet, ConvLSTMUNetConfig
 from pasture.prediction.simvp import SimVP, SimVPConfig
-
-
-class Forecaster(Protocol):
-    """What MC dropout and training rely on: a deterministic `stem` then a stochastic rest."""
-
-    def stem(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor: ...
-
-    def from_stem(self, stemmed: torch.Tensor, inputs: torch.Tensor,
-                  future: torch.Tensor) -> torch.Tensor: ...
-
-    def __call__(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor: ...
 
 
 @dataclass(frozen=True)
