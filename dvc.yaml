@@ -128,6 +128,7 @@ stages:
       - stages/pointclouds.py
     params:
       - lidar
+      - sequences.alpha
     outs:
       - data/lidar
 
@@ -136,11 +137,15 @@ stages:
     deps:
       - data/lidar
       - data/processed/heightmaps
+      - data/models
       - pasture/perception
+      - pasture/evaluation
       - stages/perceive.py
       - stages/pointclouds.py
     params:
       - perceive
+      - sequences
+      - train.models
     outs:
       - data/perception
       - plots/perception:

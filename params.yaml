@@ -109,27 +109,43 @@ evaluate:
   scatter_pixels: 20000
   seed: 11
 
-lidar:                            # simulated flights over consecutive test-year days
-  window_start: "06-01"           # first flown day (MM-DD of the test year)
-  window_days: 8                  # paper: 30 (every delta = 4 day of it, and delta = 1 here)
+lidar:                            # simulated flights over test-year days
+  origin: "07-01"                 # last flown day (MM-DD of the test year): a forecast origin
+  deltas: [1, 4]                  # fly the alpha input days of a forecast per stride (the paper's
+                                  # 15 worlds are delta 4; delta 1 it could not afford)
   plants: 25000                   # 250 per m^2 on 10 m x 10 m, as the paper
   seed: 5                         # plant positions, yaw, species and blade shapes (all days)
-  margin_m: 1.5                   # mowed bare ring around the plot (the ground-plane points)
+  gap_fraction: 0.15              # canopy gap the blade widths are calibrated to (null: as given)
+  margin_m: 1.5                   # mowed ring around the plot (the ground-plane points)
+  ring: bare                      # bare | mowed (short grass, ring_height_m)
+  ring_height_m: 0.03
   tilt_deg: 0.0
-  sensor: {horizontal_beams: 512, vertical_beams: 8, half_fov_deg: 15.0, grid_spacing_m: 0.3,
-           height_m: 2.0, noise_m: 0.004, min_range_m: 0.9, max_range_m: 100.0,
-           drop_probability: 0.0}
+  sensor:                         # mode paper: the authors' sensor; mode vlp16: a VLP-16 mounted
+    mode: paper                   # pushbroom on a lawnmower path (channels, rotation_hz,
+    horizontal_beams: 512         # azimuth_step_deg, speed_m_s, height_m, lane_spacing_m,
+    vertical_beams: 8             # overshoot_m, noise_m 0.015, ranges)
+    half_fov_deg: 15.0
+    grid_spacing_m: 0.3
+    height_m: 2.0
+    noise_m: 0.004                # range noise sigma (paper: 4 mm)
+    min_range_m: 0.9
+    max_range_m: 100.0
+    drop_probability: 0.0
   format: laz                     # laz | las | ply
 
 perceive:                         # every LAS/LAZ/PLY in input_dir; your own flights too
   input_dir: data/lidar
   statistics: [max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights; the best is kept
-  fit: least_squares              # least_squares (paper) | orthogonal | ransac
+  fit: least_squares              # least_squares (paper) | orthogonal | ransac | cloth (CSF)
   crop_margin_m: 1.0              # perimeter band outside the plot used for the ground plane
   ground_sigmas: 4.0              # drop plot points this many perimeter sigmas near the ground
   max_las_scale_m: 0.001          # refuse LAS files quantised coarser than this
-  percentiles: [50.0, 75.0, 90.0, 95.0, 99.0, 99.5]
+  percentiles: [50.0, 75.0, 90.0, 95.0, 99.0, 99.5, 99.9]
   growth_deltas: [1, 4]           # growth between flights this many days apart
+  prediction:                     # the trained models fed the flights' heightmaps
+    mc_samples: 10
+    mc_chunk: 4
+    seed: 13
 
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

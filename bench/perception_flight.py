@@ -4,6 +4,7 @@ Prints seconds and peak memory for building the grass mesh and its ray-casting B
 flight (34 x 34 poses x 4,096 beams), the canopy gap fraction, and heightmap errors of the
 processed cloud per statistic against the field. Baseline in the same process: casting the same
 rays at the bare ground plane alone (the cost of the rays without the grass).
+Then a `vlp16` flight (pushbroom, lawnmower lanes 1 m apart at 1 m/s) over the same mesh.
 Run: `python bench/perception_flight.py`.
 """
 
@@ -14,7 +15,16 @@ import time
 
 import numpy as np
 
-from pasture.perception.lidar import PaperSensor, RayCaster, fly, gap_fraction, grid_poses
+from pasture.perception.lidar import (
+    PaperSensor,
+    RayCaster,
+    Vlp16Sensor,
+    fly,
+    gap_fraction,
+    grid_poses,
+    lawnmower_path,
+    path_length,
+)
 from pasture.perception.pasture import Mesh, build_pasture, plant_layout
 from pasture.perception.processing import RasterGrid, heightmap_from_cloud
 
@@ -32,11 +42,11 @@ def main() -> None:
     sensor = PaperSensor()
     poses = grid_poses(sensor, 10.0, 10.0)
     started = time.perf_counter()
-    cloud = fly(caster, sensor, poses, np.random.default_rng(0))
+    cloud = fly(caster, sensor, 10.0, 10.0, np.random.default_rng(0))
     flown = time.perf_counter() - started
     bare = RayCaster(Mesh(mesh.vertices[:4], mesh.triangles[:2], 2))
     started = time.perf_counter()
-    fly(bare, sensor, poses, np.random.default_rng(0))
+    fly(bare, sensor, 10.0, 10.0, np.random.default_rng(0))
     baseline = time.perf_counter() - started
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024**2
     print(f"{len(mesh.triangles):,} triangles; build {built:.2f} s; flight of "
@@ -44,13 +54,30 @@ def main() -> None:
           f"(bare ground {baseline:.2f} s, ratio {flown / baseline:.1f}); "
           f"build + flight {built + flown:.2f} s; peak RSS {peak_gb:.2f} GB")
     print(f"gap fraction {gap_fraction(caster, 10.0, 10.0):.3f}")
+    vlp16 = Vlp16Sensor()
+    seconds_flown = path_length(lawnmower_path(10.0, 10.0, vlp16.lane_spacing_m,
+                                               vlp16.overshoot_m)) / vlp16.speed_m_s
+    started = time.perf_counter()
+    vlp16_cloud = fly(caster, vlp16, 10.0, 10.0, np.random.default_rng(0))
+    print(f"vlp16: {seconds_flown:.0f} s of flight, {seconds_flown * vlp16.points_per_second:,.0f}"
+          f" firings x channels, {len(vlp16_cloud):,} returns: "
+          f"{time.perf_counter() - started:.2f} s to cast")
     grid = RasterGrid(rows, cols, 10.0, 10.0)
     for statistic in ("max", 99.5, 99.0, 95.0):
         started = time.perf_counter()
         result = heightmap_from_cloud(cloud, grid, statistic=statistic)
         error = (result.processed_m - field) * 1000
-        print(f"{statistic!s:>5}: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
+        print(f"paper {statistic!s:>5}: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
               f"{error.mean():6.2f} mm, processing {time.perf_counter() - started:.2f} s")
+
+
+    cloth = heightmap_from_cloud(cloud, grid, statistic="max", fit="cloth")
+    error = (cloth.processed_m - field) * 1000
+    print(f"paper   max, cloth ground: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
+          f"{error.mean():6.2f} mm")
+    vlp16_map = heightmap_from_cloud(vlp16_cloud, grid, statistic="max")
+    error = (vlp16_map.processed_m - field) * 1000
+    print(f"vlp16   max: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias {error.mean():6.2f} mm")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 Prints seconds for the whole processing (crop, perimeter plane fit, heights, per-cell 99th
 percentile, fill, 3 x 3 median + mean) and, as the baseline in the same process, one `np.sort`
-of the same number of values (the ordering any per-cell percentile cannot avoid).
+of the same number of values (the ordering any per-cell percentile cannot avoid). Then the same
+with the cloth simulation filter's ground surface (`fit="cloth"`) instead of the plane.
 Run: `python bench/perception_processing.py [--points 5000000]`.
 """
 
@@ -41,9 +42,15 @@ def main() -> None:
           f"(99th percentile, filled, median + mean)")
     print(f"processing: {processing:6.2f} s   np.sort baseline: {baseline:6.2f} s   "
           f"ratio {processing / baseline:5.1f}")
-    print(f"plane tilt {result.plane.tilt_deg:.4f} deg, ground noise "
+    print(f"plane tilt {result.ground.tilt_deg:.4f} deg, ground noise "
           f"{result.ground_noise_m * 1000:.2f} mm, mean map height "
           f"{result.processed_m.mean() * 1000:.1f} mm")
+    started = time.perf_counter()
+    cloth = heightmap_from_cloud(cloud, grid, statistic=99.0, fit="cloth")
+    seconds = time.perf_counter() - started
+    difference = np.abs(cloth.processed_m - result.processed_m).max() * 1000
+    print(f"cloth ground: {seconds:6.2f} s (ratio {seconds / processing:4.1f} to the plane), "
+          f"max map difference to the plane's {difference:.2f} mm on this flat ground")
 
 
 if __name__ == "__main__":

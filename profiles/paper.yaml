@@ -29,3 +29,5 @@ evaluate:
   forecast_every_days: 1          # every test day, as the paper
   tiling: {tile: 32, stride: 16, pad: 16}
   calibration: {level: 0.9, forecast_every_days: 2, max_pixels: 1000000}
+perceive:
+  prediction: {mc_samples: 500, mc_chunk: 50}

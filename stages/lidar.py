@@ -1,8 +1,12 @@
-"""Stage `lidar`: fly the simulated LiDAR over the simulated pasture on consecutive test days.
+"""Stage `lidar`: fly the simulated LiDAR over the simulated pasture on test-year days.
 
-The pasture (plant positions, yaw, species, blade shapes) is fixed by `lidar.seed`; each day
-only scales the plants to that day's noise-free field. Writes one cloud file per day and
-`flights.parquet` (file, date, frame, points, seconds, gap fraction, triangles).
+The days flown are the alpha input days of one forecast per stride in `lidar.deltas`, all ending
+on `lidar.origin` (for alpha = 15: every 4th day over 57 days, as the paper's worlds, and the
+15 consecutive days before the origin the paper could not afford). The pasture (plant positions,
+yaw, species, blade shapes, and blade widths calibrated to `lidar.gap_fraction` on the origin
+day) is fixed by `lidar.seed`; each day only scales the plants to that day's noise-free field.
+Writes one cloud file per day and `flights.parquet` (file, date, frame, points, seconds, gap
+fraction, triangles).
 """
 
 from __future__ import annotations
@@ -14,8 +18,8 @@ import numpy as np
 import pandas as pd
 
 from pasture.errors import InputError
-from pasture.perception.lidar import PaperSensor, RayCaster, fly, gap_fraction, grid_poses
-from pasture.perception.pasture import DEFAULT_SPECIES, build_pasture, plant_layout
+from pasture.perception.lidar import SENSORS, RayCaster, calibrate_gap_fraction, fly, gap_fraction
+from pasture.perception.pasture import DEFAULT_SPECIES, build_pasture, plant_layout, ring_layout
 from stages.common import Progress, run
 from stages.io import open_heightmaps, staged_outputs, write_parquet
 from stages.params import Params
@@ -25,21 +29,24 @@ HEIGHTMAPS = Path("data/processed/heightmaps")
 OUTPUT = Path("data/lidar")
 
 
-def flight_days(index: pd.DataFrame, start: str, days: int) -> pd.DataFrame:
-    """The index rows of `days` consecutive days from MM-DD `start` in the first test year."""
+def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int) -> pd.DataFrame:
+    """The index rows of the days flown, in date order: for each delta, the alpha input days of
+    the forecast whose last input day is MM-DD `origin` of the first test year."""
     test = index[index["split"] == "test"]
     if test.empty:
         raise InputError(str(HEIGHTMAPS / "index.parquet"), "no test year to fly over")
     year = int(test["year"].min())
-    dates = pd.date_range(f"{year}-{start}", periods=days, freq="D")
-    rows = test[pd.to_datetime(test["date"]).isin(dates)]
-    site = rows["site"].iloc[0] if len(rows) else None
-    rows = rows[rows["site"] == site]
-    if len(rows) != days:
+    last = pd.Timestamp(f"{year}-{origin}")
+    dates = sorted({last - pd.Timedelta(days=int(delta * k)) for delta in deltas
+                    for k in range(alpha)})
+    site = test["site"].iloc[0]
+    rows = test[(test["site"] == site) & pd.to_datetime(test["date"]).isin(dates)]
+    if len(rows) != len(dates):
         raise InputError(str(HEIGHTMAPS / "index.parquet"),
-                         f"lidar window {year}-{start} + {days} days is not inside the test "
-                         f"year (found {len(rows)} days)")
-    return rows
+                         f"lidar flights for deltas {deltas} ending {last.date()} reach back to "
+                         f"{min(dates).date()}, outside the test year {year}: move "
+                         "lidar.origin later")
+    return rows.sort_values("date")
 
 
 def main(params: Params) -> None:
@@ -47,11 +54,26 @@ def main(params: Params) -> None:
     maps = open_heightmaps(HEIGHTMAPS)
     grid = maps.grid
     extent_x, extent_y = float(grid["extent_x_m"]), float(grid["extent_y_m"])
-    days = flight_days(maps.index, settings.window_start, settings.window_days)
+    days = flight_days(maps.index, settings.origin, settings.deltas, params.sequences.alpha)
     layout = plant_layout(settings.plants, extent_x, extent_y, len(DEFAULT_SPECIES),
                           settings.seed)
-    sensor = PaperSensor(**settings.sensor.model_dump())
-    poses = grid_poses(sensor, extent_x, extent_y)
+    ring = (ring_layout(settings.plants / (extent_x * extent_y), extent_x, extent_y,
+                        settings.margin_m, len(DEFAULT_SPECIES), settings.seed + 1)
+            if settings.ring == "mowed" else None)
+    sensor_settings = settings.sensor.model_dump(exclude={"mode"})
+    sensor = SENSORS[settings.sensor.mode](**sensor_settings)
+
+    def field_of(frame: int) -> np.ndarray:
+        return np.asarray(maps.truth[frame], dtype=np.float64) / 1000.0
+
+    species = DEFAULT_SPECIES
+    if settings.gap_fraction is not None:
+        try:
+            species, _ = calibrate_gap_fraction(field_of(int(days["frame"].iloc[-1])), extent_x,
+                                                extent_y, layout, DEFAULT_SPECIES,
+                                                settings.gap_fraction, seed=settings.seed)
+        except ValueError as exc:
+            raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
     rng = np.random.default_rng(settings.seed)
     rows = []
     progress = Progress(len(days), "lidar (flights)")
@@ -60,12 +82,12 @@ def main(params: Params) -> None:
         folder.mkdir()
         for day in days.itertuples():
             started = time.perf_counter()
-            field_m = np.asarray(maps.truth[int(day.frame)], dtype=np.float64) / 1000.0
-            mesh, _ = build_pasture(field_m, extent_x, extent_y, layout,
-                                    margin_m=settings.margin_m, tilt_deg=settings.tilt_deg,
-                                    seed=settings.seed)
+            mesh, _ = build_pasture(field_of(int(day.frame)), extent_x, extent_y, layout,
+                                    species, margin_m=settings.margin_m,
+                                    tilt_deg=settings.tilt_deg, seed=settings.seed, ring=ring,
+                                    ring_height_m=settings.ring_height_m)
             caster = RayCaster(mesh)
-            cloud = fly(caster, sensor, poses, rng)
+            cloud = fly(caster, sensor, extent_x, extent_y, rng)
             seconds = time.perf_counter() - started
             name = f"{pd.Timestamp(day.date).date()}.{settings.format}"
             write_cloud(cloud, folder / name, acquired=pd.Timestamp(day.date).date())

@@ -311,40 +311,86 @@ class EvaluateParams(Section):
 
 
 # --- perception ---------------------------------------------------------------------------------
-class SensorParams(Section):
-    """The `paper` sensor: 512 x 8 beams over +-15 deg, teleported over a grid."""
+class RangeParams(Section):
+    min_range_m: float = Field(default=0.9, ge=0)
+    max_range_m: float = Field(default=100.0, gt=0)
+    drop_probability: float = Field(default=0.0, ge=0, lt=1, description="returns lost at random")
 
+
+class PaperSensorParams(RangeParams):
+    """The `paper` sensor: 512 x 8 beams over +-15 deg looking down, teleported over a grid."""
+
+    mode: Literal["paper"] = "paper"
     horizontal_beams: int = Field(default=512, ge=1)
     vertical_beams: int = Field(default=8, ge=1)
     half_fov_deg: float = Field(default=15.0, gt=0, lt=90)
     grid_spacing_m: float = Field(default=0.3, gt=0)
     height_m: float = Field(default=2.0, gt=0)
     noise_m: float = Field(default=0.004, ge=0, description="range noise sigma (paper: 4 mm)")
-    min_range_m: float = Field(default=0.9, ge=0)
-    max_range_m: float = Field(default=100.0, gt=0)
-    drop_probability: float = Field(default=0.0, ge=0, lt=1)
+
+
+class Vlp16SensorParams(RangeParams):
+    """A VLP-16 mounted pushbroom, flown along a lawnmower path."""
+
+    mode: Literal["vlp16"]
+    channels: int = Field(default=16, ge=1)
+    lowest_deg: float = Field(default=-15.0, ge=-90, le=90)
+    highest_deg: float = Field(default=15.0, ge=-90, le=90)
+    rotation_hz: float = Field(default=10.0, gt=0, description="VLP-16: 5-20 Hz")
+    azimuth_step_deg: float = Field(default=0.2, gt=0, description="VLP-16: 0.1-0.4 deg")
+    speed_m_s: float = Field(default=1.0, gt=0)
+    height_m: float = Field(default=2.0, gt=0)
+    lane_spacing_m: float = Field(default=1.0, gt=0)
+    overshoot_m: float = Field(default=1.0, ge=0)
+    noise_m: float = Field(default=0.015, ge=0, description="VLP-16: +-3 cm accuracy")
+
+    @model_validator(mode="after")
+    def _channels_span(self) -> Vlp16SensorParams:
+        if self.highest_deg < self.lowest_deg:
+            raise ValueError("highest_deg must not be below lowest_deg")
+        return self
 
 
 class LidarParams(Section):
-    window_start: MonthDay = "06-01"
-    window_days: int = Field(default=8, ge=2, description="consecutive test days flown (paper 30)")
+    origin: MonthDay = Field(default="07-01", description="last flown day, MM-DD of the test year")
+    deltas: list[int] = Field(default=[1, 4], min_length=1,
+                              description="fly the alpha input days of a forecast per stride")
     plants: int = Field(default=25_000, ge=1)
     seed: int = Field(default=5, ge=0)
-    margin_m: float = Field(default=1.5, gt=0, description="mowed bare ring around the plot")
+    gap_fraction: float | None = Field(default=0.15, gt=0, lt=1,
+                                       description="blade widths calibrated to this canopy gap")
+    margin_m: float = Field(default=1.5, gt=0, description="mowed ring around the plot")
+    ring: Literal["bare", "mowed"] = "bare"
+    ring_height_m: float = Field(default=0.03, gt=0, description="grass height of a mowed ring")
     tilt_deg: float = Field(default=0.0, ge=0, lt=30)
-    sensor: SensorParams = SensorParams()
+    sensor: PaperSensorParams | Vlp16SensorParams = Field(default=PaperSensorParams(),
+                                                          discriminator="mode")
     format: Literal["laz", "las", "ply"] = "laz"
+
+    @field_validator("deltas")
+    @classmethod
+    def _positive_deltas(cls, deltas: list[int]) -> list[int]:
+        if any(d < 1 for d in deltas) or len(set(deltas)) != len(deltas):
+            raise ValueError("deltas must be distinct positive day strides")
+        return deltas
+
+
+class PredictionFromCloudsParams(Section):
+    mc_samples: int = Field(default=10, ge=2, description="MC dropout passes per forecast")
+    mc_chunk: int = Field(default=4, ge=1)
+    seed: int = Field(default=13, ge=0)
 
 
 class PerceiveParams(Section):
     input_dir: str = "data/lidar"
     statistics: list[Literal["max"] | float] = ["max", 99.5, 99.0, 95.0]
-    fit: Literal["least_squares", "orthogonal", "ransac"] = "least_squares"
+    fit: Literal["least_squares", "orthogonal", "ransac", "cloth"] = "least_squares"
     crop_margin_m: float = Field(default=1.0, gt=0)
     ground_sigmas: float | None = Field(default=4.0, ge=0)
     max_las_scale_m: float = Field(default=0.001, gt=0)
-    percentiles: list[float] = [50.0, 75.0, 90.0, 95.0, 99.0, 99.5]
+    percentiles: list[float] = [50.0, 75.0, 90.0, 95.0, 99.0, 99.5, 99.9]
     growth_deltas: list[int] = [1, 4]
+    prediction: PredictionFromCloudsParams = PredictionFromCloudsParams()
 
 
 # --- mlflow -------------------------------------------------------------------------------------

@@ -2,9 +2,13 @@
 flight) to a heightmap on the field's grid, scored against the true field where the flight is
 known (`flights.parquet` of the `lidar` stage).
 
+Where the flights hold the alpha input days of a forecast at a trained stride, the trained models
+forecast from the flights' heightmaps and from the synthesised maps of the same days, both
+scored on the synthesised maps that follow (the paper's "Point Cloud Data" columns).
+
 Writes data/perception/ (heightmaps.npy in mm for the best statistic, index.parquet),
 metrics/perception.json (heightmap errors per statistic, point-height percentiles per day,
-growth between days against the truth, flight figures) and plots/perception/.
+growth between days against the truth, flight figures, forecasts) and plots/perception/.
 """
 
 from __future__ import annotations
@@ -14,8 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 
 from pasture.errors import InputError
+from pasture.evaluation.forecasts import forecast_from_inputs
+from pasture.evaluation.metrics import MetricAccumulator
 from pasture.perception.processing import (
     PointCloudError,
     RasterGrid,
@@ -23,10 +30,19 @@ from pasture.perception.processing import (
     heightmap,
     plot_heights,
 )
+from pasture.prediction.sequences import calendar_days, frame_offsets, sequence_starts
 from stages.common import Progress, run
-from stages.io import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
+from stages.io import (
+    Heightmaps,
+    create_npy,
+    open_heightmaps,
+    staged_outputs,
+    write_json,
+    write_parquet,
+)
+from stages.models import load_trained, model_folder
 from stages.params import Params
-from stages.plots import perception_figures
+from stages.plots import percentile_tables_figure, perception_figures
 from stages.pointclouds import SUFFIXES, read_cloud
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
@@ -66,7 +82,7 @@ def main(params: Params) -> None:
         except PointCloudError as exc:
             raise InputError(str(path), str(exc)) from None
         seconds.append(time.perf_counter() - started)
-        tilts.append(plot.plane.tilt_deg)
+        tilts.append(plot.ground.tilt_deg)
         for name, result in results.items():
             processed[name].append(result.processed_m * 1000)
         heights_mm = plot.heights_m * 1000
@@ -115,8 +131,16 @@ def main(params: Params) -> None:
         days = ((dates - dates.min()) / pd.Timedelta(days=1)).to_numpy().astype(np.int64)
         series = {name: percentile_table[name].to_numpy()[dated]
                   for name in percentile_table.columns}
-        metrics["growth_error_pct"] = growth_errors(series, truth_mean, days,
-                                                    settings.growth_deltas)
+        pooled = growth_errors(series, truth_mean, days, settings.growth_deltas, pooled=True)
+        metrics["growth_error_pct"] = {name: by_delta["pooled"] for name, by_delta in
+                                       pooled.items() if "pooled" in by_delta}
+        metrics["growth_error_pct_by_delta"] = {
+            name: {k: v for k, v in by_delta.items() if k != "pooled"}
+            for name, by_delta in pooled.items()}
+        growth_table = growth_percentile_table(percentile_table.iloc[dated], truth_mean, days,
+                                               settings.growth_deltas)
+        flown = {rows[i]["frame"]: processed[best][i] for i in scored}
+        metrics["prediction"] = forecast_from_flights(params, maps, flown)
     if not flights.empty:
         metrics |= {"gap_fraction": float(flights["gap_fraction"].mean()),
                     "points_per_flight": float(flights["points"].mean()),
@@ -137,6 +161,65 @@ def main(params: Params) -> None:
             processed_mm=processed[best][middle], truth_mm=truths[middle],
             point_heights_mm=figure_cloud["point_heights_mm"],
             title=f"{files[middle].name} ({best})", folder=plots)
+        if scored:
+            percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
+                                     plots / "percentile_tables.png")
+
+
+def growth_percentile_table(percentiles: pd.DataFrame, truth_mean_mm: np.ndarray,
+                            days: np.ndarray, deltas: list[int]) -> pd.DataFrame:
+    """Growth between flights `delta` days apart per percentile of point heights, beside the
+    true growth of the field mean (the paper's turfgrass growth table), one row per pair."""
+    rows = []
+    for delta in deltas:
+        first, second = np.nonzero(days[None, :] - days[:, None] == delta)
+        for a, b in zip(first, second, strict=True):
+            row = {"pair": f"{percentiles.index[a]} to {percentiles.index[b]}",
+                   "true": float(truth_mean_mm[b] - truth_mean_mm[a])}
+            row |= {c: float(percentiles[c].iloc[b] - percentiles[c].iloc[a])
+                    for c in percentiles.columns}
+            rows.append(row)
+    return pd.DataFrame(rows).set_index("pair") if rows else pd.DataFrame()
+
+
+def forecast_from_flights(params: Params, maps: Heightmaps, flown: dict[int, np.ndarray],
+                          ) -> dict[str, dict[str, object]]:
+    """Per trained stride whose alpha input days were all flown (the latest such forecast):
+    each model's MC-dropout forecast from the flights' heightmaps (`point_cloud`) and from the
+    synthesised maps of the same days (`synthetic`), scored on the synthesised maps after.
+    `flown` maps heightmap frames to the flights' processed maps (mm)."""
+    alpha, settings = params.sequences.alpha, params.perceive.prediction
+    days_of_year = calendar_days(maps.index["date"])
+    results: dict[str, dict[str, object]] = {}
+    for delta in params.sequences.deltas:
+        valid = set(sequence_starts(maps.index, "test", alpha, delta).tolist())
+        inputs = frame_offsets(alpha, delta)[:alpha]
+        starts = [s for s in valid if all(int(s + o) in flown for o in inputs)]
+        if not starts:
+            continue
+        start = max(starts)
+        frames = start + frame_offsets(alpha, delta)
+        truth = np.asarray(maps.heights[frames[alpha:]], np.float64)
+        sources = {"point_cloud": np.stack([flown[int(f)] for f in frames[:alpha]]),
+                   "synthetic": np.asarray(maps.heights[frames[:alpha]], np.float64)}
+        scores: dict[str, object] = {"origin": str(pd.Timestamp(
+            maps.index["date"].iloc[int(frames[alpha - 1])]).date())}
+        for name in params.train.models:
+            trained = load_trained(model_folder(name, delta))
+            scores[name] = {}
+            for source, frames_mm in sources.items():
+                torch.manual_seed(settings.seed)
+                mean, std = forecast_from_inputs(trained.module, trained.encoder, frames_mm,
+                                                 days_of_year[frames], settings.mc_samples,
+                                                 settings.mc_chunk, None)
+                accumulator = MetricAccumulator(alpha, with_uncertainty=True)
+                accumulator.update(mean[None], truth[None], std[None])
+                summary = accumulator.summary()
+                scores[name][source] = {"rmse_mm": summary["rmse"], "mae_mm": summary["mae"],
+                                        "mape_pct": summary["mape"],
+                                        "astd_mm": summary["astd"]}
+        results[f"delta_{delta}"] = scores
+    return results
 
 
 def known_date(row: dict) -> bool:

@@ -201,3 +201,24 @@ def perception_figures(points: np.ndarray, raw_mm: np.ndarray, processed_mm: np.
     axis.set(xlabel="height (mm)", ylabel="density", title=f"raw against processed: {title}")
     axis.legend()
     _save(figure, folder / "histograms.png")
+
+
+def percentile_tables_figure(percentiles: pd.DataFrame, truth_mean_mm: np.ndarray,
+                             growth: pd.DataFrame, path: Path) -> None:
+    """The paper's turfgrass tables: point-height percentiles per flight beside the true field
+    mean, and growth between flights per percentile beside the true growth (mm)."""
+    heights = percentiles.assign(true_mean=truth_mean_mm)
+    tables = [("point-height percentiles per flight (mm)", heights)]
+    if not growth.empty:
+        tables.append(("growth between flights (mm)", growth))
+    lines = sum(len(table) + 2 for _, table in tables)
+    figure, axes = plt.subplots(len(tables), 1, figsize=(10, 0.25 * lines + 1.0), squeeze=False)
+    for axis, (title, table) in zip(axes[:, 0], tables, strict=True):
+        axis.axis("off")
+        axis.set_title(title, loc="left")
+        shown = axis.table(cellText=[[f"{v:.1f}" for v in row] for row in table.to_numpy()],
+                           rowLabels=list(table.index), colLabels=list(table.columns),
+                           loc="upper center", cellLoc="right")
+        shown.auto_set_font_size(False)
+        shown.set_fontsize(7)
+    _save(figure, path)

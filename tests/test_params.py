@@ -56,6 +56,13 @@ def broken(defaults: dict, path: str, value) -> dict:
          "evaluate.tiling: Value error, stride (32) must not exceed tile (16)"),
         ("sequences.condition", "none",
          "train.convlstm_unet.climatology_anchor needs sequences.condition: climatology"),
+        ("lidar.sensor.mode", "velodyne", "lidar.sensor: Input tag 'velodyne' found using 'mode'"),
+        ("lidar.sensor", {"mode": "vlp16", "grid_spacing_m": 0.3},
+         "lidar.sensor.vlp16.grid_spacing_m: unknown key"),
+        ("lidar.sensor", {"mode": "vlp16", "lowest_deg": 10, "highest_deg": -10},
+         "highest_deg must not be below lowest_deg"),
+        ("lidar.ring", "grass", "lidar.ring: Input should be 'bare' or 'mowed'"),
+        ("perceive.fit", "csf", "'ransac' or 'cloth'"),
     ],
 )
 def test_bad_values_are_named(defaults, path, value, expected):
@@ -63,6 +70,14 @@ def test_bad_values_are_named(defaults, path, value, expected):
         parse_params(broken(defaults, path, value), "params.yaml")
     assert expected in str(caught.value)
     assert str(caught.value).startswith("params.yaml is invalid:")
+
+
+def test_a_vlp16_sensor_takes_its_own_defaults(defaults):
+    params = parse_params(broken(defaults, "lidar.sensor", {"mode": "vlp16", "speed_m_s": 2.0}),
+                          "params.yaml")
+    assert params.lidar.sensor.mode == "vlp16"
+    assert params.lidar.sensor.speed_m_s == 2.0 and params.lidar.sensor.channels == 16
+    assert params.lidar.sensor.noise_m == 0.015
 
 
 def test_unknown_section_lists_allowed_sections(defaults):

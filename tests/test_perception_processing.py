@@ -89,7 +89,7 @@ def test_boxes_on_a_plane_come_back_at_their_heights():
     assert raw[1:4, 1:3] == pytest.approx(0.15, abs=1e-6)   # cells fully on box a
     assert raw[6:9, 5:7] == pytest.approx(0.30, abs=1e-6)
     assert raw[9, 0] == pytest.approx(0.0, abs=1e-6)
-    assert result.plane.tilt_deg == pytest.approx(np.degrees(np.arctan(np.hypot(*slope))),
+    assert result.ground.tilt_deg == pytest.approx(np.degrees(np.arctan(np.hypot(*slope))),
                                                   abs=1e-3)
 
 
@@ -140,3 +140,39 @@ def test_growth_errors_compare_percentile_growth_with_true_growth_per_delta():
     assert errors["exact"] == {"delta_1": pytest.approx(0.0), "delta_4": pytest.approx(0.0)}
     assert errors["off"] == {"delta_1": pytest.approx(10.0), "delta_4": pytest.approx(10.0)}
     assert growth_errors({"x": exact}, truth, days, [9]) == {"x": {}}
+    pooled = growth_errors({"off": off}, truth, days, [1, 4], pooled=True)
+    # delta 1: 4 pairs of 10 mm true growth; delta 4: one of 40 mm; all 10% off
+    assert pooled["off"]["pooled"] == pytest.approx(10.0)
+    half = truth.copy()
+    half[4] = 135.0                          # last day under-reads by 5 mm
+    mixed = growth_errors({"h": half}, truth, days, [1, 4], pooled=True)["h"]
+    assert mixed["delta_1"] == pytest.approx(100 * 5 / 40)
+    assert mixed["delta_4"] == pytest.approx(100 * 5 / 40)
+    assert mixed["pooled"] == pytest.approx(100 * 10 / 80)
+
+
+def test_the_cloth_filter_follows_uneven_ground_that_a_plane_cannot():
+    """A wavy ground (6 cm amplitude) under grass-like boxes: heights above the cloth's ground
+    surface recover the boxes; above the best plane they are off by the waves."""
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(-1.0, 3.0, (80_000, 2))
+    wave = 0.06 * np.sin(2 * np.pi * xy[:, 0] / 2.0)
+    rise = np.zeros(len(xy))
+    in_plot = (xy[:, 0] >= 0) & (xy[:, 0] < 2.0) & (xy[:, 1] >= 0) & (xy[:, 1] < 1.6)
+    tops = in_plot & (rng.random(len(xy)) < 0.6)       # 40% of plot returns reach the ground
+    rise[tops] = 0.12
+    points = np.column_stack([xy, wave + rise + rng.normal(0, 0.002, len(xy))])
+    cloth = heightmap_from_cloud(points, GRID, statistic="max", fit="cloth")
+    plane = heightmap_from_cloud(points, GRID, statistic="max", fit="orthogonal")
+    cloth_error = np.abs(cloth.raw_m - 0.12).max()
+    assert cloth_error < 0.02
+    assert np.nanmax(np.abs(plane.raw_m - 0.12)) > 2 * cloth_error
+    heights = cloth.ground.height(np.column_stack([xy[~tops], wave[~tops]]))
+    assert np.abs(heights).mean() < 0.005
+
+
+def test_the_cloth_filter_needs_ground_over_an_area():
+    t = np.linspace(0, 1, 500)
+    with pytest.raises(PointCloudError, match="one line|too little area"):
+        from pasture.perception.processing import cloth_ground
+        cloth_ground(np.column_stack([t, 2 * t, np.zeros_like(t)]))

@@ -6,8 +6,29 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pasture.perception.lidar import PaperSensor, RayCaster, beam_directions, fly, grid_poses
-from pasture.perception.pasture import Layout, Mesh, build_pasture, field_at, plant_layout
+from pasture.perception.lidar import (
+    PaperSensor,
+    RayCaster,
+    Vlp16Sensor,
+    beam_directions,
+    calibrate_gap_fraction,
+    fly,
+    gap_fraction,
+    grid_poses,
+    lawnmower_path,
+    measure,
+    path_length,
+    position_on_path,
+)
+from pasture.perception.pasture import (
+    DEFAULT_SPECIES,
+    Layout,
+    Mesh,
+    build_pasture,
+    field_at,
+    plant_layout,
+    ring_layout,
+)
 
 
 def test_each_plants_top_after_bending_is_the_field_at_its_position():
@@ -67,11 +88,98 @@ def test_the_paper_flight_and_its_noise():
     assert len(grid_poses(sensor, 10.0, 10.0)) == 34 * 34
     flat = PaperSensor(horizontal_beams=64, vertical_beams=4, grid_spacing_m=1.0, noise_m=0.004)
     caster = RayCaster(box_scene())
-    poses = np.array([[-3.0, -3.0, 2.0]])  # over bare ground only
-    cloud = fly(caster, flat, poses, np.random.default_rng(0))
+    pose = np.array([-3.0, -3.0, 2.0])  # over bare ground only
+    directions = beam_directions(flat)
+    origins = np.tile(pose, (len(directions), 1))
+    cloud = measure(caster, origins, directions, flat, np.random.default_rng(0))
     assert len(cloud) == 256
-    ranges = np.linalg.norm(cloud - poses[0], axis=1)
-    exact = 2.0 / -beam_directions(flat)[:, 2]
+    ranges = np.linalg.norm(cloud - pose, axis=1)
+    exact = 2.0 / -directions[:, 2]
     assert np.std(ranges - exact) == pytest.approx(0.004, rel=0.15)
     too_close = PaperSensor(horizontal_beams=8, vertical_beams=2, noise_m=0.0, min_range_m=2.5)
-    assert len(fly(caster, too_close, poses, np.random.default_rng(0))) == 0
+    few = beam_directions(too_close)
+    assert len(measure(caster, np.tile(pose, (len(few), 1)), few, too_close,
+                       np.random.default_rng(0))) == 0
+    half = PaperSensor(horizontal_beams=64, vertical_beams=4, drop_probability=0.5)
+    kept = measure(caster, origins, directions, half, np.random.default_rng(1))
+    assert 0.4 < len(kept) / 256 < 0.6
+
+
+def assert_on_ground_or_box(cloud: np.ndarray) -> None:
+    """Noise-free returns of `box_scene` lie on the ground or on the box top (which has no
+    walls: oblique rays reach the ground beneath its edges)."""
+    top = np.abs(cloud[:, 2] - 0.3) < 1e-5
+    assert (top | (np.abs(cloud[:, 2]) < 1e-5)).all()
+    assert top.any()
+    assert ((cloud[top, :2] >= 1 - 1e-5) & (cloud[top, :2] <= 2 + 1e-5)).all()
+
+
+def test_a_whole_paper_flight_covers_the_plot_from_every_grid_pose():
+    sensor = PaperSensor(horizontal_beams=16, vertical_beams=2, grid_spacing_m=0.5, noise_m=0.0)
+    cloud = fly(RayCaster(box_scene()), sensor, 3.0, 3.0, np.random.default_rng(0))
+    assert len(cloud) == 7 * 7 * 32  # every ray hits the ground or the box top
+    assert_on_ground_or_box(cloud)
+
+
+def test_the_lawnmower_path_sweeps_lanes_back_and_forth_over_the_plot():
+    path = lawnmower_path(10.0, 3.0, 1.0, 1.0)
+    np.testing.assert_allclose(path, [[-1, 0], [11, 0], [11, 1], [-1, 1], [-1, 2], [11, 2],
+                                      [11, 3], [-1, 3]])
+    assert path_length(path) == pytest.approx(4 * 12 + 3)
+    xy, heading = position_on_path(path, np.array([0.0, 6.0, 12.5, 18.0]))
+    np.testing.assert_allclose(xy, [[-1, 0], [5, 0], [11, 0.5], [6, 1]])
+    np.testing.assert_allclose(heading, [0.0, 0.0, np.pi / 2, np.pi])
+
+
+def test_the_vlp16_fires_288k_points_a_second_in_planes_across_the_track():
+    sensor = Vlp16Sensor(noise_m=0.0, speed_m_s=2.0, lane_spacing_m=2.0)
+    assert sensor.points_per_second == pytest.approx(288_000)
+    chunks = list(sensor.rays(2.0, 2.0, chunk=50_000))
+    origins = np.concatenate([o for o, _ in chunks])
+    directions = np.concatenate([d for _, d in chunks])
+    seconds = path_length(lawnmower_path(2.0, 2.0, 2.0, 1.0)) / 2.0
+    assert len(directions) == pytest.approx(seconds * 288_000 / 2, rel=0.01)  # downward half
+    np.testing.assert_allclose(np.linalg.norm(directions, axis=1), 1.0, rtol=1e-9)
+    assert (directions[:, 2] < 0).all()
+    np.testing.assert_allclose(origins[:, 2], 2.0)
+    first_lane = (origins[:, 1] == 0.0) & (origins[:, 0] < 2.5)  # heading +x, before the turn
+    elevations = np.degrees(np.arcsin(directions[first_lane, 0]))
+    np.testing.assert_allclose(np.unique(np.round(elevations, 6)), np.arange(-15, 16, 2))
+    cloud = fly(RayCaster(box_scene()), sensor, 2.0, 2.0, np.random.default_rng(0))
+    assert (cloud[:, 2] > 0.15).sum() > 1000
+    assert_on_ground_or_box(cloud)
+
+
+def test_a_mowed_ring_stands_short_grass_around_the_plot_only():
+    ring = ring_layout(250.0, 2.0, 2.0, 0.5, 5, seed=4)
+    assert len(ring.x_m) == round(250 * (9.0 - 4.0))
+    inside = (ring.x_m >= 0) & (ring.x_m < 2) & (ring.y_m >= 0) & (ring.y_m < 2)
+    assert not inside.any()
+    assert (np.abs(ring.x_m - 1) <= 1.5).all() and (np.abs(ring.y_m - 1) <= 1.5).all()
+    layout = plant_layout(40, 2.0, 2.0, 5, seed=1)
+    bare, heights = build_pasture(np.full((4, 4), 0.2), 2.0, 2.0, layout, margin_m=0.5)
+    mowed, with_ring = build_pasture(np.full((4, 4), 0.2), 2.0, 2.0, layout, margin_m=0.5,
+                                     ring=ring, ring_height_m=0.03)
+    np.testing.assert_allclose(with_ring, heights)  # true heights are the plot's plants
+    assert len(mowed.triangles) > len(bare.triangles)
+    v = mowed.vertices[4:]
+    far = (v[:, 0] < -0.25) | (v[:, 0] > 2.25) | (v[:, 1] < -0.25) | (v[:, 1] > 2.25)
+    assert far.sum() > 0  # beyond the reach of plot plants: the ring's grass
+    assert v[far, 2].max() == pytest.approx(0.03, rel=1e-5)
+
+
+def test_blade_widths_calibrate_to_the_canopy_gap_fraction_asked_for():
+    layout = plant_layout(1000, 2.0, 2.0, 5, seed=1)
+    field = np.full((20, 20), 0.15)
+    open_canopy, reached_open = calibrate_gap_fraction(field, 2.0, 2.0, layout, DEFAULT_SPECIES,
+                                                       0.4)
+    closed, reached_closed = calibrate_gap_fraction(field, 2.0, 2.0, layout, DEFAULT_SPECIES,
+                                                    0.1)
+    assert reached_open == pytest.approx(0.4, abs=0.005)
+    assert reached_closed == pytest.approx(0.1, abs=0.005)
+    assert closed[0].width_m > open_canopy[0].width_m
+    mesh, _ = build_pasture(field, 2.0, 2.0, layout, closed)
+    assert gap_fraction(RayCaster(mesh), 2.0, 2.0, samples=150) == pytest.approx(0.1, abs=0.005)
+    with pytest.raises(ValueError, match="out of reach"):
+        calibrate_gap_fraction(field, 2.0, 2.0, plant_layout(2, 2.0, 2.0, 5, seed=1),
+                               DEFAULT_SPECIES, 0.1)

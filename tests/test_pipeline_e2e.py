@@ -46,7 +46,8 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params["evaluate"].update(mc_samples=3, mc_chunk=2, forecast_every_days=40,
                               scatter_pixels=500, tiling={"tile": 16, "stride": 8, "pad": 8})
     params["evaluate"]["calibration"].update(forecast_every_days=60, max_pixels=1000)
-    params["lidar"].update(window_start="06-01", window_days=5, plants=3000)
+    params["lidar"].update(origin="06-10", deltas=[1, 2], plants=3000, ring="mowed",
+                           gap_fraction=0.5)
     params["lidar"]["sensor"].update(horizontal_beams=64, vertical_beams=4, grid_spacing_m=0.5)
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = project_environment(project, home)
@@ -275,31 +276,86 @@ def test_a_killed_training_resumes_from_its_checkpoint(project):
 def test_flights_become_heightmaps_scored_against_the_true_field(project):
     project, env, home = project
     metrics = json.loads((project / "metrics/perception.json").read_text())
-    assert metrics["clouds"] == 5 and sorted(metrics["percentiles"])[0] == "2020-06-01"
+    # alpha 3 input days per delta ending 06-10: 06-08..10 (delta 1) and 06-06, 08, 10 (delta 2)
+    assert metrics["clouds"] == 4
+    assert sorted(metrics["percentiles"]) == ["2020-06-06", "2020-06-08", "2020-06-09",
+                                              "2020-06-10"]
     assert set(metrics["by_statistic"]) == {"max", "p99.5", "p99", "p95"}
     assert metrics["heightmap"] == metrics["by_statistic"][metrics["statistic"]]
     assert 0 < metrics["heightmap"]["rmse_mm"] < 80
     assert 0 < metrics["gap_fraction"] < 1 and metrics["points_per_flight"] > 1000
-    assert set(metrics["growth_error_pct"]["p99"]) == {"delta_1", "delta_4"}
+    assert set(metrics["growth_error_pct_by_delta"]["p99"]) == {"delta_1", "delta_4"}
+    assert metrics["growth_error_pct"]["p99"] >= 0
+    for delta in ("delta_1", "delta_2"):
+        forecast = metrics["prediction"][delta]
+        assert forecast["origin"] == "2020-06-10"
+        for model in ("convlstm_unet", "simvp"):
+            for source in ("point_cloud", "synthetic"):
+                scores = forecast[model][source]
+                assert set(scores) == {"rmse_mm", "mae_mm", "mape_pct", "astd_mm"}
+                assert scores["rmse_mm"] >= scores["mae_mm"] > 0 and scores["astd_mm"] > 0
     maps = np.load(project / "data/perception/heightmaps.npy")
-    assert maps.shape == (5, 24, 20)
+    assert maps.shape == (4, 24, 20)
+    assert (project / "plots/perception/percentile_tables.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_a_cloud_without_perimeter_points_stops_perceive_and_writes_nothing(project):
-    project, env, home = project
+def line_perimeter_cloud() -> np.ndarray:
+    """Plot points plus perimeter points that all lie on one line: no ground plane."""
+    rng = np.random.default_rng(0)
+    plot = np.column_stack([rng.uniform(1, 9, (500, 2)), np.full(500, 0.1)])
+    t = np.linspace(0.0, 10.0, 200)
+    line = np.column_stack([t, np.full_like(t, -0.5), np.zeros_like(t)])
+    return np.vstack([plot, line])
+
+
+def write_coarse_las(path: Path) -> None:
+    import laspy
+
+    header = laspy.LasHeader(point_format=0, version="1.2")
+    header.scales = np.full(3, 0.01)
+    header.offsets = np.zeros(3)
+    data = laspy.LasData(header)
+    points = np.random.default_rng(1).uniform(-1, 11, (300, 3))
+    data.x, data.y, data.z = points[:, 0], points[:, 1], points[:, 2]
+    data.write(str(path))
+
+
+def _write_bad(kind: str, folder: Path) -> str:
     from stages.pointclouds import write_cloud
 
-    bad = project / "bad-flights"
-    bad.mkdir()
     inside = np.column_stack([np.random.default_rng(0).uniform(1, 9, (500, 2)),
                               np.full(500, 0.1)])
-    write_cloud(inside, bad / "inside-only.ply")
-    metrics = project / "metrics/perception.json"
-    before = sha256(metrics)
+    if kind == "no perimeter":
+        write_cloud(inside, folder / "inside-only.ply")
+        return "inside-only.ply: no perimeter points"
+    if kind == "empty":
+        write_cloud(np.empty((0, 3)), folder / "empty.las")
+        return "empty.las: point cloud is empty"
+    if kind == "nan":
+        inside[7, 2] = np.nan
+        write_cloud(inside, folder / "holes.ply")
+        return "holes.ply: point cloud: 1 points have NaN or infinite coordinates"
+    if kind == "line":
+        write_cloud(line_perimeter_cloud(), folder / "line.laz")
+        return "line.laz: perimeter points: the points lie on one line"
+    write_coarse_las(folder / "coarse.las")
+    return "coarse.las: LAS scale 0.01 m is coarser than the 0.001 m allowed"
+
+
+@pytest.mark.parametrize("kind", ["no perimeter", "empty", "nan", "line", "coarse"])
+def test_a_bad_cloud_stops_perceive_naming_the_file_and_writes_nothing(project, kind):
+    project, env, home = project
+    bad = project / f"bad-{kind.replace(' ', '-')}"
+    bad.mkdir()
+    message = _write_bad(kind, bad)
+    outputs = [project / "metrics/perception.json",
+               project / "data/perception/heightmaps.npy",
+               project / "plots/perception/heightmaps.png"]
+    before = [sha256(path) for path in outputs]
     params_file = project / "params.yaml"
     original = params_file.read_text()
     params = yaml.safe_load(original)
-    params["perceive"]["input_dir"] = "bad-flights"
+    params["perceive"]["input_dir"] = bad.name
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
     try:
         result = subprocess.run([sys.executable, "-m", "stages.perceive"], cwd=project, env=env,
@@ -307,5 +363,5 @@ def test_a_cloud_without_perimeter_points_stops_perceive_and_writes_nothing(proj
     finally:
         params_file.write_text(original)
     assert result.returncode == 2
-    assert "bad-flights/inside-only.ply: no perimeter points" in result.stderr
-    assert sha256(metrics) == before
+    assert f"{bad.name}/{message}" in result.stderr
+    assert [sha256(path) for path in outputs] == before

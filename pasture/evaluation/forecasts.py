@@ -33,6 +33,20 @@ def sequence_frames(heights: np.ndarray, days_of_year: np.ndarray, start: int, a
     return np.asarray(heights[frames], dtype=np.float64), days_of_year[frames]
 
 
+def forecast_from_inputs(module: nn.Module, encoder: FeatureEncoder, inputs_mm: np.ndarray,
+                         days_of_year: np.ndarray, samples: int, chunk: int,
+                         tiling: Tiling | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """Mean (clipped at 0) and std (None for the deterministic pass, `samples` = 0) in mm of the
+    alpha frames after `inputs_mm` (alpha, M, N); `days_of_year` covers all 2 alpha frames.
+    The inputs may come from anywhere: synthesised maps or a flight's point clouds."""
+    inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64)[None], days_of_year[None])
+    mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling)
+    mean_mm = np.maximum(encoder.to_mm(mean[0].double().numpy()), 0.0)
+    std_mm = (None if variance is None
+              else np.sqrt(variance[0].double().numpy()) * encoder.std_mm)
+    return mean_mm, std_mm
+
+
 def model_forecasts(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
                     days_of_year: np.ndarray, starts: np.ndarray, samples: int, chunk: int,
                     tiling: Tiling | None, seed: int) -> Iterator[Forecast]:
@@ -41,12 +55,9 @@ def model_forecasts(module: nn.Module, encoder: FeatureEncoder, heights: np.ndar
     alpha = encoder.alpha
     for start in starts:
         frames, days = sequence_frames(heights, days_of_year, int(start), alpha, encoder.delta)
-        inputs, future = encoder.encode(frames[None, :alpha], days[None])
         torch.manual_seed(seed * 1_000_003 + int(start))
-        mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling)
-        mean_mm = np.maximum(encoder.to_mm(mean[0].double().numpy()), 0.0)
-        std_mm = (None if variance is None
-                  else np.sqrt(variance[0].double().numpy()) * encoder.std_mm)
+        mean_mm, std_mm = forecast_from_inputs(module, encoder, frames[:alpha], days, samples,
+                                               chunk, tiling)
         yield Forecast(int(start), frames[alpha:], mean_mm, std_mm)
 
 

@@ -1,17 +1,37 @@
 """A simulated LiDAR over a pasture mesh, by real ray casting (open3d's RaycastingScene).
 
-`paper` mode is the authors' sensor: 512 x 8 beams over +-15 deg looking straight down,
-teleported over a regular grid at a fixed height, the clouds concatenated. Returns get Gaussian
-noise along the beam, ranges outside [min, max] are lost and a share of returns is dropped.
+Two sensors, chosen by name from `SENSORS`:
+- `paper`: the authors' sensor, 512 x 8 beams over +-15 deg looking straight down, teleported
+  over a regular grid at a fixed height, the clouds concatenated;
+- `vlp16`: a Velodyne VLP-16 (16 channels at -15..+15 deg, spinning at `rotation_hz` with
+  `azimuth_step_deg` between firings, about 288k points/s) mounted pushbroom (its spin axis
+  along the flight direction, so each turn sweeps a plane across the track) and flown at
+  constant speed and height along a lawnmower path.
+Returns get Gaussian noise along the beam, ranges outside [min, max] are lost and a share of
+returns is dropped at random.
 """
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
-from pasture.perception.pasture import Mesh
+from pasture.perception.pasture import Layout, Mesh, Species, build_pasture
+
+
+class Sensor(Protocol):
+    noise_m: float
+    min_range_m: float
+    max_range_m: float
+    drop_probability: float
+
+    def rays(self, extent_x_m: float, extent_y_m: float,
+             chunk: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """(origins, unit directions) of every firing over the plot, in chunks of rays."""
 
 
 @dataclass(frozen=True)
@@ -25,6 +45,16 @@ class PaperSensor:
     min_range_m: float = 0.9
     max_range_m: float = 100.0
     drop_probability: float = 0.0
+
+    def rays(self, extent_x_m: float, extent_y_m: float,
+             chunk: int = 1_000_000) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        directions = beam_directions(self)
+        poses = grid_poses(self, extent_x_m, extent_y_m)
+        per_chunk = max(1, chunk // len(directions))
+        for start in range(0, len(poses), per_chunk):
+            part = poses[start:start + per_chunk]
+            yield (np.repeat(part, len(directions), axis=0),
+                   np.tile(directions, (len(part), 1)))
 
 
 def beam_directions(sensor: PaperSensor) -> np.ndarray:
@@ -45,6 +75,91 @@ def grid_poses(sensor: PaperSensor, extent_x_m: float, extent_y_m: float,
     x, y = np.meshgrid(xs, ys, indexing="ij")
     return np.column_stack([x.ravel(), y.ravel(),
                             np.full(x.size, ground_z_m + sensor.height_m)])
+
+
+@dataclass(frozen=True)
+class Vlp16Sensor:
+    channels: int = 16
+    lowest_deg: float = -15.0
+    highest_deg: float = 15.0
+    rotation_hz: float = 10.0
+    azimuth_step_deg: float = 0.2
+    speed_m_s: float = 1.0
+    height_m: float = 2.0
+    lane_spacing_m: float = 1.0
+    overshoot_m: float = 1.0        # lanes start and end this far outside the plot
+    noise_m: float = 0.015          # VLP-16: +-3 cm accuracy
+    min_range_m: float = 0.9
+    max_range_m: float = 100.0
+    drop_probability: float = 0.0
+
+    @property
+    def firings_per_second(self) -> float:
+        return self.rotation_hz * 360.0 / self.azimuth_step_deg
+
+    @property
+    def points_per_second(self) -> float:
+        return self.firings_per_second * self.channels
+
+    def rays(self, extent_x_m: float, extent_y_m: float,
+             chunk: int = 1_000_000) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Rays pointing up cannot hit a scene that lies below the sensor, so only the
+        downward half of each turn is cast; the others are lost returns."""
+        path = lawnmower_path(extent_x_m, extent_y_m, self.lane_spacing_m, self.overshoot_m)
+        firings = int(path_length(path) / self.speed_m_s * self.firings_per_second)
+        elevation = np.radians(np.linspace(self.lowest_deg, self.highest_deg, self.channels))
+        per_chunk = max(1, chunk // self.channels)
+        for start in range(0, firings, per_chunk):
+            index = np.arange(start, min(firings, start + per_chunk))
+            time_s = index / self.firings_per_second
+            xy, heading = position_on_path(path, self.speed_m_s * time_s)
+            azimuth = np.radians(index * self.azimuth_step_deg)
+            # Sensor frame: spin axis = heading h; across-track a = z x h; the scan plane
+            # holds a and the vertical; channel elevation tilts a beam towards h.
+            h = np.column_stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)])
+            a = np.column_stack([-np.sin(heading), np.cos(heading), np.zeros_like(heading)])
+            in_plane = (np.sin(azimuth)[:, None] * a
+                        - np.cos(azimuth)[:, None] * np.array([0.0, 0.0, 1.0]))
+            cos_e, sin_e = np.cos(elevation), np.sin(elevation)
+            directions = (cos_e[None, :, None] * in_plane[:, None, :]
+                          + sin_e[None, :, None] * h[:, None, :]).reshape(-1, 3)
+            origins = np.repeat(np.column_stack([xy, np.full(len(xy), self.height_m)]),
+                                self.channels, axis=0)
+            down = directions[:, 2] < 0
+            yield origins[down], directions[down]
+
+
+def lawnmower_path(extent_x_m: float, extent_y_m: float, lane_spacing_m: float,
+                   overshoot_m: float) -> np.ndarray:
+    """Waypoints (k, 2): lanes along x at y = 0, spacing, ... up to covering the plot, flown
+    alternately forwards and back, from `overshoot_m` before the plot to as far after it."""
+    lanes = int(np.ceil(extent_y_m / lane_spacing_m - 1e-9)) + 1
+    points = []
+    for lane in range(lanes):
+        y = min(lane * lane_spacing_m, extent_y_m)
+        ends = [-overshoot_m, extent_x_m + overshoot_m]
+        for x in ends if lane % 2 == 0 else ends[::-1]:
+            points.append((x, y))
+    return np.array(points, dtype=np.float64)
+
+
+def path_length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def position_on_path(path: np.ndarray, distance_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 2) and headings (rad) at the given distances along the path."""
+    steps = np.diff(path, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    ends = np.cumsum(lengths)
+    segment = np.minimum(np.searchsorted(ends, distance_m, side="right"), len(steps) - 1)
+    into = distance_m - (ends[segment] - lengths[segment])
+    direction = steps[segment] / lengths[segment, None]
+    xy = path[segment] + direction * into[:, None]
+    return xy, np.arctan2(direction[:, 1], direction[:, 0])
+
+
+SENSORS: dict[str, type] = {"paper": PaperSensor, "vlp16": Vlp16Sensor}
 
 
 class RayCaster:
@@ -72,19 +187,25 @@ class RayCaster:
         return t_hit, ground & np.isfinite(t_hit)
 
 
-def fly(caster: RayCaster, sensor: PaperSensor, poses: np.ndarray,
-        rng: np.random.Generator) -> np.ndarray:
-    """The concatenated cloud (n, 3) of one flight over `poses`."""
-    directions = beam_directions(sensor)
-    origins = np.repeat(poses, len(directions), axis=0)
-    rays = np.tile(directions, (len(poses), 1))
-    t_hit, _ = caster.distances(origins, rays)
+def measure(caster: RayCaster, origins: np.ndarray, directions: np.ndarray, sensor: Sensor,
+            rng: np.random.Generator) -> np.ndarray:
+    """The returns (n, 3) of the given rays: range noise along the beam, out-of-range and
+    randomly dropped returns removed."""
+    t_hit, _ = caster.distances(origins, directions)
     measured = t_hit + rng.normal(0.0, sensor.noise_m, len(t_hit)) if sensor.noise_m else t_hit
     keep = (np.isfinite(t_hit) & (measured >= sensor.min_range_m)
             & (measured <= sensor.max_range_m))
     if sensor.drop_probability:
         keep &= rng.random(len(t_hit)) >= sensor.drop_probability
-    return origins[keep] + rays[keep] * measured[keep, None]
+    return origins[keep] + directions[keep] * measured[keep, None]
+
+
+def fly(caster: RayCaster, sensor: Sensor, extent_x_m: float, extent_y_m: float,
+        rng: np.random.Generator) -> np.ndarray:
+    """The cloud (n, 3) of one flight over the plot."""
+    clouds = [measure(caster, origins, directions, sensor, rng)
+              for origins, directions in sensor.rays(extent_x_m, extent_y_m, 1_000_000)]
+    return np.concatenate(clouds) if clouds else np.empty((0, 3))
 
 
 def gap_fraction(caster: RayCaster, extent_x_m: float, extent_y_m: float,
@@ -97,3 +218,41 @@ def gap_fraction(caster: RayCaster, extent_x_m: float, extent_y_m: float,
     down = np.tile([0.0, 0.0, -1.0], (len(origins), 1))
     _, ground = caster.distances(origins, down)
     return float(ground.mean())
+
+
+def widen(species: tuple[Species, ...], factor: float) -> tuple[Species, ...]:
+    return tuple(dataclasses.replace(s, width_m=s.width_m * factor) for s in species)
+
+
+def calibrate_gap_fraction(field_m: np.ndarray, extent_x_m: float, extent_y_m: float,
+                           layout: Layout, species: tuple[Species, ...], target: float,
+                           patch_m: float = 2.0, seed: int = 0,
+                           tolerance: float = 0.005) -> tuple[tuple[Species, ...], float]:
+    """Blade widths scaled (one factor for all species) so that the canopy over a corner patch
+    of the plot lets `target` of vertical rays through; returns the species and the gap
+    fraction reached. Wider blades close the canopy, so the gap falls monotonically with the
+    factor and bisection on its logarithm finds it."""
+    patch_x, patch_y = min(patch_m, extent_x_m), min(patch_m, extent_y_m)
+    inside = (layout.x_m < patch_x) & (layout.y_m < patch_y)
+    patch = Layout(layout.x_m[inside], layout.y_m[inside], layout.yaw_rad[inside],
+                   layout.species[inside])
+    rows = max(1, round(field_m.shape[0] * patch_x / extent_x_m))
+    cols = max(1, round(field_m.shape[1] * patch_y / extent_y_m))
+    patch_field = field_m[:rows, :cols]
+
+    def gap(factor: float) -> float:
+        mesh, _ = build_pasture(patch_field, patch_x, patch_y, patch, widen(species, factor),
+                                seed=seed)
+        return gap_fraction(RayCaster(mesh), patch_x, patch_y, samples=150)
+
+    low, high = np.log(0.05), np.log(20.0)
+    if not gap(np.exp(high)) <= target <= gap(np.exp(low)):
+        raise ValueError(f"gap fraction {target} is out of reach of these plants "
+                         f"({gap(np.exp(high)):.3f}..{gap(np.exp(low)):.3f})")
+    for _ in range(30):
+        middle = (low + high) / 2
+        reached = gap(np.exp(middle))
+        if abs(reached - target) <= tolerance:
+            break
+        low, high = (middle, high) if reached > target else (low, middle)
+    return widen(species, float(np.exp(middle))), reached

@@ -23,16 +23,19 @@ class Species:
     lean_deg: float = 15.0          # angle from vertical at the base
     curl_deg: float = 35.0          # extra bending from base to tip
     spread_m: float = 0.01          # radius of the clump's base
+    tip_width: float = 0.0          # blade width at the tip, relative to the base (0: pointed)
 
 
-# Leaves as effective blades: dense enough that about 45% of vertical rays reach the ground at
-# 250 plants per m^2 (thinner canopies let most LiDAR returns come from the soil).
+# Leaves as effective blades of an upright sward (tall fescue): dense enough to close most of the
+# canopy at 250 plants per m^2 (thinner canopies let most LiDAR returns come from the soil), with
+# blunt tips that bend little near the top, so a flight sees the plant tops. The lidar stage
+# scales all widths to a chosen gap fraction (`calibrate_gap_fraction`).
 DEFAULT_SPECIES = (
-    Species(32, 0.010, 10.0, 30.0, 0.010),
-    Species(24, 0.015, 20.0, 40.0, 0.015),
-    Species(40, 0.0075, 5.0, 20.0, 0.008),
-    Species(28, 0.0125, 25.0, 50.0, 0.012),
-    Species(36, 0.011, 15.0, 35.0, 0.010),
+    Species(32, 0.010, 10.0, 12.0, 0.010, 0.5),
+    Species(24, 0.015, 20.0, 16.0, 0.015, 0.5),
+    Species(40, 0.0075, 5.0, 8.0, 0.008, 0.5),
+    Species(28, 0.0125, 25.0, 20.0, 0.012, 0.5),
+    Species(36, 0.011, 15.0, 14.0, 0.010, 0.5),
 )
 
 
@@ -51,6 +54,23 @@ def plant_layout(plants: int, extent_x_m: float, extent_y_m: float, species_coun
     rng = np.random.default_rng(seed)
     return Layout(rng.uniform(0, extent_x_m, plants), rng.uniform(0, extent_y_m, plants),
                   rng.uniform(0, 2 * np.pi, plants), rng.integers(0, species_count, plants))
+
+
+def ring_layout(plants_per_m2: float, extent_x_m: float, extent_y_m: float, margin_m: float,
+                species_count: int, seed: int) -> Layout:
+    """Plants of the mowed ring: the plot's density over the band `margin_m` wide around it."""
+    rng = np.random.default_rng(seed)
+    outer = (extent_x_m + 2 * margin_m) * (extent_y_m + 2 * margin_m)
+    count = int(round(plants_per_m2 * (outer - extent_x_m * extent_y_m)))
+    x = np.empty(0)
+    y = np.empty(0)
+    while len(x) < count:
+        cx = rng.uniform(-margin_m, extent_x_m + margin_m, 2 * count)
+        cy = rng.uniform(-margin_m, extent_y_m + margin_m, 2 * count)
+        ring = (cx < 0) | (cx >= extent_x_m) | (cy < 0) | (cy >= extent_y_m)
+        x, y = np.concatenate([x, cx[ring]]), np.concatenate([y, cy[ring]])
+    return Layout(x[:count], y[:count], rng.uniform(0, 2 * np.pi, count),
+                  rng.integers(0, species_count, count))
 
 
 def field_at(field_m: np.ndarray, extent_x_m: float, extent_y_m: float, x_m: np.ndarray,
@@ -83,7 +103,8 @@ def _blade_shapes(species: Species, segments: int, rng: np.random.Generator, cou
     centre = np.stack([horizontal * np.cos(azimuth), horizontal * np.sin(azimuth), vertical],
                       axis=-1)
     base = np.stack([base_r * np.cos(base_a), base_r * np.sin(base_a)], axis=-1)
-    width = species.width_m * (1.0 - t)[None, None, :] * np.ones_like(vertical)
+    taper = 1.0 - (1.0 - species.tip_width) * t
+    width = species.width_m * taper[None, None, :] * np.ones_like(vertical)
     return centre, base, width, azimuth[..., 0]
 
 
@@ -97,17 +118,24 @@ class Mesh:
 def build_pasture(field_m: np.ndarray, extent_x_m: float, extent_y_m: float, layout: Layout,
                   species: tuple[Species, ...] = DEFAULT_SPECIES, margin_m: float = 1.5,
                   tilt_deg: float = 0.0, segments: int = 3, seed: int = 0,
+                  ring: Layout | None = None, ring_height_m: float = 0.03,
                   ) -> tuple[Mesh, np.ndarray]:
-    """The day's mesh and each plant's true height (its top after bending, metres).
+    """The day's mesh and each plot plant's true height (its top after bending, metres).
 
     The ground is z = tan(tilt) x over the plot plus `margin_m` all round (the mowed ring,
-    bare); plants stand vertically on it. `seed` fixes the blade shapes, so the same layout and
-    seed give the same plants every day, only scaled.
+    bare unless `ring` plants stand on it at `ring_height_m`); plants stand vertically on it.
+    `seed` fixes the blade shapes, so the same layout and seed give the same plants every day,
+    only scaled.
     """
     rng = np.random.default_rng(seed)
     slope = np.tan(np.radians(tilt_deg))
+    plot_plants = len(layout.x_m)
     target = np.maximum(field_at(field_m, extent_x_m, extent_y_m, layout.x_m, layout.y_m),
                         1e-3)
+    if ring is not None:
+        layout = Layout(*(np.concatenate([getattr(layout, f), getattr(ring, f)])
+                          for f in ("x_m", "y_m", "yaw_rad", "species")))
+        target = np.concatenate([target, np.full(len(ring.x_m), ring_height_m)])
     lo_x, lo_y = -margin_m, -margin_m
     hi_x, hi_y = extent_x_m + margin_m, extent_y_m + margin_m
     ground_v = np.array([[lo_x, lo_y, slope * lo_x], [hi_x, lo_y, slope * hi_x],
@@ -146,4 +174,4 @@ def build_pasture(field_m: np.ndarray, extent_x_m: float, extent_y_m: float, lay
         heights[members] = target[members]
     mesh = Mesh(np.concatenate(vertices).astype(np.float32),
                 np.concatenate(faces).astype(np.uint32), ground_triangles=2)
-    return mesh, heights
+    return mesh, heights[:plot_plants]

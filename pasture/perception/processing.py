@@ -8,8 +8,11 @@ the cloud raise `PointCloudError`, which the stage turns into an error naming th
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from scipy import ndimage
@@ -121,6 +124,126 @@ PLANE_FITS: dict[str, Callable[[np.ndarray], Plane]] = {
 }
 
 
+class Ground(Protocol):
+    """What heights are measured from: a plane, or a surface of any shape."""
+
+    def height(self, points: np.ndarray) -> np.ndarray: ...
+
+    @property
+    def tilt_deg(self) -> float: ...
+
+
+@dataclass(frozen=True)
+class GroundSurface:
+    """Uneven ground: heights at the nodes of a regular grid (node (i, j) at origin + (i, j) x
+    `node_m`), bilinear between nodes and held at the edge value beyond; heights above it are
+    vertical."""
+
+    origin_xy: tuple[float, float]
+    node_m: float
+    nodes_z: np.ndarray             # (nx, ny), no gaps
+    plane: Plane                    # the nodes' orthogonal fit, for the overall tilt
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        points = np.asarray(points, np.float64)
+        nx, ny = self.nodes_z.shape
+        u = np.clip((points[:, 0] - self.origin_xy[0]) / self.node_m, 0, nx - 1)
+        v = np.clip((points[:, 1] - self.origin_xy[1]) / self.node_m, 0, ny - 1)
+        i = np.minimum(u.astype(np.int64), max(nx - 2, 0))
+        j = np.minimum(v.astype(np.int64), max(ny - 2, 0))
+        fu, fv = u - i, v - j
+        z = self.nodes_z
+        i1, j1 = np.minimum(i + 1, nx - 1), np.minimum(j + 1, ny - 1)
+        ground = ((1 - fu) * (1 - fv) * z[i, j] + fu * (1 - fv) * z[i1, j]
+                  + (1 - fu) * fv * z[i, j1] + fu * fv * z[i1, j1])
+        return points[:, 2] - ground
+
+    @property
+    def tilt_deg(self) -> float:
+        return self.plane.tilt_deg
+
+
+def _node_medians(points: np.ndarray, origin: np.ndarray, node_m: float,
+                  shape: tuple[int, int]) -> np.ndarray:
+    """Median z of the points nearest each node (NaN where none)."""
+    index = np.rint((points[:, :2] - origin) / node_m).astype(np.int64)
+    index = np.clip(index, 0, np.array(shape) - 1)
+    flat = index[:, 0] * shape[1] + index[:, 1]
+    order = np.lexsort((points[:, 2], flat))
+    flat, z = flat[order], points[order, 2]
+    counts = np.bincount(flat, minlength=shape[0] * shape[1])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    medians = np.full(shape[0] * shape[1], np.nan)
+    occupied = np.flatnonzero(counts)
+    low = starts[occupied] + (counts[occupied] - 1) // 2
+    high = starts[occupied] + counts[occupied] // 2
+    medians[occupied] = (z[low] + z[high]) / 2
+    return medians.reshape(shape)
+
+
+def _lowest_per_cell(points: np.ndarray, cell_m: float) -> np.ndarray:
+    """The lowest point of each `cell_m` square: what the cloth can rest on under a canopy."""
+    cell = np.floor((points[:, :2] - points[:, :2].min(axis=0)) / cell_m).astype(np.int64)
+    flat = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
+    order = np.lexsort((points[:, 2], flat))
+    first = np.concatenate([[True], np.diff(flat[order]) != 0])
+    return points[order[first]]
+
+
+@contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """CSF's C++ code prints its progress on file descriptor 1."""
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 1)
+            yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
+                 class_threshold_m: float = 0.03, node_m: float = 0.25, rigidness: int = 2,
+                 thinning_m: float = 0.05) -> GroundSurface:
+    """The cloth simulation filter (Zhang et al. 2016, PyPI `cloth-simulation-filter`): a cloth
+    dropped on the inverted cloud settles on the ground. CSF collides each cloth particle with
+    its nearest point, so under a dense canopy it is given only the lowest point per
+    `thinning_m` cell; the minima it classes as ground give a first surface, and the median of
+    every point within `class_threshold_m` of that surface, per `node_m` node, the final one
+    (minima alone would sit about two noise sigmas low)."""
+    import CSF
+
+    points = check_points(points, "ground points")
+    lowest = _lowest_per_cell(points, thinning_m)
+    csf = CSF.CSF()
+    csf.params.bSloopSmooth = False
+    csf.params.cloth_resolution = cloth_resolution_m
+    csf.params.class_threshold = class_threshold_m
+    csf.params.rigidness = rigidness
+    csf.setPointCloud(lowest)
+    ground, other = CSF.VecInt(), CSF.VecInt()
+    with _quiet_stdout():
+        csf.do_filtering(ground, other, exportCloth=False)
+    found = lowest[np.asarray(ground, dtype=np.int64)]
+    if len(found) < 3:
+        raise PointCloudError("cloth ground filter: fewer than 3 ground points found")
+    _require_spread(found, "ground points")
+    origin = points[:, :2].min(axis=0)
+    shape = tuple(int(n) for n in np.ceil((points[:, :2].max(axis=0) - origin) / node_m) + 1)
+    level = Plane((0.0, 0.0, 1.0), 0.0)
+    first = GroundSurface((float(origin[0]), float(origin[1])), node_m,
+                          fill_empty(_node_medians(found, origin, node_m, shape)), level)
+    near = points[np.abs(first.height(points)) <= class_threshold_m]
+    nodes_z = fill_empty(_node_medians(near, origin, node_m, shape))
+    ij = np.stack(np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij"), -1)
+    nodes = np.column_stack([origin + ij.reshape(-1, 2) * node_m, nodes_z.ravel()])
+    return GroundSurface(first.origin_xy, node_m, nodes_z, fit_orthogonal(nodes))
+
+
+GROUND_FITS = (*PLANE_FITS, "cloth")
+
+
 @dataclass(frozen=True)
 class RasterGrid:
     """The map grid: `rows` cells along x from `origin_x`, `cols` along y from `origin_y`."""
@@ -198,27 +321,28 @@ def smooth(raster: np.ndarray) -> np.ndarray:
 class PlotHeights:
     """A flight's plot points as heights above the fitted ground, ready to rasterise."""
 
-    plane: Plane
+    ground: Ground
     cells: np.ndarray               # flat map cell of each kept point
-    heights_m: np.ndarray           # heights above the plane of the plot's kept points
-    ground_noise_m: float           # std of perimeter heights about the plane
+    heights_m: np.ndarray           # heights above the ground of the plot's kept points
+    ground_noise_m: float           # std of perimeter heights about the ground
 
 
 @dataclass(frozen=True)
 class Heightmap:
-    plane: Plane
-    point_heights_m: np.ndarray     # heights above the plane of the plot's kept points
+    ground: Ground
+    point_heights_m: np.ndarray     # heights above the ground of the plot's kept points
     raw_m: np.ndarray               # per-cell statistic, NaN where empty
     processed_m: np.ndarray         # filled, median then mean filtered
-    ground_noise_m: float           # std of perimeter heights about the plane
+    ground_noise_m: float           # std of perimeter heights about the ground
 
 
 def plot_heights(points: np.ndarray, grid: RasterGrid, fit: str = "least_squares",
                  crop_margin_m: float = 1.0, ground_sigmas: float | None = 4.0) -> PlotHeights:
     """Crop the cloud to the plot plus `crop_margin_m`, fit the ground plane on the points in
-    that margin (the mowed perimeter) and take the plot points' heights above it; plot points
-    lower than `ground_sigmas` x the perimeter's spread are ground returns and dropped (None
-    keeps them)."""
+    that margin (the mowed perimeter), or with `fit="cloth"` find the ground surface under the
+    whole cropped cloud, and take the plot points' heights above it; plot points lower than
+    `ground_sigmas` x the perimeter's spread are ground returns and dropped (None keeps
+    them)."""
     points = check_points(points)
     lo_x, lo_y = grid.origin_x_m - crop_margin_m, grid.origin_y_m - crop_margin_m
     hi_x = grid.origin_x_m + grid.extent_x_m + crop_margin_m
@@ -233,23 +357,25 @@ def plot_heights(points: np.ndarray, grid: RasterGrid, fit: str = "least_squares
     if len(perimeter) == 0:
         raise PointCloudError(f"no perimeter points: nothing within {crop_margin_m} m outside "
                               "the plot to fit the ground plane on")
-    try:
-        plane = PLANE_FITS[fit](perimeter)
-    except KeyError:
-        raise ValueError(f"unknown plane fit {fit!r}; known: {', '.join(PLANE_FITS)}") from None
-    ground_noise = float(np.std(plane.height(perimeter)))
+    if fit == "cloth":
+        ground: Ground = cloth_ground(cropped)
+    elif fit in PLANE_FITS:
+        ground = PLANE_FITS[fit](perimeter)
+    else:
+        raise ValueError(f"unknown ground fit {fit!r}; known: {', '.join(GROUND_FITS)}")
+    ground_noise = float(np.std(ground.height(perimeter)))
     plot_points = cropped[in_plot]
-    heights = plane.height(plot_points)
+    heights = ground.height(plot_points)
     if ground_sigmas is not None:
         keep = heights >= ground_sigmas * ground_noise
         plot_points, heights = plot_points[keep], heights[keep]
-    return PlotHeights(plane, grid.cells(plot_points), heights, ground_noise)
+    return PlotHeights(ground, grid.cells(plot_points), heights, ground_noise)
 
 
 def heightmap(plot: PlotHeights, grid: RasterGrid, statistic: str | float) -> Heightmap:
     """Rasterise with one statistic, fill and filter."""
     raw = rasterise(plot.cells, plot.heights_m, grid, statistic)
-    return Heightmap(plot.plane, plot.heights_m, raw, smooth(fill_empty(raw)),
+    return Heightmap(plot.ground, plot.heights_m, raw, smooth(fill_empty(raw)),
                      plot.ground_noise_m)
 
 
@@ -262,20 +388,25 @@ def heightmap_from_cloud(points: np.ndarray, grid: RasterGrid, statistic: str | 
 
 
 def growth_errors(percentiles: dict[str, np.ndarray], truth_mean: np.ndarray,
-                  days: np.ndarray, deltas: list[int]) -> dict[str, dict[str, float]]:
+                  days: np.ndarray, deltas: list[int],
+                  pooled: bool = False) -> dict[str, dict[str, float]]:
     """100 x sum |measured growth - true growth| / sum |true growth| over flight pairs `delta`
     days apart, per percentile series of point heights (the paper's field comparison);
-    `days` are the flights' day numbers, `truth_mean` the true field mean per flight."""
+    `days` are the flights' day numbers, `truth_mean` the true field mean per flight. With
+    `pooled`, also over the pairs of all deltas together (key "pooled")."""
     days = np.asarray(days)
     result: dict[str, dict[str, float]] = {}
     for name, series in percentiles.items():
-        per_delta = {}
+        per_delta, errors, totals = {}, 0.0, 0.0
         for delta in deltas:
             first, second = np.nonzero(days[None, :] - days[:, None] == delta)
             true = truth_mean[second] - truth_mean[first]
             if len(first) and np.abs(true).sum() > 0:
                 measured = series[second] - series[first]
-                per_delta[f"delta_{delta}"] = float(
-                    100 * np.abs(measured - true).sum() / np.abs(true).sum())
+                error = np.abs(measured - true).sum()
+                per_delta[f"delta_{delta}"] = float(100 * error / np.abs(true).sum())
+                errors, totals = errors + error, totals + np.abs(true).sum()
+        if pooled and totals > 0:
+            per_delta["pooled"] = float(100 * errors / totals)
         result[name] = per_delta
     return result
