@@ -154,6 +154,28 @@ stages:
       - metrics/perception.json:
           cache: false
 
+  plan:
+    cmd: python -m stages.plan
+    deps:
+      - data/processed/heightmaps
+      - data/models
+      - metrics/evaluate.json
+      - pasture/planning
+      - pasture/evaluation
+      - stages/plan.py
+      - stages/trials.py
+      - flows/trials.py
+    params:
+      - plan
+      - sequences.alpha
+    outs:
+      - data/plan
+      - plots/plan:
+          cache: false
+    metrics:
+      - metrics/plan.json:
+          cache: false
+
 plots:
   - plots/height/history.png
   - plots/synthesize/example_maps.png
@@ -179,3 +201,8 @@ plots:
   - plots/perception/top_view.png
   - plots/perception/heightmaps.png
   - plots/perception/histograms.png
+  - Error after deployment against deployment days (mm):
+      template: linear
+      x: days
+      y:
+        plots/plan/budget_curve.csv: [intermittent, intermittent_submodular, heuristic, random, lawnmower]

@@ -147,5 +147,32 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
     mc_chunk: 4
     seed: 13
 
+plan:                             # Monte Carlo trials of deployment policies (the paper's set-up)
+  model: simvp                    # trained model whose MC-dropout forecast is planned on
+  delta: 1                        # its stride; the horizon is its alpha frames
+  trials: 50
+  seed: 21
+  mc_samples: 10
+  policies: [intermittent, intermittent_submodular, heuristic, random, lawnmower]
+  budget:
+    days: [5, 12]                 # l ~ U{5..12}
+    per_day: [4, 9, 16, 25, 36, 49, 64]   # l_t; robots = l_t * l
+  robots: {noise_mm: [2.0, 8.0], cost: [0.5, 1.5]}   # uniform ranges per robot
+  paper:                          # the paper's objective (intermittent)
+    w1: [5.0, 10.0]               # waiting penalty weights, one set of trials each
+    w2: 0.1
+    w3: 1.0
+    distance_floor_m: 0.1         # co-located picks are this far apart, not log 0
+    variance_scale_mm: 10.0       # variances in cm^2 in the objective
+  variance_reduction: {footprint_m: 0.3, tau_days: 2.0}   # intermittent_submodular
+  update:                         # measurements -> corrected forecast -> 10 more steps
+    footprint_cells: 1
+    length_m: 1.0
+    tau_days: 3.0
+    leads: 10
+  budget_curve: {per_day: 16, days: [2, 4, 6, 8, 10, 12], instances: 5}
+  runner: prefect                 # prefect: trials as Prefect tasks on a process pool; local
+  workers: 2
+
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

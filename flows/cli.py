@@ -5,6 +5,8 @@
     pasture stages                   the DVC stages in run order, with their upstream stages
     pasture env                      shell exports of the hermetic environment
     pasture profile paper            `dvc exp run -S` arguments of profiles/paper.yaml
+    pasture plan --origin 2020-07-01 --days 6 --per-day 16 --out plans/0701
+                                     a deployment plan for the forecast from a day (CSV, GeoJSON)
 """
 
 from __future__ import annotations
@@ -36,6 +38,18 @@ def main(argv: list[str] | None = None) -> int:
     commands.add_parser("env", help="print the hermetic environment as shell exports")
     profile = commands.add_parser("profile", help="print `dvc exp run -S` args of a profile")
     profile.add_argument("name", help="a file profiles/<name>.yaml")
+    plan = commands.add_parser("plan", help="write a deployment plan for a forecast")
+    plan.add_argument("--origin", required=True, help="last input day of the forecast, YYYY-MM-DD")
+    plan.add_argument("--days", type=int, required=True, help="deployment days at most (l)")
+    plan.add_argument("--per-day", type=int, required=True, help="picks a day at most (l_t)")
+    plan.add_argument("--policy", default="intermittent",
+                      choices=["intermittent", "intermittent_submodular", "heuristic", "random",
+                               "lawnmower"])
+    plan.add_argument("--w1", type=float, default=None,
+                      help="waiting penalty (default: the first plan.paper.w1)")
+    plan.add_argument("--team", type=Path, default=None,
+                      help="CSV of robots (noise_mm, cost); default: a random team per params")
+    plan.add_argument("--out", type=Path, required=True, help="folder for plan.csv, plan.geojson")
     args = parser.parse_args(argv)
 
     if args.command == "env":
@@ -45,6 +59,21 @@ def main(argv: list[str] | None = None) -> int:
         from stages.profiles import set_arguments
 
         print(" ".join(set_arguments(Path("profiles") / f"{args.name}.yaml")))
+        return 0
+    if args.command == "plan":
+        from pasture.errors import InputError
+        from stages.deployment import describe, write_plan
+        from stages.params import ParamsError, load_params
+
+        try:
+            params = load_params()
+            w1 = args.w1 if args.w1 is not None else params.plan.paper.w1[0]
+            table = write_plan(params, args.origin, args.days, args.per_day, args.policy, w1,
+                               args.team, args.out)
+        except (InputError, ParamsError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(describe(table))
         return 0
     if args.command == "serve":
         # Schedules live in a Prefect server; a temporary per-process API cannot hold them.

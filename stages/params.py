@@ -393,6 +393,84 @@ class PerceiveParams(Section):
     prediction: PredictionFromCloudsParams = PredictionFromCloudsParams()
 
 
+# --- planning -----------------------------------------------------------------------------------
+PlanPolicy = Literal["intermittent", "intermittent_submodular", "heuristic", "random", "lawnmower"]
+
+
+class PlanBudgetParams(Section):
+    days: list[int] = Field(default=[5, 12], min_length=2, max_length=2,
+                            description="l drawn uniformly from this inclusive range")
+    per_day: list[int] = Field(default=[4, 9, 16, 25, 36, 49, 64], min_length=1,
+                               description="l_t drawn from these")
+
+    @model_validator(mode="after")
+    def _positive(self) -> PlanBudgetParams:
+        if not 1 <= self.days[0] <= self.days[1]:
+            raise ValueError("days must be [low, high] with 1 <= low <= high")
+        if min(self.per_day) < 1:
+            raise ValueError("per_day budgets must be at least 1")
+        return self
+
+
+class PlanRobotParams(Section):
+    noise_mm: list[float] = Field(default=[2.0, 8.0], min_length=2, max_length=2,
+                                  description="sensing noise drawn uniformly from this range")
+    cost: list[float] = Field(default=[0.5, 1.5], min_length=2, max_length=2,
+                              description="cost weights drawn uniformly from this range")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PlanRobotParams:
+        if not (0 <= self.noise_mm[0] <= self.noise_mm[1] and 0 < self.cost[0] <= self.cost[1]):
+            raise ValueError("noise_mm and cost must be [low, high] ranges (noise >= 0, cost > 0)")
+        return self
+
+
+class PaperObjectiveParams(Section):
+    w1: list[float] = Field(default=[5.0, 10.0], min_length=1, description="waiting penalties")
+    w2: float = 0.1
+    w3: float = 1.0
+    distance_floor_m: float = Field(default=0.1, gt=0)
+    variance_scale_mm: float = Field(default=10.0, gt=0, description="variance in cm^2")
+
+
+class VarianceReductionParams(Section):
+    footprint_m: float = Field(default=0.3, gt=0)
+    tau_days: float = Field(default=2.0, gt=0)
+
+
+class UpdateParams(Section):
+    footprint_cells: int = Field(default=1, ge=0, description="measurement window half-width")
+    length_m: float = Field(default=1.0, gt=0, description="residual correlation length")
+    tau_days: float = Field(default=3.0, gt=0, description="residual correlation time")
+    leads: int = Field(default=10, ge=1, description="predicted steps scored after the horizon")
+
+
+class BudgetCurveParams(Section):
+    per_day: int = Field(default=16, ge=1)
+    days: list[int] = Field(default=[2, 4, 6, 8, 10, 12], min_length=2)
+    instances: int = Field(default=5, ge=1)
+
+
+class PlanParams(Section):
+    model: Literal["convlstm_unet", "simvp"] = "simvp"
+    delta: int = Field(default=1, ge=1, description="the trained stride forecasting the horizon")
+    trials: int = Field(default=50, ge=1)
+    seed: int = Field(default=21, ge=0)
+    mc_samples: int = Field(default=10, ge=2)
+    policies: list[PlanPolicy] = Field(
+        default=["intermittent", "intermittent_submodular", "heuristic", "random", "lawnmower"],
+        min_length=1)
+    budget: PlanBudgetParams = PlanBudgetParams()
+    robots: PlanRobotParams = PlanRobotParams()
+    paper: PaperObjectiveParams = PaperObjectiveParams()
+    variance_reduction: VarianceReductionParams = VarianceReductionParams()
+    update: UpdateParams = UpdateParams()
+    budget_curve: BudgetCurveParams = BudgetCurveParams()
+    runner: Literal["prefect", "local"] = Field(
+        default="prefect", description="trials as Prefect tasks, or a plain process pool")
+    workers: int = Field(default=2, ge=1)
+
+
 # --- mlflow -------------------------------------------------------------------------------------
 class TrackingParams(Section):
     experiment: str = Field(default="pasture", min_length=1)
@@ -408,6 +486,7 @@ class Params(Section):
     evaluate: EvaluateParams = EvaluateParams()
     lidar: LidarParams = LidarParams()
     perceive: PerceiveParams = PerceiveParams()
+    plan: PlanParams = PlanParams()
     tracking: TrackingParams = TrackingParams()
 
     @model_validator(mode="after")
@@ -417,6 +496,14 @@ class Params(Section):
                     and self.sequences.condition != "climatology"):
                 raise ValueError(f"train.{model}.climatology_anchor needs "
                                  "sequences.condition: climatology")
+        return self
+
+    @model_validator(mode="after")
+    def _plan_uses_a_trained_model(self) -> Params:
+        if self.plan.model not in self.train.models or self.plan.delta not in self.sequences.deltas:
+            raise ValueError(f"plan.model {self.plan.model!r} at plan.delta {self.plan.delta} is "
+                             f"not trained (train.models {self.train.models}, sequences.deltas "
+                             f"{self.sequences.deltas})")
         return self
 
 

@@ -222,3 +222,76 @@ def percentile_tables_figure(percentiles: pd.DataFrame, truth_mean_mm: np.ndarra
         shown.auto_set_font_size(False)
         shown.set_fontsize(7)
     _save(figure, path)
+
+
+def policy_boxplots_figure(table: pd.DataFrame, baseline: pd.DataFrame, w1: float,
+                           path: Path) -> None:
+    """The paper's box plots over trials: utility, collected uncertainty, waiting penalty,
+    and the forecast error after the deployment (with no deployment for reference)."""
+    policies = list(dict.fromkeys(table["policy"]))
+    panels = [("utility", "utility"), ("uncertainty", "collected uncertainty"),
+              ("waiting", "waiting penalty"), ("post_error_mm", "error after deployment (mm)")]
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 4))
+    for axis, (column, title) in zip(axes, panels, strict=True):
+        groups = [table.loc[table["policy"] == p, column].to_numpy() for p in policies]
+        labels = list(policies)
+        if column == "post_error_mm":
+            groups.append(baseline[column].to_numpy())
+            labels.append("no_deployment")
+        axis.boxplot(groups, tick_labels=labels)
+        axis.tick_params(axis="x", rotation=35)
+        axis.set_title(title)
+    figure.suptitle(f"{table['trial'].nunique()} trials, w1 = {w1:g}")
+    _save(figure, path)
+
+
+def deployment_maps_figure(variance: np.ndarray, plans: dict, path: Path) -> None:
+    """Deployments over the predicted variance maps on 9 days of the horizon (3 x 3)."""
+    days = np.unique(np.round(np.linspace(0, len(variance) - 1, 9)).astype(int))
+    figure, axes = plt.subplots(3, 3, figsize=(11, 10), squeeze=False)
+    markers = {"intermittent": ("x", "white"), "heuristic": ("+", "red")}
+    for axis, day in zip(axes.ravel(), days, strict=False):
+        shown = axis.imshow(variance[day].T, origin="lower", cmap="magma")
+        figure.colorbar(shown, ax=axis, fraction=0.046, label="variance (mm$^2$)")
+        for name, plan in plans.items():
+            on_day = plan.day == day
+            marker, colour = markers.get(name, ("o", "cyan"))
+            axis.scatter(plan.row[on_day], plan.col[on_day], marker=marker, c=colour, s=18,
+                         label=f"{name} ({int(on_day.sum())})")
+        axis.set(title=f"horizon day {day + 1}", xticks=[], yticks=[])
+        axis.legend(loc="upper right", fontsize=6)
+    for axis in axes.ravel()[len(days):]:
+        axis.axis("off")
+    _save(figure, path)
+
+
+def error_raster_figure(error_maps: dict[str, np.ndarray], intermittent: str,
+                        path: Path) -> None:
+    """Per-location RMSE of the forecast after deployment, averaged over trials."""
+    panels = [(name, error_maps[name]) for name in ("no_deployment", intermittent, "heuristic")
+              if name in error_maps]
+    if intermittent in error_maps and "heuristic" in error_maps:
+        panels.append(("intermittent - heuristic", error_maps[intermittent]
+                       - error_maps["heuristic"]))
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.8), squeeze=False)
+    top = max(float(np.max(m)) for n, m in panels if " - " not in n)
+    for axis, (name, image) in zip(axes[0], panels, strict=True):
+        difference = " - " in name
+        limit = float(np.max(np.abs(image))) if difference else top
+        shown = axis.imshow(image.T, origin="lower", cmap="RdBu_r" if difference else "viridis",
+                            vmin=-limit if difference else 0, vmax=limit)
+        figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
+        axis.set(title=name, xticks=[], yticks=[])
+    _save(figure, path)
+
+
+def budget_curve_figure(means: pd.DataFrame, per_day: int, path: Path) -> None:
+    """Error after deployment against the number of deployment days, per policy."""
+    figure, axis = plt.subplots(figsize=(6.5, 4.2))
+    for policy in means.columns:
+        if means[policy].notna().any():
+            axis.plot(means.index, means[policy], marker="o", label=policy)
+    axis.set(xlabel="deployment days (l)", ylabel="error after deployment (mm)",
+             title=f"budget curve, {per_day} picks a day")
+    axis.legend()
+    _save(figure, path)

@@ -1,0 +1,110 @@
+"""The paper's Algorithm 1 with exact marginal gains, lazy evaluation where the objective is
+submodular, and a brute force that gives the optimum of tiny instances."""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from pasture.planning.problem import Feasibility, Instance, Plan, PlanningError
+
+
+@dataclass(frozen=True)
+class GreedyResult:
+    plan: Plan
+    gains: np.ndarray       # the marginal gain of each pick when it was made
+
+
+def greedy(instance: Instance, objective, lazy: bool | None = None,
+           fill_budget: bool = True) -> GreedyResult:
+    """Pick the feasible element of largest exact marginal gain until the budget is spent
+    (`fill_budget`, Algorithm 1) or no pick gains anything. Ties go to the larger variance.
+    `lazy` (default: where the objective is submodular) re-evaluates only the best stale
+    bound; asking for it on a non-submodular objective is an error."""
+    lazy = objective.submodular if lazy is None else lazy
+    if lazy and not objective.submodular:
+        raise PlanningError(f"lazy evaluation needs a submodular objective; {objective.name!r} "
+                            "is not")
+    feasibility = Feasibility(instance, objective.robot_order(instance))
+    state = objective.state(instance)
+    picks, gains = [], []
+    if lazy:
+        _lazy_picks(instance, objective, state, feasibility, picks, gains, fill_budget)
+    else:
+        variance = np.asarray(instance.variance_mm2)
+        while True:
+            open_days = feasibility.open_days()
+            if not open_days.any():
+                break
+            gain, from_back = state.gains(feasibility)
+            gain[~open_days] = -np.inf
+            best = gain.max()
+            if not np.isfinite(best) or (not fill_budget and best <= 0):
+                break
+            ties = gain >= best - 1e-12 * max(1.0, abs(best))
+            flat = int(np.argmax(np.where(ties, variance, -np.inf)))
+            day, row, col = np.unravel_index(flat, gain.shape)
+            robot = feasibility.take(int(day), bool(from_back[day, row, col]))
+            state.add(int(day), int(row), int(col), robot)
+            picks.append((int(day), int(row), int(col), robot))
+            gains.append(float(best))
+    return GreedyResult(Plan.of(picks), np.array(gains))
+
+
+def _lazy_picks(instance: Instance, objective, state, feasibility: Feasibility, picks: list,
+                gains: list, fill_budget: bool) -> None:
+    """Lazy greedy: a stale gain bounds the current one from above (submodularity, and a
+    day's next robot is never better than the one the bound was computed with)."""
+    initial, _ = state.gains(feasibility)
+    shape = initial.shape
+    noise = instance.robots.noise_mm
+    heap = [(-g, i) for i, g in enumerate(initial.ravel())]
+    heapq.heapify(heap)
+    while heap:
+        open_days = feasibility.open_days()
+        if not open_days.any():
+            break
+        bound, flat = heapq.heappop(heap)
+        day, row, col = (int(v) for v in np.unravel_index(flat, shape))
+        if not open_days[day]:
+            continue  # closed days never reopen
+        robot = feasibility.next_robot(day)
+        gain = state.gain(day, row, col, float(noise[robot]))
+        if heap and gain < -heap[0][0] - 1e-12 * max(1.0, abs(gain)):
+            heapq.heappush(heap, (-gain, flat))
+            continue
+        if not fill_budget and gain <= 0:
+            break
+        feasibility.add(day, robot)
+        state.add(day, row, col, robot)
+        picks.append((day, row, col, robot))
+        gains.append(gain)
+
+
+def brute_force(instance: Instance, objective) -> tuple[Plan, float]:
+    """The best feasible plan by enumeration over the explicit ground set (days x cells x
+    robots): for instances of a few dozen elements only."""
+    days, rows, cols = instance.shape
+    elements = list(itertools.product(range(days), range(rows), range(cols),
+                                      range(len(instance.robots))))
+    if len(elements) > 40:
+        raise PlanningError(f"brute force over {len(elements)} elements is too large")
+    budget = instance.budget
+    most = budget.per_day * budget.days
+    best_plan, best_value = Plan.of([]), objective.value(instance, Plan.of([]))
+    for size in range(1, most + 1):
+        for subset in itertools.combinations(elements, size):
+            day = np.array([e[0] for e in subset])
+            per_day = np.bincount(day, minlength=days)
+            if per_day.max() > budget.per_day or (per_day > 0).sum() > budget.days:
+                continue
+            if len({(e[0], e[3]) for e in subset}) < size:
+                continue
+            plan = Plan.of(list(subset))
+            value = objective.value(instance, plan)
+            if value > best_value:
+                best_plan, best_value = plan, value
+    return best_plan, best_value

@@ -1,0 +1,81 @@
+"""Deployment policies by name (`POLICIES`): each maps an instance, an objective (for its
+preferred robot order, and for `intermittent` the set function it maximises) and a random
+generator to a feasible plan. Robots are handed out through the same oracle for all."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from pasture.planning.greedy import greedy
+from pasture.planning.problem import Feasibility, Instance, Plan
+
+
+def evenly_spaced_days(horizon: int, days: int) -> np.ndarray:
+    """`days` distinct day indices spread evenly from the first to the last day."""
+    if days == 1:
+        return np.array([0])
+    return np.unique(np.round(np.linspace(0, horizon - 1, days)).astype(np.int64))
+
+
+def lattice(rows: int, cols: int, count: int) -> np.ndarray:
+    """Cell centres of the floor(sqrt(count)) x floor(sqrt(count)) lattice over the field,
+    (k, 2) rows and columns: the paper's fixed pattern for l_t = 4, 9, ..., 64."""
+    side = max(1, int(np.floor(np.sqrt(count))))
+    r = ((np.arange(side) + 0.5) * rows / side).astype(np.int64)
+    c = ((np.arange(side) + 0.5) * cols / side).astype(np.int64)
+    return np.stack(np.meshgrid(r, c, indexing="ij"), axis=-1).reshape(-1, 2)
+
+
+def _assign(instance: Instance, objective, picks: list[tuple[int, int, int]]) -> Plan:
+    feasibility = Feasibility(instance, objective.robot_order(instance))
+    return Plan.of([(d, r, c, feasibility.take(d)) for d, r, c in picks])
+
+
+def intermittent(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+    return greedy(instance, objective).plan
+
+
+def heuristic(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+    """Fixed interval days and a fixed lattice of locations, as a person would monitor."""
+    horizon, rows, cols = instance.shape
+    budget = instance.budget
+    cells = lattice(rows, cols, budget.per_day)
+    return _assign(instance, objective, [(int(d), int(r), int(c))
+                                         for d in evenly_spaced_days(horizon, budget.days)
+                                         for r, c in cells])
+
+
+def random_policy(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+    """Random distinct days, random distinct cells on each."""
+    horizon, rows, cols = instance.shape
+    budget = instance.budget
+    days = np.sort(rng.choice(horizon, size=budget.days, replace=False))
+    picks = []
+    for day in days:
+        for flat in rng.choice(rows * cols, size=min(budget.per_day, rows * cols),
+                               replace=False):
+            picks.append((int(day), int(flat // cols), int(flat % cols)))
+    return _assign(instance, objective, picks)
+
+
+def lawnmower(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+    """One boustrophedon sweep over a lattice of all the budget's picks, continued from day to
+    day: fixed-interval days, each taking the next `per_day` points of the sweep."""
+    horizon, rows, cols = instance.shape
+    budget = instance.budget
+    days = evenly_spaced_days(horizon, budget.days)
+    total = budget.per_day * len(days)
+    side_r = max(1, int(np.ceil(np.sqrt(total * rows / cols))))
+    side_c = max(1, int(np.ceil(total / side_r)))
+    r = ((np.arange(side_r) + 0.5) * rows / side_r).astype(np.int64)
+    c = ((np.arange(side_c) + 0.5) * cols / side_c).astype(np.int64)
+    sweep = [(int(ri), int(ci)) for k, ri in enumerate(r) for ci in (c if k % 2 == 0 else c[::-1])]
+    picks = [(int(days[i // budget.per_day]), *sweep[i]) for i in range(total)]
+    return _assign(instance, objective, picks)
+
+
+Policy = Callable[[Instance, object, np.random.Generator], Plan]
+POLICIES: dict[str, Policy] = {"intermittent": intermittent, "heuristic": heuristic,
+                               "random": random_policy, "lawnmower": lawnmower}
