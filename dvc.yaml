@@ -201,6 +201,11 @@ plots:
   - plots/perception/top_view.png
   - plots/perception/heightmaps.png
   - plots/perception/histograms.png
+  - plots/plan/policies_w1_5.png
+  - plots/plan/policies_w1_10.png
+  - plots/plan/deployments.png
+  - plots/plan/error_raster.png
+  - plots/perception/percentile_tables.png
   - Error after deployment against deployment days (mm):
       template: linear
       x: days

@@ -164,7 +164,11 @@ plan:                             # Monte Carlo trials of deployment policies (t
     w3: 1.0
     distance_floor_m: 0.1         # co-located picks are this far apart, not log 0
     variance_scale_mm: 10.0       # variances in cm^2 in the objective
-  variance_reduction: {footprint_m: 0.3, tau_days: 2.0}   # intermittent_submodular
+  variance_reduction:             # intermittent_submodular; footprint and tau as the update model
+    footprint_m: 1.0
+    tau_days: 3.0
+    reference_mm: 10.0            # robot quality q = s^2 / (s^2 + noise^2) at this spread s
+    emphasis_days: 3.0            # weight days towards the horizon end (null: all days alike)
   update:                         # measurements -> corrected forecast -> 10 more steps
     footprint_cells: 1
     length_m: 1.0

@@ -31,3 +31,6 @@ evaluate:
   calibration: {level: 0.9, forecast_every_days: 2, max_pixels: 1000000}
 perceive:
   prediction: {mc_samples: 500, mc_chunk: 50}
+plan:
+  model: convlstm_unet            # the paper's network plans
+  mc_samples: 500

@@ -434,8 +434,11 @@ class PaperObjectiveParams(Section):
 
 
 class VarianceReductionParams(Section):
-    footprint_m: float = Field(default=0.3, gt=0)
-    tau_days: float = Field(default=2.0, gt=0)
+    footprint_m: float = Field(default=1.0, gt=0)
+    tau_days: float = Field(default=3.0, gt=0)
+    reference_mm: float = Field(default=10.0, gt=0, description="spread for robot quality")
+    emphasis_days: float | None = Field(default=3.0, gt=0,
+                                        description="weight days towards the horizon end")
 
 
 class UpdateParams(Section):

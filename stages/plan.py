@@ -206,7 +206,8 @@ def main(params: Params) -> None:
         first_w1 = f"intermittent@w1={settings.paper.w1[0]:g}"
         deployment_maps_figure(figure_trial["std"] ** 2, {
             name: figure_trial["plans"][key] for name, key in
-            (("intermittent", first_w1), ("heuristic", "heuristic"))
+            (("intermittent", first_w1), ("intermittent_submodular", "intermittent_submodular"),
+             ("heuristic", "heuristic"))
             if key in figure_trial["plans"]}, plots / "deployments.png")
         error_raster_figure(error_maps, first_w1, plots / "error_raster.png")
         means = curve.groupby(["days", "policy"])["post_error_mm"].mean().unstack()

@@ -249,15 +249,18 @@ def deployment_maps_figure(variance: np.ndarray, plans: dict, path: Path) -> Non
     """Deployments over the predicted variance maps on 9 days of the horizon (3 x 3)."""
     days = np.unique(np.round(np.linspace(0, len(variance) - 1, 9)).astype(int))
     figure, axes = plt.subplots(3, 3, figsize=(11, 10), squeeze=False)
-    markers = {"intermittent": ("x", "white"), "heuristic": ("+", "red")}
+    markers = {"intermittent": ("x", "white"), "intermittent_submodular": ("o", "cyan"),
+               "heuristic": ("+", "red")}
     for axis, day in zip(axes.ravel(), days, strict=False):
         shown = axis.imshow(variance[day].T, origin="lower", cmap="magma")
         figure.colorbar(shown, ax=axis, fraction=0.046, label="variance (mm$^2$)")
         for name, plan in plans.items():
             on_day = plan.day == day
             marker, colour = markers.get(name, ("o", "cyan"))
-            axis.scatter(plan.row[on_day], plan.col[on_day], marker=marker, c=colour, s=18,
-                         label=f"{name} ({int(on_day.sum())})")
+            axis.scatter(plan.row[on_day], plan.col[on_day], marker=marker, s=18,
+                         label=f"{name} ({int(on_day.sum())})",
+                         **({"facecolors": "none", "edgecolors": colour} if marker == "o"
+                            else {"c": colour}))
         axis.set(title=f"horizon day {day + 1}", xticks=[], yticks=[])
         axis.legend(loc="upper right", fontsize=6)
     for axis in axes.ravel()[len(days):]:
@@ -268,7 +271,8 @@ def deployment_maps_figure(variance: np.ndarray, plans: dict, path: Path) -> Non
 def error_raster_figure(error_maps: dict[str, np.ndarray], intermittent: str,
                         path: Path) -> None:
     """Per-location RMSE of the forecast after deployment, averaged over trials."""
-    panels = [(name, error_maps[name]) for name in ("no_deployment", intermittent, "heuristic")
+    panels = [(name, error_maps[name]) for name in ("no_deployment", intermittent,
+                                                    "intermittent_submodular", "heuristic")
               if name in error_maps]
     if intermittent in error_maps and "heuristic" in error_maps:
         panels.append(("intermittent - heuristic", error_maps[intermittent]

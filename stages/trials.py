@@ -63,8 +63,7 @@ def objectives(settings: PlanParams, w1: float) -> dict[str, object]:
     paper = settings.paper
     return {"paper": PaperObjective(w1, paper.w2, paper.w3, paper.distance_floor_m,
                                     paper.variance_scale_mm),
-            "variance_reduction": VarianceReduction(settings.variance_reduction.footprint_m,
-                                                    settings.variance_reduction.tau_days)}
+            "variance_reduction": VarianceReduction(**settings.variance_reduction.model_dump())}
 
 
 def horizon_forecast(spec: TrialSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -48,6 +49,8 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params["evaluate"]["calibration"].update(forecast_every_days=60, max_pixels=1000)
     params["lidar"].update(origin="06-10", deltas=[1, 2], plants=3000, ring="mowed",
                            gap_fraction=0.5)
+    params["plan"].update(trials=4, mc_samples=3, budget={"days": [2, 3], "per_day": [4, 9]},
+                          budget_curve={"per_day": 4, "days": [1, 3], "instances": 2})
     params["lidar"]["sensor"].update(horizontal_beams=64, vertical_beams=4, grid_spacing_m=0.5)
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = project_environment(project, home)
@@ -61,7 +64,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     assert result.returncode == 0, result.stdout + result.stderr
     for stage in ("weather", "growth", "height", "synthesize", "train@1-convlstm_unet",
                   "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate",
-                  "lidar", "perceive"):
+                  "lidar", "perceive", "plan"):
         assert f"Running stage '{stage}'" in result.stdout
     height = json.loads((project / "metrics/height.json").read_text())
     assert height["sites"] == ["central-iowa"] and height["years"] == [2017, 2020]
@@ -365,3 +368,55 @@ def test_a_bad_cloud_stops_perceive_naming_the_file_and_writes_nothing(project, 
     assert result.returncode == 2
     assert f"{bad.name}/{message}" in result.stderr
     assert [sha256(path) for path in outputs] == before
+
+
+def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(project):
+    project, env, home = project
+    metrics = json.loads((project / "metrics/plan.json").read_text())
+    policies = {"intermittent", "intermittent_submodular", "heuristic", "random", "lawnmower"}
+    for w1 in ("w1_5", "w1_10"):
+        summary = metrics[w1]
+        assert policies | {"no_deployment", "paired_tests"} == set(summary)
+        for policy in policies:
+            values = summary[policy]
+            assert values["utility_mean"] == pytest.approx(values["uncertainty_mean"]
+                                                           - values["waiting_mean"])
+            assert values["post_error_mm_mean"] > 0
+        assert summary["paired_tests"]["intermittent_vs_heuristic"]["trials"] == 4
+    # every policy plans on the same instances, within the same budget
+    trials = pd.read_parquet(project / "data/plan/trials.parquet")
+    planned = trials[trials["policy"] != "no_deployment"]
+    assert planned.groupby("trial")["per_day"].nunique().max() == 1
+    assert (planned["picks"] <= planned["per_day"] * planned["days"]).all()
+    assert (planned["days_used"] <= planned["days"]).all()
+    assert set(trials["trial"]) == {0, 1, 2, 3}
+    assert metrics["seconds_per_plan_largest"] > 0
+    curve = pd.read_csv(project / "plots/plan/budget_curve.csv")
+    assert curve["days"].tolist() == [1, 3] and set(policies) <= set(curve.columns)
+    for plot in ("policies_w1_5.png", "policies_w1_10.png", "deployments.png",
+                 "error_raster.png", "budget_curve.png"):
+        assert (project / "plots/plan" / plot).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_pasture_plan_writes_a_deployment_plan_as_csv_and_geojson(project):
+    project, env, home = project
+    command = [sys.executable, "-m", "flows.cli", "plan", "--origin", "2020-06-10", "--days",
+               "2", "--per-day", "4", "--out", "plans/0610"]
+    result = subprocess.run(command, cwd=project, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    table = pd.read_csv(project / "plans/0610/plan.csv")
+    assert len(table) == 8 and table["date"].nunique() <= 2
+    assert table.groupby("date")["robot"].nunique().tolist() == [4] * table["date"].nunique()
+    assert ((table["x_m"] > 0) & (table["x_m"] < 10) & (table["y_m"] > 0)
+            & (table["y_m"] < 10)).all()
+    assert (pd.to_datetime(table["date"]) > pd.Timestamp("2020-06-10")).all()
+    features = json.loads((project / "plans/0610/plan.geojson").read_text())["features"]
+    np.testing.assert_allclose([f["geometry"]["coordinates"] for f in features],
+                               table[["x_m", "y_m"]].to_numpy(), atol=1e-4)
+    team = project / "team.csv"
+    team.write_text("noise_mm,speed\n1.0,2.0\n")
+    bad = subprocess.run([*command[:-1], "plans/bad", "--team", str(team)], cwd=project,
+                         env=env, capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert "team.csv: missing columns ['cost']" in bad.stderr
+    assert not (project / "plans/bad").exists()

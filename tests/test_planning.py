@@ -82,9 +82,14 @@ def test_paper_parts_add_up_and_co_located_picks_are_finite():
     assert objective.value(problem, Plan.of([(1, 0, 0, 0)])) == -5.0
 
 
-def test_variance_reduction_lazy_and_full_greedy_agree_and_gains_never_rise():
-    problem = instance(days=5, rows=12, cols=10, per_day=4, deployment_days=3, robots=14, seed=3)
-    objective = VarianceReduction(footprint_m=0.2, tau_days=1.5)
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 10_000), emphasis=st.sampled_from([None, 2.0]),
+       footprint=st.sampled_from([0.1, 0.2, 0.4]))
+def test_variance_reduction_lazy_and_full_greedy_agree_and_gains_never_rise(seed, emphasis,
+                                                                            footprint):
+    problem = instance(days=5, rows=12, cols=10, per_day=4, deployment_days=3, robots=14,
+                       seed=seed)
+    objective = VarianceReduction(footprint_m=footprint, tau_days=1.5, emphasis_days=emphasis)
     lazy = greedy(problem, objective, lazy=True)
     full = greedy(problem, objective, lazy=False)
     np.testing.assert_allclose(lazy.gains, full.gains, rtol=1e-9)

@@ -18,13 +18,13 @@ class GreedyResult:
     gains: np.ndarray       # the marginal gain of each pick when it was made
 
 
-def greedy(instance: Instance, objective, lazy: bool | None = None,
+def greedy(instance: Instance, objective, lazy: bool = False,
            fill_budget: bool = True) -> GreedyResult:
     """Pick the feasible element of largest exact marginal gain until the budget is spent
     (`fill_budget`, Algorithm 1) or no pick gains anything. Ties go to the larger variance.
-    `lazy` (default: where the objective is submodular) re-evaluates only the best stale
-    bound; asking for it on a non-submodular objective is an error."""
-    lazy = objective.submodular if lazy is None else lazy
+    By default every candidate's exact gain is kept up to date (vectorised); `lazy`
+    re-evaluates only the best stale bound instead, which is exact only for a submodular
+    objective, so asking for it on another is an error."""
     if lazy and not objective.submodular:
         raise PlanningError(f"lazy evaluation needs a submodular objective; {objective.name!r} "
                             "is not")
@@ -41,11 +41,13 @@ def greedy(instance: Instance, objective, lazy: bool | None = None,
                 break
             gain, from_back = state.gains(feasibility)
             gain[~open_days] = -np.inf
-            best = gain.max()
+            flat = int(np.argmax(gain))
+            best = float(gain.flat[flat])
             if not np.isfinite(best) or (not fill_budget and best <= 0):
                 break
             ties = gain >= best - 1e-12 * max(1.0, abs(best))
-            flat = int(np.argmax(np.where(ties, variance, -np.inf)))
+            if np.count_nonzero(ties) > 1:
+                flat = int(np.argmax(np.where(ties, variance, -np.inf)))
             day, row, col = np.unravel_index(flat, gain.shape)
             robot = feasibility.take(int(day), bool(from_back[day, row, col]))
             state.add(int(day), int(row), int(col), robot)

@@ -9,9 +9,11 @@ guarantee on it and lazy evaluation would be wrong: gains are exact, kept by run
 
 `variance_reduction`: f(S) = sum_{t, p} v_t(p) (1 - prod_{s in S} (1 - rho_s(t, p))), the
 predicted variance removed, where a measurement s by robot r removes the share
-rho_s(t, p) = k(|p - x_s|) exp(-|t - t_s| / tau) v_t(p) / (v_t(p) + sigma_r^2) of what is left
-at p on day t (k: a Gaussian footprint of `footprint_m`; the last factor the scalar Kalman
-gain of a measurement of noise sigma_r). As a weighted coverage function it is monotone and
+rho_s(t, p) = q_r k(|p - x_s|) exp(-|t - t_s| / tau) of what is left at p on day t (k: a
+Gaussian footprint of `footprint_m`; q_r = s^2 / (s^2 + sigma_r^2) the Kalman gain of a
+measurement of noise sigma_r on a field of reference spread s); optionally each day's variance
+is weighted towards the horizon's end (`emphasis_days`). As a weighted coverage function it is
+monotone and
 submodular, so the greedy keeps at least 1 / (1 + p) of the optimum under a p-system; the
 budget here is one with p = per_day (the day limit is not a matroid: with 1 day, two picks on
 day 1 and one on day 2 are both maximal), so 1 / (1 + per_day) is what it guarantees, and lazy
@@ -75,7 +77,7 @@ class PaperGains:
     """Running sums for exact marginal gains of every candidate (t, row, col): with S of size
     k, P = sum_s a_s D_s (D_s = sum of d from s to the others), A(v) = sum_s a_s d(s, v) and
     B(v) = sum_s d(s, v), f(S + v) = (P + A(v) + a_v B(v)) / k - w1 (W + t_v). Each pick costs
-    one pass over the candidates."""
+    a few vectorised passes over the candidates."""
 
     def __init__(self, objective: PaperObjective, instance: Instance) -> None:
         self.objective, self.instance = objective, instance
@@ -90,38 +92,56 @@ class PaperGains:
         gap = np.hypot(dr, dc) * instance.cell_m
         self.log_gap = objective.w2 * np.log(np.maximum(gap, objective.distance_floor_m))
         self.day_index = np.arange(days)
+        self.time_gap = objective.w3 * np.abs(self.day_index[:, None] - self.day_index[None, :])
+        self._robots: tuple[np.ndarray, np.ndarray] | None = None
+        self._weights: tuple[np.ndarray, np.ndarray] | None = None
 
     def value(self) -> float:
         first = self.P / (self.k - 1) if self.k >= 2 else 0.0
         return first - self.objective.w1 * self.W
 
-    def _distance_to(self, day: int, row: int, col: int) -> np.ndarray:
-        rows, cols = self.instance.shape[1:]
-        spatial = self.log_gap[np.abs(np.arange(rows) - row)][:, np.abs(np.arange(cols) - col)]
-        return spatial[None] + self.objective.w3 * np.abs(self.day_index - day)[:, None, None]
+    def _day_weights(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
+        """a = scaled variance / cost of each day's cheapest and dearest free robot, updated
+        only on the days whose robots changed."""
+        cost = self.instance.robots.cost
+        front = np.array([cost[feasibility.next_robot(t)] for t in self.day_index])
+        back = np.array([cost[feasibility.next_robot(t, from_back=True)] for t in self.day_index])
+        if self._weights is None:
+            self._weights = (self.scaled / front[:, None, None], self.scaled / back[:, None, None])
+        else:
+            for t in np.flatnonzero((front != self._robots[0]) | (back != self._robots[1])):
+                self._weights[0][t] = self.scaled[t] / front[t]
+                self._weights[1][t] = self.scaled[t] / back[t]
+        self._robots = (front, back)
+        return self._weights
 
     def gains(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
         """Exact gains of every candidate with the best free robot of its day, and whether that
         robot comes from the back of the day's order (the gain is linear in 1 / cost, so the
         best robot is the cheapest where B >= 0 and the dearest where B < 0)."""
-        cost = self.instance.robots.cost
-        front = np.array([cost[feasibility.next_robot(t)] for t in self.day_index])
-        back = np.array([cost[feasibility.next_robot(t, from_back=True)] for t in self.day_index])
-        waiting = self.objective.w1 * (self.W + self.day_index)[:, None, None]
+        waiting = self.objective.w1 * (self.W + self.day_index)
         if self.k == 0:  # f({v}) = -w1 t_v: no other pick to average distances over
-            gains = np.broadcast_to(-waiting, self.A.shape).copy()
+            gains = np.broadcast_to(-waiting[:, None, None], self.A.shape).copy()
             return gains, np.zeros(self.A.shape, dtype=bool)
-        use_back = self.B < 0
-        a = self.scaled / np.where(use_back, back[:, None, None], front[:, None, None])
-        gains = (self.P + self.A + a * self.B) / self.k - waiting - self.value()
-        return gains, use_back
+        cheapest, dearest = self._day_weights(feasibility)
+        by_cheapest = cheapest * self.B
+        by_dearest = dearest * self.B
+        gains = np.maximum(by_cheapest, by_dearest)
+        gains += self.A
+        gains *= 1.0 / self.k
+        gains += (self.P / self.k - waiting - self.value())[:, None, None]
+        return gains, by_dearest > by_cheapest
 
     def add(self, day: int, row: int, col: int, robot: int) -> None:
         a = self.scaled[day, row, col] / self.instance.robots.cost[robot]
         self.P += self.A[day, row, col] + a * self.B[day, row, col]
-        d = self._distance_to(day, row, col)
-        self.A += a * d
-        self.B += d
+        rows, cols = self.instance.shape[1:]
+        spatial = self.log_gap[np.abs(np.arange(rows) - row)][:, np.abs(np.arange(cols) - col)]
+        temporal = self.time_gap[day][:, None, None]
+        self.A += a * spatial
+        self.A += a * temporal
+        self.B += spatial
+        self.B += temporal
         self.W += day
         self.k += 1
 
@@ -130,19 +150,32 @@ class PaperGains:
 class VarianceReduction:
     footprint_m: float = 0.3
     tau_days: float = 2.0
+    reference_mm: float = 10.0
+    emphasis_days: float | None = None
     truncate: float = 3.0
     name: str = "variance_reduction"
     submodular: bool = True
 
-    def kernel(self, cell_m: float) -> np.ndarray:
+    def quality(self, noise_mm: np.ndarray | float) -> np.ndarray | float:
+        """q_r = s^2 / (s^2 + sigma_r^2): the Kalman gain of the robot's measurement of a
+        field with the reference prediction spread s (`reference_mm`)."""
+        return self.reference_mm**2 / (self.reference_mm**2 + np.square(noise_mm))
+
+    def kernel_1d(self, cell_m: float) -> np.ndarray:
         half = max(0, int(np.ceil(self.truncate * self.footprint_m / cell_m)))
         offsets = np.arange(-half, half + 1) * cell_m
-        return np.exp(-(offsets[:, None] ** 2 + offsets[None, :] ** 2)
-                      / (2 * self.footprint_m**2))
+        return np.exp(-offsets**2 / (2 * self.footprint_m**2))
 
     def time_kernel(self, days: int) -> np.ndarray:
         t = np.arange(days)
         return np.exp(-np.abs(t[:, None] - t[None, :]) / self.tau_days)
+
+    def day_weights(self, days: int) -> np.ndarray:
+        """Weight of each horizon day's variance: 1, or with `emphasis_days` e-folding back
+        from the last day (what a forecast made after the horizon starts from)."""
+        if self.emphasis_days is None:
+            return np.ones(days)
+        return np.exp((np.arange(days) - (days - 1)) / self.emphasis_days)
 
     def value(self, instance: Instance, plan: Plan) -> float:
         state = self.state(instance)
@@ -158,66 +191,73 @@ class VarianceReduction:
 
 
 class VarianceGains:
-    """The remaining share R_t(p) of each variance; a pick multiplies it by (1 - rho) inside
-    its footprint window on every day."""
+    """The remaining share R_t(p) of each variance, and G(t, x), the variance a perfect
+    (q = 1) measurement at (t, x) would remove now: G = sum_t' K_t(t, t') (k * v R)_t'(x).
+    A pick multiplies R by (1 - rho) inside its footprint window on every day, and G changes
+    only within two footprint radii of it, so each pick updates a patch (the Gaussian
+    footprint is separable); a candidate's gain is q of its day's next robot times G."""
 
     def __init__(self, objective: VarianceReduction, instance: Instance) -> None:
         self.objective, self.instance = objective, instance
-        self.variance = np.asarray(instance.variance_mm2, np.float64)
+        days = instance.shape[0]
+        self.variance = (np.asarray(instance.variance_mm2, np.float64)
+                         * objective.day_weights(days)[:, None, None])
         self.remaining = np.ones_like(self.variance)
-        self.kernel = objective.kernel(instance.cell_m)
-        self.half = self.kernel.shape[0] // 2
+        self.kernel_1d = objective.kernel_1d(instance.cell_m)
+        self.kernel = np.outer(self.kernel_1d, self.kernel_1d)
+        self.half = len(self.kernel_1d) // 2
         self.time_kernel = objective.time_kernel(instance.shape[0])
+        self.potential = self._mix(self._spread(self.variance))
+
+    def _spread(self, maps: np.ndarray) -> np.ndarray:
+        """Correlate every day's map with the footprint (zero beyond the field)."""
+        out = ndimage.correlate1d(maps, self.kernel_1d, axis=1, mode="constant")
+        return ndimage.correlate1d(out, self.kernel_1d, axis=2, mode="constant")
+
+    def _mix(self, maps: np.ndarray) -> np.ndarray:
+        return np.tensordot(self.time_kernel, maps, axes=(1, 0))
 
     def value(self) -> float:
         return float(np.sum(self.variance * (1.0 - self.remaining)))
 
-    def _gain_share(self, variance: np.ndarray, noise_mm: float) -> np.ndarray:
-        denominator = variance + noise_mm**2
-        return np.divide(variance, denominator, out=np.zeros_like(variance),
-                         where=denominator > 0)
-
-    def _window(self, row: int, col: int):
+    def _window(self, row: int, col: int, half: int):
         rows, cols = self.instance.shape[1:]
-        h = self.half
-        r0, r1, c0, c1 = max(0, row - h), min(rows, row + h + 1), max(0, col - h), min(cols,
-                                                                                      col + h + 1)
-        kernel = self.kernel[r0 - row + h:r1 - row + h, c0 - col + h:c1 - col + h]
-        return (slice(r0, r1), slice(c0, c1)), kernel
+        return slice(max(0, row - half), min(rows, row + half + 1)), \
+            slice(max(0, col - half), min(cols, col + half + 1))
 
-    def share(self, day: int, row: int, col: int, noise_mm: float):
-        """The window and rho (T, window) of a measurement."""
-        window, kernel = self._window(row, col)
-        variance = self.variance[(slice(None), *window)]
-        rho = (self.time_kernel[day][:, None, None] * kernel[None]
-               * self._gain_share(variance, noise_mm))
-        return window, rho
+    def _rho(self, day: int, row: int, col: int, quality: float):
+        window = self._window(row, col, self.half)
+        h = self.half
+        kernel = self.kernel[window[0].start - row + h:window[0].stop - row + h,
+                             window[1].start - col + h:window[1].stop - col + h]
+        return window, quality * self.time_kernel[day][:, None, None] * kernel[None]
 
     def gain(self, day: int, row: int, col: int, noise_mm: float) -> float:
-        window, rho = self.share(day, row, col, noise_mm)
+        window, rho = self._rho(day, row, col, float(self.objective.quality(noise_mm)))
         region = (slice(None), *window)
         return float(np.sum(self.variance[region] * self.remaining[region] * rho))
 
     def gains(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
-        """Exact gains of every candidate with its day's best free robot: per robot noise, a
-        correlation of v R v / (v + sigma^2) with the footprint, mixed over days."""
         noise = self.instance.robots.noise_mm
         days = self.instance.shape[0]
-        per_day = np.array([noise[feasibility.next_robot(t)] for t in range(days)])
-        gains = np.zeros_like(self.variance)
-        for level in np.unique(per_day):
-            weighted = (self.variance * self.remaining
-                        * self._gain_share(self.variance, float(level)))
-            spread = np.stack([ndimage.correlate(weighted[t], self.kernel, mode="constant")
-                               for t in range(days)])
-            mixed = np.tensordot(self.time_kernel, spread, axes=(1, 0))
-            chosen = per_day == level
-            gains[chosen] = mixed[chosen]
-        return gains, np.zeros(gains.shape, dtype=bool)
+        quality = self.objective.quality(
+            np.array([noise[feasibility.next_robot(t)] for t in range(days)]))
+        return quality[:, None, None] * self.potential, np.zeros(self.potential.shape, bool)
 
     def add(self, day: int, row: int, col: int, robot: int) -> None:
-        window, rho = self.share(day, row, col, float(self.instance.robots.noise_mm[robot]))
-        self.remaining[(slice(None), *window)] *= 1.0 - rho
+        quality = float(self.objective.quality(self.instance.robots.noise_mm[robot]))
+        window, rho = self._rho(day, row, col, quality)
+        region = (slice(None), *window)
+        change = np.zeros_like(self.variance[(slice(None), *self._window(row, col,
+                                                                          2 * self.half))])
+        patch = self._window(row, col, 2 * self.half)
+        removed = self.variance[region] * self.remaining[region] * rho
+        self.remaining[region] *= 1.0 - rho
+        inner = (slice(None), slice(window[0].start - patch[0].start,
+                                    window[0].stop - patch[0].start),
+                 slice(window[1].start - patch[1].start, window[1].stop - patch[1].start))
+        change[inner] = -removed
+        self.potential[(slice(None), *patch)] += self._mix(self._spread(change))
 
 
 OBJECTIVES = {"paper": PaperObjective, "variance_reduction": VarianceReduction}

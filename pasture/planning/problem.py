@@ -142,7 +142,10 @@ class Feasibility:
         return bool(self.open_days()[day]) and (day, robot) not in self.used
 
     def next_robot(self, day: int, from_back: bool = False) -> int:
-        return int(self.robot_order[self.back[day] if from_back else self.front[day]])
+        """The day's next free robot in order (from the back: the last). A day with no free
+        robot is full, so what this returns for it is never flown."""
+        position = self.back[day] if from_back else self.front[day]
+        return int(self.robot_order[min(max(position, 0), len(self.robot_order) - 1)])
 
     def add(self, day: int, robot: int) -> None:
         if not self.can_add(day, robot):
