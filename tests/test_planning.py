@@ -7,7 +7,7 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pasture.planning.greedy import brute_force, greedy
@@ -85,6 +85,7 @@ def test_paper_parts_add_up_and_co_located_picks_are_finite():
 @settings(max_examples=10, deadline=None)
 @given(seed=st.integers(0, 10_000), emphasis=st.sampled_from([None, 2.0]),
        footprint=st.sampled_from([0.1, 0.2, 0.4]))
+@example(seed=0, emphasis=2.0, footprint=0.4)  # the same cell twice on a day, by two robots
 def test_variance_reduction_lazy_and_full_greedy_agree_and_gains_never_rise(seed, emphasis,
                                                                             footprint):
     problem = instance(days=5, rows=12, cols=10, per_day=4, deployment_days=3, robots=14,

@@ -59,7 +59,9 @@ def greedy(instance: Instance, objective, lazy: bool = False,
 def _lazy_picks(instance: Instance, objective, state, feasibility: Feasibility, picks: list,
                 gains: list, fill_budget: bool) -> None:
     """Lazy greedy: a stale gain bounds the current one from above (submodularity, and a
-    day's next robot is never better than the one the bound was computed with)."""
+    day's next robot is never better than the one the bound was computed with). A candidate
+    is a cell and day with its day's next robot, so a picked one goes back on the heap for
+    the next robot."""
     initial, _ = state.gains(feasibility)
     shape = initial.shape
     noise = instance.robots.noise_mm
@@ -84,6 +86,7 @@ def _lazy_picks(instance: Instance, objective, state, feasibility: Feasibility, 
         state.add(day, row, col, robot)
         picks.append((day, row, col, robot))
         gains.append(gain)
+        heapq.heappush(heap, (-gain, flat))  # the same cell and day by another robot
 
 
 def brute_force(instance: Instance, objective) -> tuple[Plan, float]:
