@@ -28,7 +28,7 @@ from stages.plots import (
     lead_maps_figure,
     predicted_against_true_figure,
 )
-from stages.tracking import log_run
+from stages.tracking import flat_metrics, log_run
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
 METRICS = Path("metrics/evaluate.json")
@@ -132,12 +132,6 @@ def main(params: Params) -> None:
         results[f"delta_{delta}"] = scores | {"forecasts": int(len(test_starts))}
         figures[delta] = samples_for
 
-    metrics_flat = {
-        f"{delta_key}.{name}.{metric}": value
-        for delta_key, scores in results.items() for name, values in scores.items()
-        if isinstance(values, dict)
-        for metric, value in values.items() if isinstance(value, float)
-    }
     with staged_outputs() as outputs:
         write_json(results, outputs.path(METRICS))
         for delta, samples_for in figures.items():
@@ -154,7 +148,7 @@ def main(params: Params) -> None:
     log_run(params.tracking.experiment, "evaluate",
             {"evaluate": settings.model_dump(), "sequences": params.sequences.model_dump(),
              "models": params.train.models},
-            metrics_flat, artifacts=[METRICS, *sorted(PLOTS.glob("*"))])
+            flat_metrics(results), artifacts=[METRICS, *sorted(PLOTS.glob("*"))])
 
 
 def _lead_table(scores: dict[str, object], path: Path) -> None:

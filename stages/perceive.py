@@ -44,6 +44,7 @@ from stages.models import load_trained, model_folder
 from stages.params import Params
 from stages.plots import percentile_tables_figure, perception_figures
 from stages.pointclouds import SUFFIXES, read_cloud
+from stages.tracking import flat_metrics, log_run
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
 OUTPUT = Path("data/perception")
@@ -164,6 +165,8 @@ def main(params: Params) -> None:
         if scored:
             percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
                                      plots / "percentile_tables.png")
+    log_run(params.tracking.experiment, "perceive", {"perceive": settings.model_dump()},
+            flat_metrics(metrics), artifacts=[METRICS, *sorted(PLOTS.glob("*.png"))])
 
 
 def growth_percentile_table(percentiles: pd.DataFrame, truth_mean_mm: np.ndarray,

@@ -32,7 +32,7 @@ from stages.plots import (
     error_raster_figure,
     policy_boxplots_figure,
 )
-from stages.tracking import log_run
+from stages.tracking import flat_metrics, log_run
 from stages.trials import TrialSpec, horizon_forecast, objectives, run_trial
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
@@ -213,13 +213,8 @@ def main(params: Params) -> None:
         means = curve.groupby(["days", "policy"])["post_error_mm"].mean().unstack()
         means.reset_index().to_csv(plots / "budget_curve.csv", index=False)
         budget_curve_figure(means, settings.budget_curve.per_day, plots / "budget_curve.png")
-    flat = {f"{w}.{policy}.{name}": value
-            for w, summary in metrics.items() if w.startswith("w1_")
-            for policy, values in summary.items() if policy != "paired_tests"
-            for name, value in values.items()}
-    flat |= {k: v for k, v in metrics.items() if isinstance(v, float)}
-    log_run(params.tracking.experiment, "plan", {"plan": settings.model_dump()}, flat,
-            artifacts=[METRICS, *sorted(PLOTS.glob("*.png"))])
+    log_run(params.tracking.experiment, "plan", {"plan": settings.model_dump()},
+            flat_metrics(metrics), artifacts=[METRICS, *sorted(PLOTS.glob("*.png"))])
 
 
 if __name__ == "__main__":

@@ -80,3 +80,15 @@ def log_run(
             if Path(path).exists():
                 mlflow.log_artifact(str(path))
         return active.info.run_id
+
+
+def flat_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
+    """Every number of nested metrics as `a.b.c`, the way MLflow takes them."""
+    flat: dict[str, float] = {}
+    for key, value in metrics.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat |= flat_metrics(value, f"{name}.")
+        elif isinstance(value, int | float) and not isinstance(value, bool):
+            flat[name] = float(value)
+    return flat
