@@ -20,7 +20,15 @@ from pasture.planning.problem import Budget, Instance, PlanningError, Robots
 from stages.io import open_heightmaps, staged_outputs, write_json
 from stages.params import Params
 from stages.plan import HEIGHTMAPS, spread_scale
-from stages.trials import POLICY_FUNCTION, POLICY_OBJECTIVE, TrialSpec, horizon_forecast, objectives
+from stages.trials import (
+    POLICY_FUNCTION,
+    POLICY_OBJECTIVE,
+    TrialSpec,
+    cell_size_m,
+    horizon_forecast,
+    objectives,
+    random_team,
+)
 
 
 def read_team(path: Path) -> Robots:
@@ -53,10 +61,8 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
     spec = TrialSpec(0, start, days, per_day, seed, settings, spread_scale(settings))
     frames, mean, std = horizon_forecast(spec)
     rng = np.random.default_rng(seed)
-    robots = read_team(team) if team else Robots(
-        rng.uniform(*settings.robots.noise_mm, per_day * days),
-        rng.uniform(*settings.robots.cost, per_day * days))
-    cell_m = float(maps.grid["extent_x_m"]) / mean.shape[1]
+    robots = read_team(team) if team else random_team(settings, per_day * days, rng)
+    cell_m = cell_size_m(mean)
     try:
         instance = Instance(mean, std**2, robots, Budget(per_day, days), cell_m)
     except PlanningError as exc:

@@ -22,7 +22,8 @@ from scipy.stats import wilcoxon
 
 from pasture.errors import InputError
 from pasture.planning.greedy import greedy
-from pasture.planning.problem import Budget, Instance, Robots
+from pasture.planning.problem import Budget, Instance
+from pasture.prediction.sequences import window_starts
 from stages.common import run
 from stages.io import open_heightmaps, staged_outputs, write_json, write_parquet
 from stages.params import Params, PlanParams
@@ -33,28 +34,13 @@ from stages.plots import (
     policy_boxplots_figure,
 )
 from stages.tracking import flat_metrics, log_run
-from stages.trials import TrialSpec, horizon_forecast, objectives, run_trial
+from stages.trials import TrialSpec, cell_size_m, objectives, random_team, run_trial
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
 EVALUATION = Path("metrics/evaluate.json")
 OUTPUT = Path("data/plan")
 METRICS = Path("metrics/plan.json")
 PLOTS = Path("plots/plan")
-
-
-def window_starts(index: pd.DataFrame, frames: int, delta: int) -> np.ndarray:
-    """First frames of every run of `frames` frames at stride `delta` over consecutive days of
-    one site inside the test years."""
-    dates = pd.to_datetime(index["date"]).to_numpy()
-    site, split = index["site"].to_numpy(), index["split"].to_numpy()
-    offsets = delta * np.arange(frames)
-    starts = []
-    for start in range(len(index) - int(offsets[-1])):
-        chosen = start + offsets
-        if ((split[chosen] == "test").all() and (site[chosen] == site[start]).all()
-                and ((dates[chosen] - dates[start]) == offsets * np.timedelta64(1, "D")).all()):
-            starts.append(start)
-    return np.array(starts, dtype=np.int64)
 
 
 def spread_scale(settings: PlanParams) -> tuple[float, ...]:
@@ -144,15 +130,13 @@ def days_saved(curve: pd.DataFrame, ours: str) -> float | None:
     return float(most - min(enough)) if enough else None
 
 
-def largest_plan_seconds(settings: PlanParams, spec: TrialSpec) -> dict[str, float]:
+def largest_plan_seconds(settings: PlanParams, mean: np.ndarray,
+                         std: np.ndarray) -> dict[str, float]:
     """Seconds to plan the largest instance of the distribution (most days x most per day)
-    with each objective's greedy, on the first trial's variance maps."""
-    _, mean, std = horizon_forecast(spec)
+    with each objective's greedy, on a trial's horizon maps."""
     per_day, days = max(settings.budget.per_day), settings.budget.days[1]
-    rng = np.random.default_rng(0)
-    robots = Robots(rng.uniform(*settings.robots.noise_mm, per_day * days),
-                    rng.uniform(*settings.robots.cost, per_day * days))
-    instance = Instance(mean, std**2, robots, Budget(per_day, days), 0.1)
+    robots = random_team(settings, per_day * days, np.random.default_rng(0))
+    instance = Instance(mean, std**2, robots, Budget(per_day, days), cell_size_m(mean))
     seconds = {}
     for name, objective in objectives(settings, settings.paper.w1[0]).items():
         started = time.perf_counter()
@@ -164,7 +148,7 @@ def largest_plan_seconds(settings: PlanParams, spec: TrialSpec) -> dict[str, flo
 def main(params: Params) -> None:
     settings, alpha = params.plan, params.sequences.alpha
     maps = open_heightmaps(HEIGHTMAPS)
-    starts = window_starts(maps.index, 3 * alpha, settings.delta)
+    starts = window_starts(maps.index, "test", 3 * alpha, settings.delta)
     if len(starts) == 0:
         raise InputError(str(HEIGHTMAPS / "index.parquet"), f"the test years hold no run of "
                          f"{3 * alpha} frames at stride {settings.delta} (inputs, horizon, after)")
@@ -172,8 +156,9 @@ def main(params: Params) -> None:
     started = time.perf_counter()
     results = execute(trials + curve_specs, settings)
     trial_seconds = time.perf_counter() - started
-    largest = largest_plan_seconds(settings, trials[0])
     main_results, curve_results = results[:len(trials)], results[len(trials):]
+    figure_trial = main_results[0]
+    largest = largest_plan_seconds(settings, figure_trial["mean"], figure_trial["std"])
     table = pd.DataFrame([row for result in main_results for row in result["rows"]])
     curve = pd.DataFrame([row for result in curve_results for row in result["rows"]])
     baseline = table[table["policy"] == "no_deployment"]
@@ -191,7 +176,6 @@ def main(params: Params) -> None:
     }
     error_maps = {name: np.mean([r["error_maps"][name] for r in main_results], axis=0)
                   for name in main_results[0]["error_maps"]}
-    figure_trial = main_results[0]
     with staged_outputs() as outputs:
         folder = outputs.path(OUTPUT)
         folder.mkdir()

@@ -45,7 +45,7 @@ class TrialSpec:
     seed: int
     settings: PlanParams
     spread_scale: tuple[float, ...]
-    keep_maps: bool = False        # also return the plans and std maps (figures)
+    keep_maps: bool = False        # also return the plans and horizon maps (figures, timing)
 
 
 @lru_cache(maxsize=1)
@@ -57,6 +57,21 @@ def _model(model: str, delta: int) -> TrainedModel:
 @lru_cache(maxsize=1)
 def _maps() -> Heightmaps:
     return open_heightmaps(HEIGHTMAPS)
+
+
+@lru_cache(maxsize=1)
+def _days_of_year() -> np.ndarray:
+    return calendar_days(_maps().index["date"])
+
+
+def random_team(settings: PlanParams, count: int, rng: np.random.Generator) -> Robots:
+    """`count` robots with noise and cost drawn uniformly from the params' ranges."""
+    return Robots(rng.uniform(*settings.robots.noise_mm, count),
+                  rng.uniform(*settings.robots.cost, count))
+
+
+def cell_size_m(mean_mm: np.ndarray) -> float:
+    return float(_maps().grid["extent_x_m"]) / mean_mm.shape[1]
 
 
 def objectives(settings: PlanParams, w1: float) -> dict[str, object]:
@@ -71,7 +86,7 @@ def horizon_forecast(spec: TrialSpec) -> tuple[np.ndarray, np.ndarray, np.ndarra
     settings, trained, maps = spec.settings, _model(spec.settings.model, spec.settings.delta), _maps()
     alpha = trained.encoder.alpha
     frames = spec.start + settings.delta * np.arange(3 * alpha)
-    days_of_year = calendar_days(maps.index["date"])
+    days_of_year = _days_of_year()
     torch.manual_seed(spec.seed)
     mean, std = forecast_from_inputs(trained.module, trained.encoder,
                                      np.asarray(maps.heights[frames[:alpha]], np.float64),
@@ -83,20 +98,18 @@ def horizon_forecast(spec: TrialSpec) -> tuple[np.ndarray, np.ndarray, np.ndarra
 def run_trial(spec: TrialSpec) -> dict[str, object]:
     """Rows (one per policy and w1) of utility, its parts, plan size and post-deployment
     errors, and per-policy maps of the post-deployment RMSE; with `keep_maps`, also the plans
-    and the horizon's std maps."""
+    and the horizon's mean and std maps."""
     settings = spec.settings
     trained, maps = _model(settings.model, settings.delta), _maps()
     alpha, leads = trained.encoder.alpha, settings.update.leads
     frames, mean, std = horizon_forecast(spec)
-    days_of_year = calendar_days(maps.index["date"])
+    days_of_year = _days_of_year()
     horizon_truth = np.asarray(maps.heights[frames[alpha:2 * alpha]], np.float64)
     after_truth = np.asarray(maps.heights[frames[2 * alpha:2 * alpha + leads]], np.float64)
     rng = np.random.default_rng(spec.seed)
-    team = spec.per_day * spec.days
-    robots = Robots(rng.uniform(*settings.robots.noise_mm, team),
-                    rng.uniform(*settings.robots.cost, team))
+    robots = random_team(settings, spec.per_day * spec.days, rng)
     instance = Instance(mean, std**2, robots, Budget(spec.per_day, spec.days),
-                        float(maps.grid["extent_x_m"]) / mean.shape[1])
+                        cell_size_m(mean))
 
     def after_deployment(plan: Plan) -> tuple[float, float, np.ndarray]:
         measured = simulate_measurements(plan, horizon_truth, robots,
@@ -144,5 +157,5 @@ def run_trial(spec: TrialSpec) -> dict[str, object]:
                 "per_day": spec.per_day}
     result: dict[str, object] = {"rows": rows, "error_maps": error_maps}
     if spec.keep_maps:
-        result |= {"plans": plans, "std": std}
+        result |= {"plans": plans, "mean": mean, "std": std}
     return result

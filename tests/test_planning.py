@@ -221,7 +221,7 @@ def test_simulated_measurements_read_the_footprint_mean_with_robot_noise():
     truth = np.zeros((2, 9, 9))
     truth[0, 4, 4] = 90.0
     robots = Robots(np.array([0.0, 5.0]), np.ones(2))
-    plan = Plan.of([(0, 4, 4, 0), (0, 4, 4, 1)] * 1)
+    plan = Plan.of([(0, 4, 4, 0), (0, 4, 4, 1)])
     measured = simulate_measurements(plan, truth, robots, 1, np.random.default_rng(0))
     assert measured.value_mm[0] == pytest.approx(10.0)           # 90 over a 3 x 3 window
     many = Plan.of([(1, 2, 2, 1)] * 4000)

@@ -165,20 +165,11 @@ class GroundSurface:
 
 def _node_medians(points: np.ndarray, origin: np.ndarray, node_m: float,
                   shape: tuple[int, int]) -> np.ndarray:
-    """Median z of the points nearest each node (NaN where none)."""
-    index = np.rint((points[:, :2] - origin) / node_m).astype(np.int64)
-    index = np.clip(index, 0, np.array(shape) - 1)
-    flat = index[:, 0] * shape[1] + index[:, 1]
-    order = np.lexsort((points[:, 2], flat))
-    flat, z = flat[order], points[order, 2]
-    counts = np.bincount(flat, minlength=shape[0] * shape[1])
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    medians = np.full(shape[0] * shape[1], np.nan)
-    occupied = np.flatnonzero(counts)
-    low = starts[occupied] + (counts[occupied] - 1) // 2
-    high = starts[occupied] + counts[occupied] // 2
-    medians[occupied] = (z[low] + z[high]) / 2
-    return medians.reshape(shape)
+    """Median z of the points nearest each node (NaN where none): the 50th percentile per
+    cell of a grid whose cells are centred on the nodes."""
+    grid = RasterGrid(shape[0], shape[1], shape[0] * node_m, shape[1] * node_m,
+                      float(origin[0]) - node_m / 2, float(origin[1]) - node_m / 2)
+    return rasterise(grid.cells(points), points[:, 2], grid, 50.0)
 
 
 def _lowest_per_cell(points: np.ndarray, cell_m: float) -> np.ndarray:

@@ -177,8 +177,4 @@ def check_plan(plan: Plan, instance: Instance) -> None:
             raise PlanningError(f"plan: a {name} index is outside 0..{limit - 1}")
     oracle = Feasibility(instance, np.arange(len(instance.robots)))
     for day, robot in zip(plan.day, plan.robot, strict=True):
-        if not oracle.can_add(int(day), int(robot)):
-            raise PlanningError(f"plan: the pick on day {day} by robot {robot} breaks the "
-                                "budget or the once-a-day rule")
-        oracle.counts[day] += 1
-        oracle.used.add((int(day), int(robot)))
+        oracle.add(int(day), int(robot))

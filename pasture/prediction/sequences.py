@@ -31,18 +31,19 @@ def frame_offsets(alpha: int, delta: int) -> np.ndarray:
     return delta * np.arange(2 * alpha)
 
 
-def sequence_starts(index: pd.DataFrame, split: str, alpha: int, delta: int) -> np.ndarray:
-    """First frames of every sequence whose frames are consecutive days of one site, all in
-    `split` (index: the heightmaps' table with columns frame, date, site, split)."""
-    offsets = frame_offsets(alpha, delta)
+def window_starts(index: pd.DataFrame, split: str, frames: int, delta: int) -> np.ndarray:
+    """First frames of every run of `frames` frames at stride `delta` over consecutive days of
+    one site, all in `split` (index: the heightmaps' table with columns frame, date, site,
+    split)."""
+    offsets = delta * np.arange(frames)
     span = int(offsets[-1])
-    frames = len(index)
-    if frames <= span:
+    count = len(index)
+    if count <= span:
         return np.zeros(0, dtype=np.int64)
     dates = pd.to_datetime(index["date"]).to_numpy()
     sites = index["site"].to_numpy()
     in_split = index["split"].to_numpy() == split
-    first = np.arange(frames - span)
+    first = np.arange(count - span)
     last = first + span
     contiguous = (sites[first] == sites[last]) & (
         (dates[last] - dates[first]) == np.timedelta64(span, "D")
@@ -51,6 +52,11 @@ def sequence_starts(index: pd.DataFrame, split: str, alpha: int, delta: int) -> 
     for offset in offsets:
         every_in_split &= in_split[first + offset]
     return first[contiguous & every_in_split]
+
+
+def sequence_starts(index: pd.DataFrame, split: str, alpha: int, delta: int) -> np.ndarray:
+    """First frames of every sequence (2 alpha frames, `frame_offsets`) in `split`."""
+    return window_starts(index, split, 2 * alpha, delta)
 
 
 def climatology_table(index: pd.DataFrame, split: str = "train") -> np.ndarray:
