@@ -1,10 +1,22 @@
 # The pipeline DAG. `dvc repro` runs it; flows/pipeline.py runs the same stages as Prefect tasks.
+#
+# Code deps: every project module a stage's entry point imports, transitively (checked by
+# tests/test_architecture.py). Each stage validates the whole params.yaml, whose method names
+# come from the domain's registries, so every stage depends on the domain package `pasture`.
+# Data deps and outs are the paths of adapters/catalog.py; folders users choose are params.
 stages:
   weather:
     cmd: python -m stages.weather
     deps:
-      - data/raw/weather
-      - pasture/history/weather.py
+      - ${weather.input_dir}
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - stages/__init__.py
       - stages/weather.py
     params:
       - weather
@@ -19,8 +31,16 @@ stages:
     deps:
       - data/interim/weather.parquet
       - data/raw/apsim
-      - pasture/history/growth.py
-      - pasture/history/lingra.py
+      - pasture
+      - adapters/__init__.py
+      - adapters/apsim.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/params.py
+      - adapters/pcse.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - stages/__init__.py
       - stages/growth.py
     params:
       - growth
@@ -34,20 +54,28 @@ stages:
     cmd: python -m stages.height
     deps:
       - data/interim/yield.parquet
-      - pasture/history/height.py
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/figures.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - stages/__init__.py
       - stages/height.py
     params:
       - height
     outs:
       - data/processed/height.parquet
       - data/processed/height_doy.parquet
-      - plots/height/history.png:
+      - plots/height:
           cache: false
     metrics:
       - metrics/height.json:
           cache: false
     plots:
-      - plots/height/doy_mean.csv:
+      - plots/series/height/doy_mean.csv:
           cache: false
           x: doy
           y: mean_mm
@@ -57,16 +85,23 @@ stages:
     cmd: python -m stages.synthesize
     deps:
       - data/processed/height.parquet
-      - pasture/synthesis
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/figures.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
       - stages/synthesize.py
     params:
       - synthesize
       - tracking
     outs:
       - data/processed/heightmaps
-      - plots/synthesize/example_maps.png:
-          cache: false
-      - plots/synthesize/mean_vs_history.png:
+      - plots/synthesize:
           cache: false
     metrics:
       - metrics/synthesize.json:
@@ -79,9 +114,17 @@ stages:
     cmd: python -m stages.train --delta ${item.delta} --model ${item.model}
     deps:
       - data/processed/heightmaps
-      - pasture/prediction
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
       - stages/train.py
-      - stages/models.py
     params:
       - sequences
       - train.loop
@@ -93,7 +136,7 @@ stages:
       - metrics/train/${item.model}-delta${item.delta}.json:
           cache: false
     plots:
-      - plots/train/${item.model}-delta${item.delta}.csv:
+      - plots/series/train/${item.model}-delta${item.delta}.csv:
           cache: false
           x: epoch
           y: validation_loss
@@ -104,8 +147,17 @@ stages:
     deps:
       - data/processed/heightmaps
       - data/models
-      - pasture/prediction
-      - pasture/evaluation
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/figures.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
       - stages/evaluate.py
     params:
       - sequences
@@ -118,34 +170,60 @@ stages:
     metrics:
       - metrics/evaluate.json:
           cache: false
+    plots:
+      - plots/series/evaluate/rmse_by_lead:
+          cache: false
+          x: lead
+          y: rmse_mm
+          title: RMSE by lead time (mm), per stride and forecaster
 
   lidar:
     cmd: python -m stages.lidar
     deps:
       - data/processed/heightmaps
-      - pasture/perception
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/params.py
+      - adapters/pointclouds.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
       - stages/lidar.py
-      - stages/pointclouds.py
     params:
       - lidar
       - sequences.alpha
+      - tracking
     outs:
       - data/lidar
 
   perceive:
     cmd: python -m stages.perceive
     deps:
-      - data/lidar
+      - ${perceive.input_dir}
       - data/processed/heightmaps
       - data/models
-      - pasture/perception
-      - pasture/evaluation
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/figures.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/pointclouds.py
+      - adapters/quiet.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
       - stages/perceive.py
-      - stages/pointclouds.py
     params:
       - perceive
       - sequences
       - train.models
+      - tracking
     outs:
       - data/perception
       - plots/perception:
@@ -160,14 +238,23 @@ stages:
       - data/processed/heightmaps
       - data/models
       - metrics/evaluate.json
-      - pasture/planning
-      - pasture/evaluation
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/fanout.py
+      - adapters/figures.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
       - stages/plan.py
-      - stages/trials.py
-      - flows/trials.py
     params:
       - plan
       - sequences.alpha
+      - tracking
     outs:
       - data/plan
       - plots/plan:
@@ -175,39 +262,17 @@ stages:
     metrics:
       - metrics/plan.json:
           cache: false
+    plots:
+      - plots/series/plan/budget_curve:
+          cache: false
+          x: days
+          y: post_error_mm
+          title: Error after deployment against deployment days (mm), per policy
 
+# Figures, declared by folder: every image a stage writes there is shown by `dvc plots show`.
 plots:
-  - plots/height/history.png
-  - plots/synthesize/example_maps.png
-  - plots/synthesize/mean_vs_history.png
-  - plots/evaluate/maps_delta1.png
-  - plots/evaluate/maps_delta4.png
-  - plots/evaluate/predicted_true_delta1.png
-  - plots/evaluate/predicted_true_delta4.png
-  - plots/evaluate/error_spread_delta1.png
-  - plots/evaluate/error_spread_delta4.png
-  - plots/evaluate/mean_by_lead_delta1.png
-  - plots/evaluate/mean_by_lead_delta4.png
-  - RMSE by lead time, delta 1 (mm):
-      template: linear
-      x: lead
-      y:
-        plots/evaluate/rmse_delta1.csv: [convlstm_unet, simvp, persistence, climatology, linear_trend]
-  - RMSE by lead time, delta 4 (mm):
-      template: linear
-      x: lead
-      y:
-        plots/evaluate/rmse_delta4.csv: [convlstm_unet, simvp, persistence, climatology, linear_trend]
-  - plots/perception/top_view.png
-  - plots/perception/heightmaps.png
-  - plots/perception/histograms.png
-  - plots/plan/policies_w1_5.png
-  - plots/plan/policies_w1_10.png
-  - plots/plan/deployments.png
-  - plots/plan/error_raster.png
-  - plots/perception/percentile_tables.png
-  - Error after deployment against deployment days (mm):
-      template: linear
-      x: days
-      y:
-        plots/plan/budget_curve.csv: [intermittent, intermittent_submodular, heuristic, random, lawnmower]
+  - plots/height
+  - plots/synthesize
+  - plots/evaluate
+  - plots/perception
+  - plots/plan

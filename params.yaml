@@ -1,5 +1,5 @@
 # Default profile: the whole pipeline in minutes on 2 CPU cores. Every stage validates this file
-# against stages/params.py at start (unknown keys, wrong types and out-of-range values stop it).
+# against adapters/params.py at start (unknown keys, wrong types and out-of-range values stop it).
 
 weather:
   input_dir: data/raw/weather     # every *.met file here is one site (site = file name)
@@ -175,8 +175,7 @@ plan:                             # Monte Carlo trials of deployment policies (t
     tau_days: 3.0
     leads: 10
   budget_curve: {per_day: 16, days: [2, 4, 6, 8, 10, 12], instances: 5}
-  runner: prefect                 # prefect: trials as Prefect tasks on a process pool; local
-  workers: 2
+  workers: 2                      # trial processes (a plain process pool; 1: in the stage)
 
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

@@ -15,16 +15,18 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import torch
 
 from pasture.prediction.mc_dropout import forecast_field, naive_mc_forecast
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.tiling import Tiling
-from stages.params import ConvLSTMUNetParams, SimVPParams, load_params
+from adapters.params import load_params
+from adapters.profiles import load_profile
+from pasture.prediction.registry import MODELS
 
-PAPER = {"convlstm_unet": ConvLSTMUNetParams().model_dump(exclude={"loop"}),
-         "simvp": SimVPParams().model_dump(exclude={"loop"})}
+PAPER_PROFILE = Path("profiles/paper.yaml")
 
 
 def naive_tiled(model, inputs, future, samples: int, tiling: Tiling):
@@ -32,7 +34,8 @@ def naive_tiled(model, inputs, future, samples: int, tiling: Tiling):
     rows, cols = inputs.shape[-2:]
     windows = tiling.split(inputs)
     per_window = future.repeat_interleave(windows.shape[0] // inputs.shape[0], dim=0)
-    mean, variance = naive_mc_forecast(model, windows, per_window, samples)
+    mean, variance = naive_mc_forecast(model, windows, per_window, samples,
+                                       torch.Generator().manual_seed(0))
     return tiling.blend(mean, variance, rows, cols)
 
 
@@ -44,7 +47,7 @@ def seconds(function) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", default="convlstm_unet", choices=sorted(PAPER))
+    parser.add_argument("--model", default="convlstm_unet", choices=MODELS.names())
     parser.add_argument("--samples", type=int, default=500)
     parser.add_argument("--size", type=int, default=100)
     parser.add_argument("--chunk", type=int, default=None, help="passes per batch")
@@ -54,8 +57,8 @@ def main() -> None:
     torch.set_num_threads(arguments.threads)
     params = load_params()
     alpha = params.sequences.alpha
-    hyper = PAPER[arguments.model] if arguments.paper else params.train.hyperparameters(
-        arguments.model)
+    sizes = load_profile(PAPER_PROFILE) if arguments.paper else params
+    hyper = sizes.train.hyperparameters(arguments.model)
     chunk = arguments.chunk or params.evaluate.mc_chunk
     shape = SequenceShape(2, 1, alpha, alpha)
     torch.manual_seed(0)
@@ -70,9 +73,12 @@ def main() -> None:
           f"{alpha} frames, {arguments.size} x {arguments.size}, K = {k}, chunk {chunk}, "
           f"{arguments.threads} threads")
     naive = seconds(lambda: naive_tiled(model, inputs, future, k, tiling))
-    plain_field = seconds(lambda: naive_mc_forecast(model, inputs, future, k))
-    batched = seconds(lambda: forecast_field(model, inputs, future, k, chunk, tiling))
-    field = seconds(lambda: forecast_field(model, inputs, future, k, chunk, None))
+    plain_field = seconds(lambda: naive_mc_forecast(model, inputs, future, k,
+                                                    torch.Generator().manual_seed(0)))
+    batched = seconds(lambda: forecast_field(model, inputs, future, k, chunk, tiling,
+                                             torch.Generator().manual_seed(0)))
+    field = seconds(lambda: forecast_field(model, inputs, future, k, chunk, None,
+                                           torch.Generator().manual_seed(0)))
     print(f"naive   (K passes over {len(tiling.layout(arguments.size, arguments.size))} tiles): "
           f"{naive:8.2f} s per forecast")
     print(f"naive field (K whole-field passes): {plain_field:8.2f} s per forecast  "

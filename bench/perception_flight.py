@@ -25,8 +25,12 @@ from pasture.perception.lidar import (
     lawnmower_path,
     path_length,
 )
+from adapters.params import Vlp16SensorParams, load_params
+from pasture.grid import FieldGrid
 from pasture.perception.pasture import Mesh, build_pasture, plant_layout
-from pasture.perception.processing import RasterGrid, heightmap_from_cloud
+from pasture.perception.processing import heightmap_from_cloud
+
+PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0}  # the paper's
 
 
 def main() -> None:
@@ -39,7 +43,7 @@ def main() -> None:
     mesh, _ = build_pasture(field, 10.0, 10.0, layout)
     caster = RayCaster(mesh)
     built = time.perf_counter() - started
-    sensor = PaperSensor()
+    sensor = PaperSensor(**load_params().lidar.sensor.model_dump(exclude={"mode"}))
     poses = grid_poses(sensor, 10.0, 10.0)
     started = time.perf_counter()
     cloud = fly(caster, sensor, 10.0, 10.0, np.random.default_rng(0))
@@ -54,7 +58,7 @@ def main() -> None:
           f"(bare ground {baseline:.2f} s, ratio {flown / baseline:.1f}); "
           f"build + flight {built + flown:.2f} s; peak RSS {peak_gb:.2f} GB")
     print(f"gap fraction {gap_fraction(caster, 10.0, 10.0):.3f}")
-    vlp16 = Vlp16Sensor()
+    vlp16 = Vlp16Sensor(**Vlp16SensorParams(mode="vlp16").model_dump(exclude={"mode"}))
     seconds_flown = path_length(lawnmower_path(10.0, 10.0, vlp16.lane_spacing_m,
                                                vlp16.overshoot_m)) / vlp16.speed_m_s
     started = time.perf_counter()
@@ -62,20 +66,20 @@ def main() -> None:
     print(f"vlp16: {seconds_flown:.0f} s of flight, {seconds_flown * vlp16.points_per_second:,.0f}"
           f" firings x channels, {len(vlp16_cloud):,} returns: "
           f"{time.perf_counter() - started:.2f} s to cast")
-    grid = RasterGrid(rows, cols, 10.0, 10.0)
+    grid = FieldGrid(rows, cols, 10.0, 10.0)
     for statistic in ("max", 99.5, 99.0, 95.0):
         started = time.perf_counter()
-        result = heightmap_from_cloud(cloud, grid, statistic=statistic)
+        result = heightmap_from_cloud(cloud, grid, statistic, **PROCESSING)
         error = (result.processed_m - field) * 1000
         print(f"paper {statistic!s:>5}: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
               f"{error.mean():6.2f} mm, processing {time.perf_counter() - started:.2f} s")
 
 
-    cloth = heightmap_from_cloud(cloud, grid, statistic="max", fit="cloth")
+    cloth = heightmap_from_cloud(cloud, grid, "max", **(PROCESSING | {"fit": "cloth"}))
     error = (cloth.processed_m - field) * 1000
     print(f"paper   max, cloth ground: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
           f"{error.mean():6.2f} mm")
-    vlp16_map = heightmap_from_cloud(vlp16_cloud, grid, statistic="max")
+    vlp16_map = heightmap_from_cloud(vlp16_cloud, grid, "max", **PROCESSING)
     error = (vlp16_map.processed_m - field) * 1000
     print(f"vlp16   max: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias {error.mean():6.2f} mm")
 

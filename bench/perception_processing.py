@@ -14,7 +14,10 @@ import time
 
 import numpy as np
 
-from pasture.perception.processing import RasterGrid, heightmap_from_cloud
+from pasture.grid import FieldGrid
+from pasture.perception.processing import heightmap_from_cloud
+
+PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0}  # the paper's
 
 
 def synthetic_cloud(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -31,9 +34,9 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=5_000_000)
     arguments = parser.parse_args()
     cloud = synthetic_cloud(arguments.points, np.random.default_rng(0))
-    grid = RasterGrid(100, 100, 10.0, 10.0)
+    grid = FieldGrid(100, 100, 10.0, 10.0)
     started = time.perf_counter()
-    result = heightmap_from_cloud(cloud, grid, statistic=99.0)
+    result = heightmap_from_cloud(cloud, grid, 99.0, **PROCESSING)
     processing = time.perf_counter() - started
     started = time.perf_counter()
     np.sort(cloud[:, 2])
@@ -46,7 +49,7 @@ def main() -> None:
           f"{result.ground_noise_m * 1000:.2f} mm, mean map height "
           f"{result.processed_m.mean() * 1000:.1f} mm")
     started = time.perf_counter()
-    cloth = heightmap_from_cloud(cloud, grid, statistic=99.0, fit="cloth")
+    cloth = heightmap_from_cloud(cloud, grid, 99.0, **(PROCESSING | {"fit": "cloth"}))
     seconds = time.perf_counter() - started
     difference = np.abs(cloth.processed_m - result.processed_m).max() * 1000
     print(f"cloth ground: {seconds:6.2f} s (ratio {seconds / processing:4.1f} to the plane), "

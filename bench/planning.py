@@ -15,7 +15,7 @@ import numpy as np
 
 from pasture.planning.greedy import greedy
 from pasture.planning.objectives import PaperObjective, VarianceReduction
-from pasture.planning.policies import POLICIES
+from pasture.planning.policies import get_policy
 from pasture.planning.problem import Budget, Instance, Robots
 
 
@@ -29,6 +29,11 @@ def largest_instance(seed: int = 0) -> Instance:
     return Instance(np.full_like(variance, 150.0), variance, robots, Budget(64, 12), 0.1)
 
 
+PAPER = PaperObjective(w1=5.0, w2=0.1, w3=1.0, distance_floor_m=0.1, variance_scale_mm=10.0)
+SUBMODULAR = VarianceReduction(footprint_m=1.0, tau_days=3.0, reference_mm=10.0,
+                               emphasis_days=3.0)   # the default params.yaml
+
+
 def timed(function, *args, **kwargs) -> tuple[float, object]:
     started = time.perf_counter()
     result = function(*args, **kwargs)
@@ -39,15 +44,15 @@ def main() -> None:
     instance = largest_instance()
     floor_seconds, _ = timed(lambda: [np.argmax(instance.variance_mm2) for _ in range(768)])
     print(f"baseline: 768 argmax passes over 150,000 candidates: {floor_seconds:.3f} s")
-    for name, objective, lazy in (("paper (exact running sums)", PaperObjective(5.0), False),
-                                  ("variance_reduction (incremental)", VarianceReduction(), False),
-                                  ("variance_reduction (lazy)", VarianceReduction(), True)):
+    for name, objective, lazy in (("paper (exact running sums)", PAPER, False),
+                                  ("variance_reduction (incremental)", SUBMODULAR, False),
+                                  ("variance_reduction (lazy)", SUBMODULAR, True)):
         seconds, result = timed(greedy, instance, objective, lazy=lazy)
         print(f"{name:34s} {len(result.plan)} picks in {seconds:6.2f} s "
               f"(ratio {seconds / floor_seconds:5.1f} to the baseline), value "
               f"{objective.value(instance, result.plan):.1f}")
     for policy in ("heuristic", "random", "lawnmower"):
-        seconds, plan = timed(POLICIES[policy], instance, PaperObjective(),
+        seconds, plan = timed(get_policy(policy).plan, instance, PAPER,
                               np.random.default_rng(0))
         print(f"{policy:34s} {len(plan)} picks in {seconds:6.3f} s")
 

@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pasture.synthesis.gmm import Basis, Grid, basis_maps, basis_weights, synthesize_into
-from stages.io import create_npy
-from stages.params import SynthesizeParams
+from pasture.grid import FieldGrid
+from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, synthesize_into
+from adapters.tables import create_npy
+from adapters.params import load_params
 
 
 def timed(function) -> float:
@@ -30,8 +31,8 @@ def main() -> None:
     parser.add_argument("--days", type=int, default=11323)
     parser.add_argument("--size", type=int, default=100)
     args = parser.parse_args()
-    config = SynthesizeParams()
-    grid = Grid(args.size, args.size, 10.0, 10.0)
+    config = load_params().synthesize
+    grid = FieldGrid(args.size, args.size, 10.0, 10.0)
     bases = [Basis(**basis.model_dump()) for basis in config.bases]
     maps = basis_maps(grid, bases)
     days = np.arange(args.days)

@@ -16,7 +16,8 @@ import os
 import sys
 from pathlib import Path
 
-from stages import environment
+from adapters import environment
+from pasture.planning.policies import POLICIES
 
 DEFAULT_API_URL = "http://127.0.0.1:4200/api"
 
@@ -43,8 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--days", type=int, required=True, help="deployment days at most (l)")
     plan.add_argument("--per-day", type=int, required=True, help="picks a day at most (l_t)")
     plan.add_argument("--policy", default="intermittent",
-                      choices=["intermittent", "intermittent_submodular", "heuristic", "random",
-                               "lawnmower"])
+                      choices=POLICIES.names())
     plan.add_argument("--w1", type=float, default=None,
                       help="waiting penalty (default: the first plan.paper.w1)")
     plan.add_argument("--team", type=Path, default=None,
@@ -56,14 +56,14 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(environment.shell_exports())
         return 0
     if args.command == "profile":
-        from stages.profiles import set_arguments
+        from adapters.profiles import set_arguments
 
         print(" ".join(set_arguments(Path("profiles") / f"{args.name}.yaml")))
         return 0
     if args.command == "plan":
         from pasture.errors import InputError
-        from stages.deployment import describe, write_plan
-        from stages.params import ParamsError, load_params
+        from flows.deployment import describe, write_plan
+        from adapters.params import ParamsError, load_params
 
         try:
             params = load_params()

@@ -1,9 +1,8 @@
-"""DVC stage entry points: `python -m stages.<name>` reads params, calls `pasture`, writes outputs.
+"""DVC stage entry points, one module per stage of `dvc.yaml` (`python -m stages.<name>`).
 
-Importing this package applies the hermetic environment (`hermetic.env`) before any tool is
-imported: matplotlib, Prefect and MLflow read their state directories at import time.
+Each stage validates params.yaml, reads its inputs from the catalog's paths, calls the domain
+(`pasture`), writes its outputs atomically and logs. Importing `adapters` first applies the
+hermetic environment before any tool is imported.
 """
 
-from stages import environment as _environment
-
-_environment.apply()
+import adapters  # noqa: F401  (applies hermetic.env)

@@ -2,41 +2,34 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pandas as pd
 
+from adapters import catalog
+from adapters.figures import height_history_figure
+from adapters.params import Params
+from adapters.stage import run
+from adapters.tables import staged_outputs, write_json, write_parquet
 from pasture.errors import InputError
 from pasture.history.height import (
     day_of_year_statistics,
+    get_height_relation,
     height_history,
-    height_relation,
     season_summary,
     split_years,
 )
-from stages.common import run
-from stages.io import staged_outputs, write_json, write_parquet
-from stages.params import Params
-from stages.plots import height_history_figure
-
-YIELDS = Path("data/interim/yield.parquet")
-HISTORY = Path("data/processed/height.parquet")
-DOY_STATS = Path("data/processed/height_doy.parquet")
-METRICS = Path("metrics/height.json")
-FIGURE = Path("plots/height/history.png")
-DOY_PLOT = Path("plots/height/doy_mean.csv")
 
 
 def main(params: Params) -> None:
     config = params.height
-    yields = pd.read_parquet(YIELDS)
-    relation = height_relation(config.relation, **getattr(config, config.relation).model_dump())
+    yields = pd.read_parquet(catalog.YIELDS)
+    relation = get_height_relation(config.relation)(
+        **getattr(config, config.relation).model_dump())
     try:
         split = split_years(
             yields["year"].unique(), config.split.validation_years, config.split.test_years
         )
     except ValueError as exc:
-        raise InputError(f"{YIELDS} with params.yaml height.split", str(exc)) from None
+        raise InputError(f"{catalog.YIELDS} with params.yaml height.split", str(exc)) from None
     history = height_history(yields, relation, split)
     stats = day_of_year_statistics(history)
     summary = season_summary(history, config.growing_season_months, config.winter_months)
@@ -52,12 +45,15 @@ def main(params: Params) -> None:
     }
     units = {"green_dm_kg_ha": "kg/ha", "height_mm": "mm"}
     with staged_outputs() as out:
-        write_parquet(history, out.path(HISTORY), units, {"split": years_of})
-        write_parquet(stats, out.path(DOY_STATS), {"mean_mm": "mm", "std_mm": "mm"})
-        write_json(metrics, out.path(METRICS))
-        height_history_figure(history, stats, out.path(FIGURE))
+        write_parquet(history, out.path(catalog.HEIGHT_HISTORY), units, {"split": years_of})
+        write_parquet(stats, out.path(catalog.HEIGHT_BY_DAY_OF_YEAR),
+                      {"mean_mm": "mm", "std_mm": "mm"})
+        write_json(metrics, out.path(catalog.HEIGHT_METRICS))
+        figures = out.path(catalog.HEIGHT_FIGURES)
+        figures.mkdir()
+        height_history_figure(history, stats, figures / "history.png")
         stats[["site", "doy", "mean_mm", "std_mm"]].round(3).to_csv(
-            out.path(DOY_PLOT), index=False
+            out.path(catalog.HEIGHT_SERIES), index=False
         )
 
 

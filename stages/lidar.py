@@ -5,28 +5,33 @@ on `lidar.origin` (for alpha = 15: every 4th day over 57 days, as the paper's wo
 15 consecutive days before the origin the paper could not afford). The pasture (plant positions,
 yaw, species, blade shapes, and blade widths calibrated to `lidar.gap_fraction` on the origin
 day) is fixed by `lidar.seed`; each day only scales the plants to that day's noise-free field.
-Writes one cloud file per day and `flights.parquet` (file, date, frame, points, seconds, gap
-fraction, triangles).
+Writes one cloud file per day and `flights.parquet` (file, date, frame, points, gap fraction,
+triangles); flight times go to the log and MLflow.
 """
 
 from __future__ import annotations
 
+import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from adapters import catalog
+from adapters.params import Params
+from adapters.pointclouds import write_cloud
+from adapters.stage import Progress, run
+from adapters.tables import open_heightmaps, staged_outputs, write_parquet
+from adapters.tracking import log_run
 from pasture.errors import InputError
-from pasture.perception.lidar import SENSORS, RayCaster, calibrate_gap_fraction, fly, gap_fraction
+from pasture.perception.lidar import (
+    RayCaster,
+    calibrate_gap_fraction,
+    fly,
+    gap_fraction,
+    get_sensor,
+)
 from pasture.perception.pasture import DEFAULT_SPECIES, build_pasture, plant_layout, ring_layout
-from stages.common import Progress, run
-from stages.io import open_heightmaps, staged_outputs, write_parquet
-from stages.params import Params
-from stages.pointclouds import write_cloud
-
-HEIGHTMAPS = Path("data/processed/heightmaps")
-OUTPUT = Path("data/lidar")
 
 
 def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int) -> pd.DataFrame:
@@ -34,7 +39,7 @@ def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int)
     the forecast whose last input day is MM-DD `origin` of the first test year."""
     test = index[index["split"] == "test"]
     if test.empty:
-        raise InputError(str(HEIGHTMAPS / "index.parquet"), "no test year to fly over")
+        raise InputError(str(catalog.HEIGHTMAPS / "index.parquet"), "no test year to fly over")
     year = int(test["year"].min())
     last = pd.Timestamp(f"{year}-{origin}")
     dates = sorted({last - pd.Timedelta(days=int(delta * k)) for delta in deltas
@@ -42,7 +47,7 @@ def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int)
     site = test["site"].iloc[0]
     rows = test[(test["site"] == site) & pd.to_datetime(test["date"]).isin(dates)]
     if len(rows) != len(dates):
-        raise InputError(str(HEIGHTMAPS / "index.parquet"),
+        raise InputError(str(catalog.HEIGHTMAPS / "index.parquet"),
                          f"lidar flights for deltas {deltas} ending {last.date()} reach back to "
                          f"{min(dates).date()}, outside the test year {year}: move "
                          "lidar.origin later")
@@ -51,9 +56,8 @@ def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int)
 
 def main(params: Params) -> None:
     settings = params.lidar
-    maps = open_heightmaps(HEIGHTMAPS)
-    grid = maps.grid
-    extent_x, extent_y = float(grid["extent_x_m"]), float(grid["extent_y_m"])
+    maps = open_heightmaps(catalog.HEIGHTMAPS)
+    extent_x, extent_y = maps.grid.extent_x_m, maps.grid.extent_y_m
     days = flight_days(maps.index, settings.origin, settings.deltas, params.sequences.alpha)
     layout = plant_layout(settings.plants, extent_x, extent_y, len(DEFAULT_SPECIES),
                           settings.seed)
@@ -61,7 +65,7 @@ def main(params: Params) -> None:
                         settings.margin_m, len(DEFAULT_SPECIES), settings.seed + 1)
             if settings.ring == "mowed" else None)
     sensor_settings = settings.sensor.model_dump(exclude={"mode"})
-    sensor = SENSORS[settings.sensor.mode](**sensor_settings)
+    sensor = get_sensor(settings.sensor.mode)(**sensor_settings)
 
     def field_of(frame: int) -> np.ndarray:
         return np.asarray(maps.truth[frame], dtype=np.float64) / 1000.0
@@ -75,10 +79,10 @@ def main(params: Params) -> None:
         except ValueError as exc:
             raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
     rng = np.random.default_rng(settings.seed)
-    rows = []
+    rows, seconds = [], []
     progress = Progress(len(days), "lidar (flights)")
     with staged_outputs() as outputs:
-        folder = outputs.path(OUTPUT)
+        folder = outputs.path(catalog.LIDAR)
         folder.mkdir()
         for day in days.itertuples():
             started = time.perf_counter()
@@ -88,16 +92,19 @@ def main(params: Params) -> None:
                                     ring_height_m=settings.ring_height_m)
             caster = RayCaster(mesh)
             cloud = fly(caster, sensor, extent_x, extent_y, rng)
-            seconds = time.perf_counter() - started
+            seconds.append(time.perf_counter() - started)
             name = f"{pd.Timestamp(day.date).date()}.{settings.format}"
             write_cloud(cloud, folder / name, acquired=pd.Timestamp(day.date).date())
             rows.append({"file": name, "date": pd.Timestamp(day.date), "frame": int(day.frame),
-                         "points": len(cloud), "seconds": seconds,
+                         "points": len(cloud),
                          "gap_fraction": gap_fraction(caster, extent_x, extent_y),
                          "triangles": len(mesh.triangles)})
             progress.advance()
-        write_parquet(pd.DataFrame(rows), folder / "flights.parquet",
-                      units={"seconds": "s"})
+        write_parquet(pd.DataFrame(rows), folder / catalog.FLIGHTS_TABLE)
+    print(f"lidar: {len(rows)} flights, {np.mean(seconds):.2f} s each", file=sys.stderr)
+    log_run(params.tracking.experiment, "lidar", {"lidar": settings.model_dump()},
+            {"flights": len(rows), "seconds_per_flight": float(np.mean(seconds)),
+             "points_per_flight": float(np.mean([r["points"] for r in rows]))})
 
 
 if __name__ == "__main__":

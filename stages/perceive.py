@@ -1,6 +1,6 @@
 """Stage `perceive`: every point cloud in `perceive.input_dir` (LAS/LAZ/PLY, simulated or a real
 flight) to a heightmap on the field's grid, scored against the true field where the flight is
-known (`flights.parquet` of the `lidar` stage).
+known (the `lidar` stage's flights table).
 
 Where the flights hold the alpha input days of a forecast at a trained stride, the trained models
 forecast from the flights' heightmaps and from the synthesised maps of the same days, both
@@ -13,43 +13,33 @@ growth between days against the truth, flight figures, forecasts) and plots/perc
 
 from __future__ import annotations
 
+import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import torch
 
+from adapters import catalog
+from adapters.figures import percentile_tables_figure, perception_figures
+from adapters.model_store import load_trained
+from adapters.params import Params
+from adapters.pointclouds import SUFFIXES, read_cloud
+from adapters.quiet import native_stdout_silenced
+from adapters.stage import Progress, run
+from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
+from adapters.tracking import flat_metrics, log_run
 from pasture.errors import InputError
-from pasture.evaluation.forecasts import forecast_from_inputs
-from pasture.evaluation.metrics import MetricAccumulator
+from pasture.evaluation.forecasts import score_forecasts_from_inputs
 from pasture.perception.processing import (
     PointCloudError,
-    RasterGrid,
     growth_errors,
+    growth_percentile_table,
     heightmap,
     plot_heights,
 )
-from pasture.prediction.sequences import calendar_days, frame_offsets, sequence_starts
-from stages.common import Progress, run
-from stages.io import (
-    Heightmaps,
-    create_npy,
-    open_heightmaps,
-    staged_outputs,
-    write_json,
-    write_parquet,
-)
-from stages.models import load_trained, model_folder
-from stages.params import Params
-from stages.plots import percentile_tables_figure, perception_figures
-from stages.pointclouds import SUFFIXES, read_cloud
-from stages.tracking import flat_metrics, log_run
-
-HEIGHTMAPS = Path("data/processed/heightmaps")
-OUTPUT = Path("data/perception")
-METRICS = Path("metrics/perception.json")
-PLOTS = Path("plots/perception")
+from pasture.prediction.sequences import calendar_days
 
 
 def main(params: Params) -> None:
@@ -58,26 +48,25 @@ def main(params: Params) -> None:
     files = sorted(p for p in folder.glob("*") if p.suffix.lower() in SUFFIXES)
     if not files:
         raise InputError(str(folder), f"no point-cloud files ({', '.join(SUFFIXES)}) here")
-    flights_path = folder / "flights.parquet"
+    flights_path = folder / catalog.FLIGHTS_TABLE
     flights = (pd.read_parquet(flights_path).set_index("file") if flights_path.exists()
                else pd.DataFrame())
-    maps = open_heightmaps(HEIGHTMAPS)
-    g = maps.grid
-    grid = RasterGrid(int(g["rows"]), int(g["cols"]), float(g["extent_x_m"]),
-                      float(g["extent_y_m"]))
+    maps = open_heightmaps(catalog.HEIGHTMAPS)
+    grid = maps.grid
     statistics = [s if s == "max" else float(s) for s in settings.statistics]
     names = [s if s == "max" else f"p{s:g}" for s in statistics]
-    processed = {name: [] for name in names}
+    processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
     middle = len(files) // 2
-    figure_cloud: dict[str, object] = {}
     truths, rows, percentile_rows, tilts, seconds = [], [], [], [], []
     progress = Progress(len(files), "perceive (clouds)")
     for position, path in enumerate(files):
         started = time.perf_counter()
         points = read_cloud(path, settings.max_las_scale_m)
         try:
-            plot = plot_heights(points, grid, settings.fit, settings.crop_margin_m,
-                                settings.ground_sigmas)
+            with native_stdout_silenced():
+                plot = plot_heights(points, grid, fit=settings.fit,
+                                    crop_margin_m=settings.crop_margin_m,
+                                    ground_sigmas=settings.ground_sigmas)
             results = {name: heightmap(plot, grid, statistic)
                        for name, statistic in zip(names, statistics, strict=True)}
         except PointCloudError as exc:
@@ -90,8 +79,7 @@ def main(params: Params) -> None:
         percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
                                 for p in settings.percentiles})
         if position == middle:
-            figure_cloud = {"points": points, "point_heights_mm": heights_mm,
-                            "raw_mm": {name: r.raw_m * 1000 for name, r in results.items()}}
+            figure_cloud = (points, heights_mm, {n: r.raw_m * 1000 for n, r in results.items()})
         known = path.name in flights.index
         frame = int(flights.loc[path.name, "frame"]) if known else -1
         truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
@@ -102,29 +90,23 @@ def main(params: Params) -> None:
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]
     by_statistic = {}
-    for name in names:
-        if not scored:
-            break
+    for name in names if scored else []:
         errors = np.stack([processed[name][i] - truths[i] for i in scored])
         by_statistic[name] = {"rmse_mm": float(np.sqrt(np.mean(errors**2))),
                               "mae_mm": float(np.mean(np.abs(errors))),
                               "bias_mm": float(np.mean(errors))}
     best = min(by_statistic, key=lambda n: by_statistic[n]["rmse_mm"]) if by_statistic \
         else names[0]
-    index = pd.DataFrame(rows).assign(statistic=best)
-    percentile_table = pd.DataFrame(
-        percentile_rows,
-        index=[str(pd.Timestamp(r["date"]).date()) if known_date(r) else r["file"]
-               for r in rows])
+    percentile_table = pd.DataFrame(percentile_rows, index=[
+        r["file"] if pd.isna(r["date"]) else str(pd.Timestamp(r["date"]).date()) for r in rows])
     metrics: dict[str, object] = {
         "clouds": len(files), "statistic": best,
         "heightmap": by_statistic.get(best, {}), "by_statistic": by_statistic,
         "percentiles": percentile_table.to_dict(orient="index"),
-        "seconds_per_cloud": float(np.mean(seconds)),
         "ground_tilt_deg": float(np.mean(tilts)),
     }
     if scored:
-        dated = [i for i in scored if known_date(rows[i])]
+        dated = [i for i in scored if not pd.isna(rows[i]["date"])]
         truth_mean = np.array([truths[i].mean() for i in dated])
         metrics["truth_mean_mm"] = dict(zip(percentile_table.index[dated],
                                             truth_mean.tolist(), strict=True))
@@ -141,92 +123,49 @@ def main(params: Params) -> None:
         growth_table = growth_percentile_table(percentile_table.iloc[dated], truth_mean, days,
                                                settings.growth_deltas)
         flown = {rows[i]["frame"]: processed[best][i] for i in scored}
-        metrics["prediction"] = forecast_from_flights(params, maps, flown)
+        metrics["prediction"] = forecast_from_flights(params, maps.index, maps.heights, flown)
     if not flights.empty:
         metrics |= {"gap_fraction": float(flights["gap_fraction"].mean()),
-                    "points_per_flight": float(flights["points"].mean()),
-                    "seconds_per_flight": float(flights["seconds"].mean())}
+                    "points_per_flight": float(flights["points"].mean())}
     with staged_outputs() as outputs:
-        out = outputs.path(OUTPUT)
+        out = outputs.path(catalog.PERCEPTION)
         out.mkdir()
         stack = create_npy(out / "heightmaps.npy", (len(files), grid.rows, grid.cols))
         stack[:] = np.stack(processed[best])
         stack.flush()
         del stack
-        write_parquet(index, out / "index.parquet")
-        write_json(metrics, outputs.path(METRICS))
-        plots = outputs.path(PLOTS)
+        write_parquet(pd.DataFrame(rows).assign(statistic=best), out / "index.parquet")
+        write_json(metrics, outputs.path(catalog.PERCEPTION_METRICS))
+        plots = outputs.path(catalog.PERCEPTION_FIGURES)
         plots.mkdir()
-        perception_figures(
-            points=figure_cloud["points"], raw_mm=figure_cloud["raw_mm"][best],
-            processed_mm=processed[best][middle], truth_mm=truths[middle],
-            point_heights_mm=figure_cloud["point_heights_mm"],
-            title=f"{files[middle].name} ({best})", folder=plots)
+        points, heights_mm, raw_mm = figure_cloud
+        perception_figures(points=points, raw_mm=raw_mm[best], processed_mm=processed[best][middle],
+                           truth_mm=truths[middle], point_heights_mm=heights_mm,
+                           title=f"{files[middle].name} ({best})", folder=plots)
         if scored:
             percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
                                      plots / "percentile_tables.png")
+    print(f"perceive: {np.mean(seconds):.2f} s per cloud", file=sys.stderr)
     log_run(params.tracking.experiment, "perceive", {"perceive": settings.model_dump()},
-            flat_metrics(metrics), artifacts=[METRICS, *sorted(PLOTS.glob("*.png"))])
+            flat_metrics(metrics) | {"seconds_per_cloud": float(np.mean(seconds))},
+            artifacts=[catalog.PERCEPTION_METRICS,
+                       *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
 
 
-def growth_percentile_table(percentiles: pd.DataFrame, truth_mean_mm: np.ndarray,
-                            days: np.ndarray, deltas: list[int]) -> pd.DataFrame:
-    """Growth between flights `delta` days apart per percentile of point heights, beside the
-    true growth of the field mean (the paper's turfgrass growth table), one row per pair."""
-    rows = []
-    for delta in deltas:
-        first, second = np.nonzero(days[None, :] - days[:, None] == delta)
-        for a, b in zip(first, second, strict=True):
-            row = {"pair": f"{percentiles.index[a]} to {percentiles.index[b]}",
-                   "true": float(truth_mean_mm[b] - truth_mean_mm[a])}
-            row |= {c: float(percentiles[c].iloc[b] - percentiles[c].iloc[a])
-                    for c in percentiles.columns}
-            rows.append(row)
-    return pd.DataFrame(rows).set_index("pair") if rows else pd.DataFrame()
+def forecast_from_flights(params: Params, index: pd.DataFrame, heights: np.ndarray,
+                          flown: dict[int, np.ndarray]) -> dict[str, dict[str, object]]:
+    """Each trained model's forecasts from the flights' heightmaps (`flown`, by frame)."""
+    settings = params.perceive.prediction
+    return {f"delta_{delta}": scores for delta in params.sequences.deltas
+            if (scores := score_forecasts_from_inputs(
+                {name: partial(_load, name, delta) for name in params.train.models},
+                index, heights, calendar_days(index["date"]), flown, params.sequences.alpha,
+                delta, settings.mc_samples, settings.mc_chunk, settings.seed))}
 
 
-def forecast_from_flights(params: Params, maps: Heightmaps, flown: dict[int, np.ndarray],
-                          ) -> dict[str, dict[str, object]]:
-    """Per trained stride whose alpha input days were all flown (the latest such forecast):
-    each model's MC-dropout forecast from the flights' heightmaps (`point_cloud`) and from the
-    synthesised maps of the same days (`synthetic`), scored on the synthesised maps after.
-    `flown` maps heightmap frames to the flights' processed maps (mm)."""
-    alpha, settings = params.sequences.alpha, params.perceive.prediction
-    days_of_year = calendar_days(maps.index["date"])
-    results: dict[str, dict[str, object]] = {}
-    for delta in params.sequences.deltas:
-        valid = set(sequence_starts(maps.index, "test", alpha, delta).tolist())
-        inputs = frame_offsets(alpha, delta)[:alpha]
-        starts = [s for s in valid if all(int(s + o) in flown for o in inputs)]
-        if not starts:
-            continue
-        start = max(starts)
-        frames = start + frame_offsets(alpha, delta)
-        truth = np.asarray(maps.heights[frames[alpha:]], np.float64)
-        sources = {"point_cloud": np.stack([flown[int(f)] for f in frames[:alpha]]),
-                   "synthetic": np.asarray(maps.heights[frames[:alpha]], np.float64)}
-        scores: dict[str, object] = {"origin": str(pd.Timestamp(
-            maps.index["date"].iloc[int(frames[alpha - 1])]).date())}
-        for name in params.train.models:
-            trained = load_trained(model_folder(name, delta))
-            scores[name] = {}
-            for source, frames_mm in sources.items():
-                torch.manual_seed(settings.seed)
-                mean, std = forecast_from_inputs(trained.module, trained.encoder, frames_mm,
-                                                 days_of_year[frames], settings.mc_samples,
-                                                 settings.mc_chunk, None)
-                accumulator = MetricAccumulator(alpha, with_uncertainty=True)
-                accumulator.update(mean[None], truth[None], std[None])
-                summary = accumulator.summary()
-                scores[name][source] = {"rmse_mm": summary["rmse"], "mae_mm": summary["mae"],
-                                        "mape_pct": summary["mape"],
-                                        "astd_mm": summary["astd"]}
-        results[f"delta_{delta}"] = scores
-    return results
-
-
-def known_date(row: dict) -> bool:
-    return not pd.isna(row["date"])
+def _load(name: str, delta: int) -> tuple[object, object]:
+    trained = load_trained(catalog.TRAINED_MODEL(model=name, delta=delta))
+    return trained.module, trained.encoder
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ Outputs, in `data/processed/heightmaps/`:
 - `index.parquet`: one row per frame (frame, date, site, year, doy, split, history_mm, mean_mm,
   truth_mean_mm), with the grid in its metadata;
 - `weights.parquet`: the daily GMM weights per site and basis.
-Open them with `stages.io.open_heightmaps`, which memory-maps the arrays.
+Open them with `adapters.tables.open_heightmaps`, which memory-maps the arrays.
 """
 
 from __future__ import annotations
@@ -18,24 +18,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pasture.synthesis.gmm import Basis, Grid, basis_maps, basis_weights, synthesize_into
-from stages.common import Progress, run
-from stages.io import (
-    StagedOutputs,
-    create_npy,
-    staged_outputs,
-    write_json,
-    write_parquet,
-)
-from stages.params import Params
-from stages.plots import example_maps_figure, mean_against_history_figure
-from stages.tracking import log_run
-
-HISTORY = Path("data/processed/height.parquet")
-OUTPUT = Path("data/processed/heightmaps")
-METRICS = Path("metrics/synthesize.json")
-EXAMPLES = Path("plots/synthesize/example_maps.png")
-MEAN_FIGURE = Path("plots/synthesize/mean_vs_history.png")
+from adapters import catalog
+from adapters.figures import example_maps_figure, mean_against_history_figure
+from adapters.params import Params
+from adapters.stage import Progress, run
+from adapters.tables import create_npy, grid_metadata, staged_outputs, write_json, write_parquet
+from adapters.tracking import log_run
+from pasture.grid import FieldGrid
+from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, synthesize_into
 
 
 def site_generator(seed: int, site: str) -> np.random.Generator:
@@ -45,8 +35,9 @@ def site_generator(seed: int, site: str) -> np.random.Generator:
 
 def main(params: Params) -> None:
     config = params.synthesize
-    history = pd.read_parquet(HISTORY).sort_values(["site", "date"]).reset_index(drop=True)
-    grid = Grid(**config.grid.model_dump())
+    history = pd.read_parquet(catalog.HEIGHT_HISTORY).sort_values(["site", "date"])
+    history = history.reset_index(drop=True)
+    grid = FieldGrid(**config.grid.model_dump())
     bases = [Basis(**basis.model_dump()) for basis in config.bases]
     maps = basis_maps(grid, bases)
     n_frames = len(history)
@@ -56,7 +47,7 @@ def main(params: Params) -> None:
     truth_mean = np.empty(n_frames)
     weight_tables = []
     with staged_outputs() as out:
-        folder = out.path(OUTPUT)
+        folder = out.path(catalog.HEIGHTMAPS)
         folder.mkdir()
         noisy = create_npy(folder / "heights.npy", shape)
         truth = create_npy(folder / "truth.npy", shape)
@@ -94,10 +85,9 @@ def main(params: Params) -> None:
         index["history_mm"] = history["height_mm"].to_numpy()
         index["mean_mm"] = noisy_mean
         index["truth_mean_mm"] = truth_mean
-        grid_meta = {**config.grid.model_dump(), "axes": ["x", "y"], "cell_centre": "(i+0.5)*dx"}
         write_parquet(index, folder / "index.parquet",
                       {"history_mm": "mm", "mean_mm": "mm", "truth_mean_mm": "mm"},
-                      {"grid": grid_meta, "seed": config.seed})
+                      {"grid": grid_metadata(grid), "seed": config.seed})
         write_parquet(pd.concat(weight_tables, ignore_index=True), folder / "weights.parquet")
         metrics = {
             "shape": list(shape),
@@ -108,16 +98,18 @@ def main(params: Params) -> None:
             "min_height_mm": float(min(noisy.min(), truth.min())),
             "max_height_mm": float(max(noisy.max(), truth.max())),
             "relief_p95_mm": _relief_p95(truth, truth_mean),
-            "seconds": round(seconds, 3),
         }
-        write_json(metrics, out.path(METRICS))
-        _figures(index, noisy, config.example_days, grid, out)
+        write_json(metrics, out.path(catalog.SYNTHESIZE_METRICS))
+        figures = out.path(catalog.SYNTHESIZE_FIGURES)
+        figures.mkdir()
+        _figures(index, noisy, config.example_days, grid, figures)
     log_run(
         params.tracking.experiment,
         "synthesize",
         params=config.model_dump(),
-        metrics={key: value for key, value in metrics.items() if key != "shape"},
-        artifacts=[METRICS, EXAMPLES, MEAN_FIGURE],
+        metrics={key: value for key, value in metrics.items() if key != "shape"}
+        | {"seconds": seconds},
+        artifacts=[catalog.SYNTHESIZE_METRICS, *sorted(catalog.SYNTHESIZE_FIGURES.glob("*"))],
     )
 
 
@@ -131,8 +123,8 @@ def _figures(
     index: pd.DataFrame,
     noisy: np.ndarray,
     example_days: list[str],
-    grid: Grid,
-    out: StagedOutputs,
+    grid: FieldGrid,
+    folder: Path,
 ) -> None:
     site = index["site"].iloc[0]
     frames = index[index["site"] == site]
@@ -144,11 +136,12 @@ def _figures(
     if chosen:
         images = [np.asarray(noisy[int(row["frame"])]) for row in chosen]
         titles = [f"{row['date'].date()} (mean {row['mean_mm']:.0f} mm)" for row in chosen]
-        example_maps_figure(images, titles, (grid.extent_x_m, grid.extent_y_m), out.path(EXAMPLES))
+        example_maps_figure(images, titles, (grid.extent_x_m, grid.extent_y_m),
+                            folder / "example_maps.png")
     else:
         example_maps_figure([np.asarray(noisy[0])], [str(index["date"].iloc[0].date())],
-                            (grid.extent_x_m, grid.extent_y_m), out.path(EXAMPLES))
-    mean_against_history_figure(index, out.path(MEAN_FIGURE))
+                            (grid.extent_x_m, grid.extent_y_m), folder / "example_maps.png")
+    mean_against_history_figure(index, folder / "mean_vs_history.png")
 
 
 if __name__ == "__main__":

@@ -12,11 +12,15 @@ import argparse
 import hashlib
 import json
 import sys
-from pathlib import Path
 
 import torch
-import yaml
 
+from adapters import catalog
+from adapters.model_store import CheckpointFile, run_label, save_trained
+from adapters.params import Params, ParamsError
+from adapters.stage import Progress, run
+from adapters.tables import open_heightmaps, staged_outputs, write_json
+from adapters.tracking import configure_tracking, dataset_hash, flatten, git_commit
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import (
     FeatureEncoder,
@@ -25,26 +29,6 @@ from pasture.prediction.sequences import (
     sequence_starts,
 )
 from pasture.prediction.training import TrainConfig, TrainState, train
-from stages.common import Progress, run
-from stages.io import open_heightmaps, staged_outputs, write_json
-from stages.models import CHECKPOINT_ROOT, CheckpointFile, model_folder, run_label, save_trained
-from stages.params import Params, ParamsError
-from stages.tracking import configure_tracking, flatten, git_commit
-
-HEIGHTMAPS = Path("data/processed/heightmaps")
-LOCK_FILE = Path("dvc.lock")
-
-
-def dataset_hash(lock_file: Path = LOCK_FILE, path: str = str(HEIGHTMAPS)) -> str:
-    """DVC's hash of the heightmaps as recorded in dvc.lock ("untracked" without a lock)."""
-    if not lock_file.exists():
-        return "untracked"
-    stages = (yaml.safe_load(lock_file.read_text()) or {}).get("stages", {})
-    for stage in stages.values():
-        for out in stage.get("outs", []):
-            if out.get("path") == path:
-                return str(out.get("md5", "untracked"))
-    return "untracked"
 
 
 def parse_arguments(argv: list[str], params: Params) -> tuple[int, str]:
@@ -65,7 +49,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     delta, name = parse_arguments(sys.argv[1:] if argv is None else argv, params)
     loop, sequences = params.train.loop_for(name), params.sequences
     torch.set_num_threads(loop.threads)
-    maps = open_heightmaps(HEIGHTMAPS)
+    maps = open_heightmaps(catalog.HEIGHTMAPS)
     index = maps.index
     days_of_year = calendar_days(index["date"])
     encoder = FeatureEncoder.fit(maps.heights, index, sequences.alpha, delta, sequences.condition)
@@ -78,16 +62,16 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, sequences.alpha,
                           sequences.alpha)
     hyperparameters = params.train.hyperparameters(name)
-    torch.manual_seed(loop.seed)
+    torch.manual_seed(loop.seed)  # parameter initialisation draws from torch's global generator
     model = build_model(name, shape, hyperparameters)
     config = TrainConfig(**{key: value for key, value in loop.model_dump().items()
                             if key not in ("crop", "threads")})
-    data_hash = dataset_hash()
+    data_hash = dataset_hash(catalog.LOCK_FILE, catalog.HEIGHTMAPS)
     logged = {"model": name, "delta": delta, "sequences": sequences.model_dump(),
               "loop": loop.model_dump(), "hyperparameters": hyperparameters}
     fingerprint = hashlib.sha256(
         json.dumps({**logged, "data": data_hash}, sort_keys=True).encode()).hexdigest()
-    checkpoints = CheckpointFile(CHECKPOINT_ROOT / f"{name}-delta{delta}" / "last.pt")
+    checkpoints = CheckpointFile(catalog.CHECKPOINT(model=name, delta=delta))
     resume = checkpoints.load()
     if resume is not None and resume["extra"].get("fingerprint") != fingerprint:
         print(f"{checkpoints.path}: checkpoint of other params or data, starting afresh",
@@ -126,14 +110,11 @@ def main(params: Params, argv: list[str] | None = None) -> None:
         model.load_state_dict(best)
         summary = {
             "best_epoch": state.best_epoch + 1, "epochs": state.epoch,
-            "best_validation_loss": state.best_validation,
-            "seconds": round(state.seconds, 3),
-            "sequences_per_second": state.sequences_seen / max(state.seconds, 1e-9),
-            "parameters": parameters,
+            "best_validation_loss": state.best_validation, "parameters": parameters,
         }
-        folder = model_folder(name, delta)
-        metrics_path = Path("metrics/train") / f"{name}-delta{delta}.json"
-        curve_path = Path("plots/train") / f"{name}-delta{delta}.csv"
+        folder = catalog.TRAINED_MODEL(model=name, delta=delta)
+        metrics_path = catalog.TRAIN_METRICS(model=name, delta=delta)
+        curve_path = catalog.TRAIN_SERIES(model=name, delta=delta)
         with staged_outputs() as outputs:
             save_trained(outputs.path(folder), name, shape, hyperparameters, encoder, best,
                          summary)
@@ -144,7 +125,10 @@ def main(params: Params, argv: list[str] | None = None) -> None:
                 in enumerate(zip(state.train_loss, state.validation_loss, strict=True))]
             curve.write_text("\n".join(rows) + "\n")
         mlflow.log_metrics({"best_validation_loss": state.best_validation,
-                            "epochs": state.epoch, "best_epoch": state.best_epoch + 1})
+                            "epochs": state.epoch, "best_epoch": state.best_epoch + 1,
+                            "seconds": state.seconds,
+                            "sequences_per_second": state.sequences_seen
+                            / max(state.seconds, 1e-9)})
         mlflow.log_artifact(str(folder / "weights.pt"), artifact_path="best_checkpoint")
         mlflow.log_artifact(str(folder / "model.json"), artifact_path="best_checkpoint")
         model.eval()

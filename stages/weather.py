@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from adapters import catalog
+from adapters.params import Params
+from adapters.stage import run
+from adapters.tables import staged_outputs, write_json, write_parquet
 from pasture.errors import InputError
 from pasture.history.weather import UNITS, combine_sites, parse_met
-from stages.common import run
-from stages.io import staged_outputs, write_json, write_parquet
-from stages.params import Params
-
-OUTPUT = Path("data/interim/weather.parquet")
-METRICS = Path("metrics/weather.json")
 
 
 def main(params: Params) -> None:
@@ -56,7 +54,7 @@ def main(params: Params) -> None:
     units["date"] = "day"
     metadata = {"sites": sites, "gap_fill": config.gap_fill, "max_gap_days": config.max_gap_days}
     with staged_outputs() as out:
-        write_parquet(table.reset_index(drop=True), out.path(OUTPUT), units, metadata)
+        write_parquet(table.reset_index(drop=True), out.path(catalog.WEATHER), units, metadata)
         write_json(
             {
                 "sites": sorted(sites),
@@ -68,7 +66,7 @@ def main(params: Params) -> None:
                 ),
                 "per_site": sites,
             },
-            out.path(METRICS),
+            out.path(catalog.WEATHER_METRICS),
         )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import subprocess
@@ -11,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from stages import environment
+from adapters import environment
 
 REPO_ROOT = environment.REPO_ROOT
 IOWA_MET = REPO_ROOT / "data" / "raw" / "weather" / "central-iowa.met"
@@ -63,13 +64,21 @@ def project_environment(root: Path, home: Path) -> dict[str, str]:
 @pytest.fixture(scope="session")
 def iowa_yields(iowa_weather: pd.DataFrame) -> pd.DataFrame:
     """31 years of LINGRA with the default params (the stage's set-up) on the real weather."""
+    from adapters.pcse import load_pcse
     from pasture.history.lingra import simulate_site
-    from stages.growth import lingra_setup
-    from stages.params import LingraParams
 
+    load_pcse(pcse_state_dir())
     return simulate_site(iowa_weather, "central-iowa", 42.03534, -93.0,
-                         lingra_setup(LingraParams()), pcse_state_dir())
+                         default_params().growth.lingra.build_setup())
 
 
 def pcse_state_dir() -> Path:
     return Path(os.environ["PASTURE_PCSE_HOME"])
+
+
+@functools.cache
+def default_params():
+    """params.yaml at the repository root: the one source of the pipeline's default values."""
+    from adapters.params import load_params
+
+    return load_params(REPO_ROOT / "params.yaml")

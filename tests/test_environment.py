@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from stages import environment
+from adapters import environment
 from tests.conftest import REPO_ROOT
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sqlite3
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,10 +11,33 @@ import pandas as pd
 import pytest
 
 from pasture.errors import InputError
-from pasture.history.lingra import LingraSetup, Management, simulate_site
-from stages.growth import read_apsim
-from stages.params import ApsimParams
-from tests.conftest import pcse_state_dir
+from adapters.apsim import read_apsim
+from adapters.params import ApsimParams
+from adapters.pcse import load_pcse
+from pasture.history.lingra import LingraSetup, simulate_site
+from tests.conftest import default_params, pcse_state_dir
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _pcse_imported():
+    """simulate_site finds pcse imported (with its state confined), as the growth stage does."""
+    load_pcse(pcse_state_dir())
+
+
+def apsim_params(**changes) -> ApsimParams:
+    """params.yaml's growth.apsim with `changes` (a `columns` dict overrides only its keys)."""
+    values = default_params().growth.apsim.model_dump()
+    columns = {**values["columns"], **changes.pop("columns", {})}
+    return ApsimParams.model_validate({**values, **changes, "columns": columns})
+
+
+def lingra_setup(**changes) -> LingraSetup:
+    """LINGRA as params.yaml sets it up, with the former dataclass default residual (1200 kg/ha)
+    unless `management` changes are given, and `changes` applied."""
+    setup = default_params().growth.lingra.build_setup()
+    management = replace(setup.management,
+                         **({"residual_kg_ha": 1200.0} | changes.pop("management", {})))
+    return replace(setup, management=management, **changes)
 
 
 def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None) -> pd.DataFrame:
@@ -48,7 +72,7 @@ def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None) ->
 def test_apsim_db_round_trip(tmp_path):
     path = tmp_path / "sim.db"
     report = write_apsim_db(path)
-    yields = read_apsim(ApsimParams(path=str(path)))
+    yields = read_apsim(apsim_params(path=str(path)))
     assert sorted(yields["site"].unique()) == ["AmesFescue", "NashuaFescue"]
     ames = yields[yields["site"] == "AmesFescue"].reset_index(drop=True)
     expected = report[report["SimulationID"] == 1].reset_index(drop=True)
@@ -64,9 +88,9 @@ def test_apsim_csv_export_with_custom_columns(tmp_path):
     frame = pd.DataFrame({"Date": ["2010-01-01", "2010-01-02"], "Live": [900.0, 950.0]})
     path = tmp_path / "export.csv"
     frame.to_csv(path, index=False)
-    config = ApsimParams(path=str(path), columns={"date": "Date", "green_dm_kg_ha": "Live",
-                                                  "harvested_kg_ha": None, "lai": None,
-                                                  "site": None})
+    config = apsim_params(path=str(path), columns={"date": "Date", "green_dm_kg_ha": "Live",
+                                                   "harvested_kg_ha": None, "lai": None,
+                                                   "site": None})
     yields = read_apsim(config)
     assert yields["green_dm_kg_ha"].tolist() == [900.0, 950.0]
     assert yields["harvested_kg_ha"].tolist() == [0.0, 0.0] and yields["lai"].isna().all()
@@ -77,24 +101,24 @@ def test_apsim_errors_name_file_and_problem(tmp_path):
     path = tmp_path / "sim.db"
     write_apsim_db(path)
     with pytest.raises(InputError, match=r"sim.db: no table 'Daily'; tables: \['Report'"):
-        read_apsim(ApsimParams(path=str(path), table="Daily"))
-    config = ApsimParams(path=str(path), columns={"green_dm_kg_ha": "AGPRyegrass.LiveWt"})
+        read_apsim(apsim_params(path=str(path), table="Daily"))
+    config = apsim_params(path=str(path), columns={"green_dm_kg_ha": "AGPRyegrass.LiveWt"})
     with pytest.raises(InputError, match="column 'AGPRyegrass.LiveWt' .* not found; the report "
                                          "has .*AGPTallFescue.AboveGroundLiveWt"):
         read_apsim(config)
     with pytest.raises(InputError, match="APSIM output not found"):
-        read_apsim(ApsimParams(path=str(tmp_path / "missing.db")))
+        read_apsim(apsim_params(path=str(tmp_path / "missing.db")))
     gappy = tmp_path / "gappy.db"
     write_apsim_db(gappy, drop_day=4)
     with pytest.raises(InputError, match="site 'AmesFescue': days missing after 2009-04-04"):
-        read_apsim(ApsimParams(path=str(gappy)))
+        read_apsim(apsim_params(path=str(gappy)))
 
 
 def test_lingra_mowing_leaves_the_residual_and_is_deterministic(iowa_weather):
     weather = iowa_weather[iowa_weather["year"].isin([2008, 2009])].reset_index(drop=True)
-    setup = LingraSetup(management=Management(residual_kg_ha=1500.0))
-    first = simulate_site(weather, "iowa", 42.0, -93.0, setup, pcse_state_dir())
-    second = simulate_site(weather, "iowa", 42.0, -93.0, setup, pcse_state_dir())
+    setup = lingra_setup(management={"residual_kg_ha": 1500.0})
+    first = simulate_site(weather, "iowa", 42.0, -93.0, setup)
+    second = simulate_site(weather, "iowa", 42.0, -93.0, setup)
     pd.testing.assert_frame_equal(first, second)
     assert len(first) == 731 and first["date"].is_monotonic_increasing
     cut_days = first[first["harvested_kg_ha"] > 0]
@@ -110,8 +134,8 @@ def test_lingra_mowing_leaves_the_residual_and_is_deterministic(iowa_weather):
 def test_lingra_production_levels_rank_as_expected(iowa_weather):
     weather = iowa_weather[iowa_weather["year"] == 2012].reset_index(drop=True)  # a drought year
     results = {
-        level: simulate_site(weather, "iowa", 42.0, -93.0, LingraSetup(production_level=level),
-                             pcse_state_dir())
+        level: simulate_site(weather, "iowa", 42.0, -93.0,
+                             lingra_setup(production_level=level))
         for level in ("potential", "water_limited", "nitrogen_limited")
     }
     harvest = {level: table["harvested_kg_ha"].sum() for level, table in results.items()}
@@ -119,16 +143,17 @@ def test_lingra_production_levels_rank_as_expected(iowa_weather):
 
 
 def test_params_overrides_reach_the_model(iowa_weather):
-    from stages.growth import lingra_setup
-    from stages.params import LingraParams
+    from adapters.params import LingraParams
 
     weather = iowa_weather[iowa_weather["year"] == 2009].reset_index(drop=True)
-    default = lingra_setup(LingraParams())
-    weaker = lingra_setup(LingraParams(crop={"LUEmax": 1.4}, mowing={"dates": ["06-01"],
-                                                                     "residual_kg_ha": 1000.0}))
+    section = default_params().growth.lingra
+    default = section.build_setup()
+    weaker = LingraParams.model_validate(
+        {**section.model_dump(), "crop": {"LUEmax": 1.4},
+         "mowing": {"dates": ["06-01"], "residual_kg_ha": 1000.0}}).build_setup()
     assert weaker.management.mowing_dates == ((6, 1),)
-    base = simulate_site(weather, "iowa", 42.0, -93.0, default, pcse_state_dir())
-    low = simulate_site(weather, "iowa", 42.0, -93.0, weaker, pcse_state_dir())
+    base = simulate_site(weather, "iowa", 42.0, -93.0, default)
+    low = simulate_site(weather, "iowa", 42.0, -93.0, weaker)
     assert low["green_dm_kg_ha"].max() < base["green_dm_kg_ha"].max()
     assert low.loc[low["harvested_kg_ha"] > 0, "date"].dt.strftime("%m-%d").tolist() == ["06-02"]
 
@@ -136,5 +161,4 @@ def test_params_overrides_reach_the_model(iowa_weather):
 def test_lingra_refuses_incomplete_years(iowa_weather):
     weather = iowa_weather[(iowa_weather["year"] == 2009) & (iowa_weather["doy"] > 59)]
     with pytest.raises(ValueError, match=r"incomplete \(days present\): \{2009: 306\}"):
-        simulate_site(weather.reset_index(drop=True), "iowa", 42.0, -93.0, LingraSetup(),
-                      pcse_state_dir())
+        simulate_site(weather.reset_index(drop=True), "iowa", 42.0, -93.0, lingra_setup())

@@ -11,14 +11,15 @@ from pasture.history.height import (
     LinearHeight,
     day_of_year_statistics,
     height_history,
-    height_relation,
+    get_height_relation,
     season_summary,
     split_years,
 )
 
 
 def test_agpasture_known_values():
-    curve = AgPastureHeight()
+    curve = AgPastureHeight(h_min_mm=25.0, h_max_mm=600.0, mass_for_max_kg_ha=10000.0,
+                            exponent=2.8)
     heights = curve(np.array([0.0, 1000, 2000, 3000, 4000, 10000, 20000]))
     np.testing.assert_allclose(heights[:5], [25, 49, 102, 174, 255], atol=1.0)
     assert heights[5] == pytest.approx(600) and heights[6] == pytest.approx(600)
@@ -26,11 +27,12 @@ def test_agpasture_known_values():
 
 
 def test_linear_relation_and_registry():
-    line = height_relation("linear", slope_kg_ha_per_mm=20.0, intercept_kg_ha=500.0)
+    line = get_height_relation("linear")(slope_kg_ha_per_mm=20.0, intercept_kg_ha=500.0)
     assert isinstance(line, LinearHeight)
     np.testing.assert_allclose(line(np.array([500.0, 2500.0, 100.0])), [0.0, 100.0, 0.0])
-    with pytest.raises(ValueError, match="unknown height relation 'cubic'"):
-        height_relation("cubic")
+    with pytest.raises(LookupError,
+                       match="unknown height relation 'cubic'; known: agpasture, linear"):
+        get_height_relation("cubic")
 
 
 def test_split_keeps_the_last_years_out():
@@ -53,7 +55,7 @@ def test_day_of_year_statistics():
 
 def test_real_history_is_in_the_iowa_sanity_ranges(iowa_yields):
     split = split_years(iowa_yields["year"].unique(), 2, 1)
-    history = height_history(iowa_yields, AgPastureHeight(), split)
+    history = height_history(iowa_yields, AgPastureHeight(25.0, 600.0, 10000.0, 2.8), split)
     summary = season_summary(history, [5, 6, 7, 8, 9], [12, 1, 2])
     # facts: growing season 80-250 mm, winter 30-100 mm (never below 20 mm)
     assert 80 <= summary["growing_season_mean_mm"] <= 250

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from stages.io import (
+from adapters.tables import (
     create_npy,
     parquet_metadata,
     parquet_units,

@@ -8,13 +8,15 @@ import torch
 from pasture.errors import InputError
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
-from stages.models import CheckpointFile, load_trained, save_trained
-from stages.train import dataset_hash
+from adapters.catalog import HEIGHTMAPS
+from adapters.model_store import CheckpointFile, load_trained, save_trained
+from adapters.tracking import dataset_hash
 
 
 def test_a_saved_model_loads_back_with_the_same_forecasts(tmp_path):
     shape = SequenceShape(2, 1, 3, 3)
-    hyper = {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1, "level_branch": 8}
+    hyper = {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1, "dropout": 0.4,
+             "climatology_anchor": False, "level_branch": 8}
     torch.manual_seed(1)
     model = build_model("convlstm_unet", shape, hyper)
     with torch.no_grad():
@@ -49,7 +51,7 @@ def test_checkpoints_are_replaced_atomically_and_hold_only_tensors(tmp_path):
 
 def test_dataset_hash_reads_the_heightmaps_entry_of_dvc_lock(tmp_path):
     lock = tmp_path / "dvc.lock"
-    assert dataset_hash(lock) == "untracked"
+    assert dataset_hash(lock, HEIGHTMAPS) == "untracked"
     lock.write_text("schema: '2.0'\nstages:\n  synthesize:\n    outs:\n"
                     "    - path: data/processed/heightmaps\n      md5: abc.dir\n")
-    assert dataset_hash(lock) == "abc.dir"
+    assert dataset_hash(lock, HEIGHTMAPS) == "abc.dir"

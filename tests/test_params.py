@@ -7,7 +7,7 @@ import copy
 import pytest
 import yaml
 
-from stages.params import Params, ParamsError, load_params, parse_params
+from adapters.params import Params, ParamsError, load_params, parse_params
 from tests.conftest import REPO_ROOT
 
 
@@ -110,7 +110,7 @@ def test_a_models_loop_overrides_only_what_it_names(defaults):
 
 
 def test_the_paper_profile_gives_valid_dvc_set_arguments(tmp_path):
-    from stages.profiles import set_arguments
+    from adapters.profiles import set_arguments
 
     arguments = set_arguments(REPO_ROOT / "profiles/paper.yaml", REPO_ROOT / "params.yaml")
     assert "-S evaluate.mc_samples=500" in arguments

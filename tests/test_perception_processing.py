@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pasture.grid import FieldGrid
 from pasture.perception.processing import (
     PointCloudError,
-    RasterGrid,
     fill_empty,
     fit_least_squares,
     fit_orthogonal,
@@ -17,7 +17,9 @@ from pasture.perception.processing import (
     smooth,
 )
 
-GRID = RasterGrid(rows=10, cols=8, extent_x_m=2.0, extent_y_m=1.6)
+PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0}  # the paper's
+
+GRID = FieldGrid(rows=10, cols=8, extent_x_m=2.0, extent_y_m=1.6)
 
 
 def ground(n: int, rng: np.random.Generator, lo: float = -1.0, hi: float = 3.0,
@@ -60,15 +62,15 @@ def test_collinear_perimeter_points_are_a_clear_error(fit):
 
 def test_bad_clouds_are_named():
     with pytest.raises(PointCloudError, match="point cloud is empty"):
-        heightmap_from_cloud(np.zeros((0, 3)), GRID)
+        heightmap_from_cloud(np.zeros((0, 3)), GRID, "max", **PROCESSING)
     bad = np.ones((5, 3))
     bad[3, 1] = np.nan
     with pytest.raises(PointCloudError, match="1 points have NaN or infinite coordinates "
                                               r"\(first at index 3\)"):
-        heightmap_from_cloud(bad, GRID)
+        heightmap_from_cloud(bad, GRID, "max", **PROCESSING)
     inside_only = np.column_stack([np.full(10, 1.0), np.full(10, 0.8), np.zeros(10)])
     with pytest.raises(PointCloudError, match="no perimeter points"):
-        heightmap_from_cloud(inside_only, GRID)
+        heightmap_from_cloud(inside_only, GRID, "max", **PROCESSING)
 
 
 def test_boxes_on_a_plane_come_back_at_their_heights():
@@ -83,8 +85,8 @@ def test_boxes_on_a_plane_come_back_at_their_heights():
     rise = np.where(in_box_a, 0.15, np.where(in_box_b, 0.30, 0.0))
     normal = np.array([-slope[0], -slope[1], 1.0])
     points = points + rise[:, None] * normal / np.linalg.norm(normal)  # boxes stand on the slope
-    result = heightmap_from_cloud(points, GRID, statistic="max", fit="orthogonal",
-                                  ground_sigmas=None)
+    result = heightmap_from_cloud(points, GRID, "max",
+                                  **(PROCESSING | {"fit": "orthogonal", "ground_sigmas": None}))
     raw = result.raw_m
     assert raw[1:4, 1:3] == pytest.approx(0.15, abs=1e-6)   # cells fully on box a
     assert raw[6:9, 5:7] == pytest.approx(0.30, abs=1e-6)
@@ -97,14 +99,14 @@ def test_noise_only_ground_has_its_99th_percentile_near_2_33_sigma():
     rng = np.random.default_rng(3)
     sigma = 0.004
     points = ground(200_000, rng, lo=-1.0, hi=3.0, sigma=sigma)
-    result = heightmap_from_cloud(points, GRID, statistic=99, ground_sigmas=None)
+    result = heightmap_from_cloud(points, GRID, 99, **(PROCESSING | {"ground_sigmas": None}))
     assert result.ground_noise_m == pytest.approx(sigma, rel=0.03)
     assert np.percentile(result.point_heights_m, 99) == pytest.approx(2.326 * sigma, rel=0.05)
 
 
 def test_percentile_raster_matches_numpy_per_cell_and_empty_cells_are_nan():
     rng = np.random.default_rng(4)
-    grid = RasterGrid(rows=3, cols=2, extent_x_m=3.0, extent_y_m=2.0)
+    grid = FieldGrid(rows=3, cols=2, extent_x_m=3.0, extent_y_m=2.0)
     points = np.column_stack([rng.uniform(0, 3, 400), rng.uniform(0, 1, 400), rng.normal(size=400)])
     cells = grid.cells(points)
     for statistic in (50, 90, 99.5):
@@ -162,8 +164,8 @@ def test_the_cloth_filter_follows_uneven_ground_that_a_plane_cannot():
     tops = in_plot & (rng.random(len(xy)) < 0.6)       # 40% of plot returns reach the ground
     rise[tops] = 0.12
     points = np.column_stack([xy, wave + rise + rng.normal(0, 0.002, len(xy))])
-    cloth = heightmap_from_cloud(points, GRID, statistic="max", fit="cloth")
-    plane = heightmap_from_cloud(points, GRID, statistic="max", fit="orthogonal")
+    cloth = heightmap_from_cloud(points, GRID, "max", **(PROCESSING | {"fit": "cloth"}))
+    plane = heightmap_from_cloud(points, GRID, "max", **(PROCESSING | {"fit": "orthogonal"}))
     cloth_error = np.abs(cloth.raw_m - 0.12).max()
     assert cloth_error < 0.02
     assert np.nanmax(np.abs(plane.raw_m - 0.12)) > 2 * cloth_error

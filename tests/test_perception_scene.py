@@ -3,9 +3,12 @@ computed hits, the paper's flight pattern."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from adapters.params import Vlp16SensorParams
 from pasture.perception.lidar import (
     PaperSensor,
     RayCaster,
@@ -29,6 +32,19 @@ from pasture.perception.pasture import (
     plant_layout,
     ring_layout,
 )
+from tests.conftest import default_params
+
+
+def paper_sensor(**changes) -> PaperSensor:
+    """The paper's sensor as params.yaml's `lidar.sensor` sets it, with `changes`."""
+    values = default_params().lidar.sensor.model_dump(exclude={"mode"})
+    return replace(PaperSensor(**values), **changes)
+
+
+def vlp16_sensor(**changes) -> Vlp16Sensor:
+    """The VLP-16 with the schema's `vlp16` defaults, with `changes`."""
+    values = Vlp16SensorParams(mode="vlp16").model_dump(exclude={"mode"})
+    return replace(Vlp16Sensor(**values), **changes)
 
 
 def test_each_plants_top_after_bending_is_the_field_at_its_position():
@@ -83,10 +99,10 @@ def test_ray_casting_matches_hand_computed_hits():
 
 
 def test_the_paper_flight_and_its_noise():
-    sensor = PaperSensor()
+    sensor = paper_sensor()
     assert beam_directions(sensor).shape == (512 * 8, 3)
     assert len(grid_poses(sensor, 10.0, 10.0)) == 34 * 34
-    flat = PaperSensor(horizontal_beams=64, vertical_beams=4, grid_spacing_m=1.0, noise_m=0.004)
+    flat = paper_sensor(horizontal_beams=64, vertical_beams=4, grid_spacing_m=1.0, noise_m=0.004)
     caster = RayCaster(box_scene())
     pose = np.array([-3.0, -3.0, 2.0])  # over bare ground only
     directions = beam_directions(flat)
@@ -96,11 +112,11 @@ def test_the_paper_flight_and_its_noise():
     ranges = np.linalg.norm(cloud - pose, axis=1)
     exact = 2.0 / -directions[:, 2]
     assert np.std(ranges - exact) == pytest.approx(0.004, rel=0.15)
-    too_close = PaperSensor(horizontal_beams=8, vertical_beams=2, noise_m=0.0, min_range_m=2.5)
+    too_close = paper_sensor(horizontal_beams=8, vertical_beams=2, noise_m=0.0, min_range_m=2.5)
     few = beam_directions(too_close)
     assert len(measure(caster, np.tile(pose, (len(few), 1)), few, too_close,
                        np.random.default_rng(0))) == 0
-    half = PaperSensor(horizontal_beams=64, vertical_beams=4, drop_probability=0.5)
+    half = paper_sensor(horizontal_beams=64, vertical_beams=4, drop_probability=0.5)
     kept = measure(caster, origins, directions, half, np.random.default_rng(1))
     assert 0.4 < len(kept) / 256 < 0.6
 
@@ -115,7 +131,7 @@ def assert_on_ground_or_box(cloud: np.ndarray) -> None:
 
 
 def test_a_whole_paper_flight_covers_the_plot_from_every_grid_pose():
-    sensor = PaperSensor(horizontal_beams=16, vertical_beams=2, grid_spacing_m=0.5, noise_m=0.0)
+    sensor = paper_sensor(horizontal_beams=16, vertical_beams=2, grid_spacing_m=0.5, noise_m=0.0)
     cloud = fly(RayCaster(box_scene()), sensor, 3.0, 3.0, np.random.default_rng(0))
     assert len(cloud) == 7 * 7 * 32  # every ray hits the ground or the box top
     assert_on_ground_or_box(cloud)
@@ -132,7 +148,7 @@ def test_the_lawnmower_path_sweeps_lanes_back_and_forth_over_the_plot():
 
 
 def test_the_vlp16_fires_288k_points_a_second_in_planes_across_the_track():
-    sensor = Vlp16Sensor(noise_m=0.0, speed_m_s=2.0, lane_spacing_m=2.0)
+    sensor = vlp16_sensor(noise_m=0.0, speed_m_s=2.0, lane_spacing_m=2.0)
     assert sensor.points_per_second == pytest.approx(288_000)
     chunks = list(sensor.rays(2.0, 2.0, chunk=50_000))
     origins = np.concatenate([o for o, _ in chunks])

@@ -14,8 +14,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from stages import environment
-from stages.io import open_heightmaps
+from adapters import environment
+from adapters.tables import open_heightmaps
 from tests.conftest import copy_working_tree, project_environment
 
 pytestmark = pytest.mark.slow
@@ -38,7 +38,7 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     home.mkdir()
     params = yaml.safe_load((project / "params.yaml").read_text())
     params["weather"].update(first_year=2017, last_year=2020)
-    params["synthesize"]["grid"].update(rows=24, cols=20)
+    params["synthesize"]["grid"].update(rows=24, cols=20, extent_x_m=12.0)   # square 0.5 m cells
     params["sequences"].update(alpha=3, deltas=[1, 2])
     params["train"]["loop"].update(crop=8, max_epochs=2, batches_per_epoch=3,
                                    validation_batches=2, batch_size=4)
@@ -73,7 +73,14 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     synth = json.loads((project / "metrics/synthesize.json").read_text())
     assert synth["shape"] == [1461, 24, 20]
     assert synth["max_abs_mean_error_mm"] < 0.5 and synth["min_height_mm"] >= 0
-    assert synth["seconds"] > 0
+    # timings go to MLflow and the log, never to tracked outputs (a rerun leaves git clean)
+    tracked = [*(project / "metrics").rglob("*.json"),
+               *(project / "data/models").rglob("model.json")]
+    assert len(tracked) == 7 + 4 + 4
+    for path in tracked:
+        assert "second" not in path.read_text(), path
+    for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet"):
+        assert not any("second" in c for c in pd.read_parquet(project / table).columns), table
     for plot in ("plots/height/history.png", "plots/synthesize/example_maps.png",
                  "plots/synthesize/mean_vs_history.png", "plots/evaluate/maps_delta1.png",
                  "plots/evaluate/predicted_true_delta2.png",
@@ -107,7 +114,7 @@ def test_heightmaps_open_lazily_and_agree_with_their_index(project):
     maps = open_heightmaps(project / "data/processed/heightmaps")
     assert isinstance(maps.heights, np.memmap) and isinstance(maps.truth, np.memmap)
     assert maps.heights.shape == (len(maps.index), 24, 20) and maps.heights.dtype == np.float32
-    assert maps.grid["rows"] == 24 and maps.grid["cols"] == 20
+    assert (maps.grid.rows, maps.grid.cols, maps.grid.square_cell_m) == (24, 20, 0.5)
     assert maps.index["frame"].tolist() == list(range(len(maps.index)))
     np.testing.assert_allclose(maps.heights.mean(axis=(1, 2)), maps.index["mean_mm"], atol=1e-3)
     np.testing.assert_allclose(maps.index["mean_mm"], maps.index["history_mm"], atol=0.5)
@@ -194,15 +201,19 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
         assert "astd" not in delta_scores["persistence"]
         assert "crps" not in delta_scores["simvp_no_ue"]
         assert delta_scores["persistence"]["rmse"] > 0
-    table = (project / "plots/evaluate/rmse_delta1.csv").read_text().splitlines()
-    assert table[0].split(",")[:2] == ["lead", "convlstm_unet"] and len(table) == 4
+    series = project / "plots/series/evaluate/rmse_by_lead"
+    assert len(list(series.glob("*.csv"))) == 2 * 9
+    table = (series / "delta1-simvp.csv").read_text().splitlines()
+    assert table[0] == "lead,rmse_mm" and len(table) == 4
+    assert float(table[1].split(",")[1]) == pytest.approx(
+        scores["delta_1"]["simvp"]["by_lead"]["rmse"][0], abs=1e-4)
 
 
 def test_trained_models_are_registered_in_mlflow_and_load_back_as_their_class(project):
     project, env, home = project
     code = (
         "import json, mlflow, torch;"
-        "from stages.models import load_trained;"
+        "from adapters.model_store import load_trained;"
         "c = mlflow.MlflowClient();"
         "names = sorted(m.name for m in c.search_registered_models());"
         "m = mlflow.pytorch.load_model('models:/pasture-simvp-delta2/latest');"
@@ -299,6 +310,8 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
                 assert scores["rmse_mm"] >= scores["mae_mm"] > 0 and scores["astd_mm"] > 0
     maps = np.load(project / "data/perception/heightmaps.npy")
     assert maps.shape == (4, 24, 20)
+    flights = pd.read_parquet(project / "data/lidar/flights.parquet")
+    assert len(flights) == 4 and (flights["points"] > 1000).all()
     assert (project / "plots/perception/percentile_tables.png").read_bytes()[:4] == b"\x89PNG"
 
 
@@ -324,7 +337,7 @@ def write_coarse_las(path: Path) -> None:
 
 
 def _write_bad(kind: str, folder: Path) -> str:
-    from stages.pointclouds import write_cloud
+    from adapters.pointclouds import write_cloud
 
     inside = np.column_stack([np.random.default_rng(0).uniform(1, 9, (500, 2)),
                               np.full(500, 0.1)])
@@ -378,11 +391,16 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
         summary = metrics[w1]
         assert policies | {"no_deployment", "paired_tests"} == set(summary)
         for policy in policies:
-            values = summary[policy]
-            assert values["utility_mean"] == pytest.approx(values["uncertainty_mean"]
-                                                           - values["waiting_mean"])
-            assert values["post_error_mm_mean"] > 0
+            assert summary[policy]["post_error_mm_mean"] > 0
+            assert 0 < summary[policy]["days_used_mean"] <= 3
         assert summary["paired_tests"]["intermittent_vs_heuristic"]["trials"] == 4
+    # only `intermittent` maximises the paper objective, so only its plans change with w1
+    planned = pd.read_parquet(project / "data/plan/trials.parquet")
+    by_w1 = planned[planned["w1"].notna()].pivot_table(
+        index=["trial", "policy"], columns="w1", values="waiting")
+    waiting_per_day = by_w1[10.0] / by_w1[5.0]
+    others = waiting_per_day.drop(index="intermittent", level="policy").dropna()
+    np.testing.assert_allclose(others, 2.0)   # the same plans, penalised twice as hard
     # every policy plans on the same instances, within the same budget
     trials = pd.read_parquet(project / "data/plan/trials.parquet")
     planned = trials[trials["policy"] != "no_deployment"]
@@ -390,9 +408,20 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
     assert (planned["picks"] <= planned["per_day"] * planned["days"]).all()
     assert (planned["days_used"] <= planned["days"]).all()
     assert set(trials["trial"]) == {0, 1, 2, 3}
-    assert metrics["seconds_per_plan_largest"] > 0
-    curve = pd.read_csv(project / "plots/plan/budget_curve.csv")
-    assert curve["days"].tolist() == [1, 3] and set(policies) <= set(curve.columns)
+    for policy in policies:
+        curve = pd.read_csv(project / f"plots/series/plan/budget_curve/{policy}.csv")
+        assert curve.columns.tolist() == ["days", "post_error_mm"]
+        assert curve["days"].tolist() == [1, 3]
+    code = ("import json, mlflow; c = mlflow.MlflowClient();"
+            "e = c.get_experiment_by_name('pasture');"
+            "r = c.search_runs([e.experiment_id], \"attributes.run_name = 'plan'\")[0];"
+            "print(json.dumps(r.data.metrics))")
+    run = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
+                         capture_output=True, text=True, check=True)
+    logged = json.loads(run.stdout.strip().splitlines()[-1])
+    assert logged["seconds_all_trials"] > 0 and logged["seconds_per_plan_largest_paper"] > 0
+    assert logged["w1_5.intermittent.post_error_mm_mean"] == pytest.approx(
+        metrics["w1_5"]["intermittent"]["post_error_mm_mean"])
     for plot in ("policies_w1_5.png", "policies_w1_10.png", "deployments.png",
                  "error_raster.png", "budget_curve.png"):
         assert (project / "plots/plan" / plot).read_bytes()[:4] == b"\x89PNG"

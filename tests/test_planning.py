@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from pasture.planning.greedy import brute_force, greedy
 from pasture.planning.objectives import PaperObjective, VarianceReduction
-from pasture.planning.policies import POLICIES, evenly_spaced_days, lattice
+from pasture.planning.policies import POLICIES, evenly_spaced_days, get_policy, lattice
 from pasture.planning.problem import (
     Budget,
     Feasibility,
@@ -23,6 +23,21 @@ from pasture.planning.problem import (
     check_plan,
 )
 from pasture.planning.update import Measurements, krige_update, simulate_measurements
+
+
+def paper_objective(**changes) -> PaperObjective:
+    """The paper's objective with its former defaults (w1 5, w2 0.1, w3 1, floor 0.1 m,
+    variances in cm^2), and `changes`."""
+    values = {"w1": 5.0, "w2": 0.1, "w3": 1.0, "distance_floor_m": 0.1,
+              "variance_scale_mm": 10.0}
+    return PaperObjective(**(values | changes))
+
+
+def variance_reduction(**changes) -> VarianceReduction:
+    """Variance reduction with the former defaults (footprint 0.3 m, tau 2 days, reference
+    spread 10 mm, no emphasis), and `changes`."""
+    values = {"footprint_m": 0.3, "tau_days": 2.0, "reference_mm": 10.0, "emphasis_days": None}
+    return VarianceReduction(**(values | changes))
 
 
 def instance(days=4, rows=5, cols=6, per_day=2, deployment_days=2, robots=None, seed=0,
@@ -54,7 +69,7 @@ def test_paper_greedy_gains_are_true_marginal_gains_and_the_best_over_the_ground
     explicit ground set (days x cells x robots) gains more."""
     problem = instance(days=3, rows=3, cols=4, per_day=2, deployment_days=2, robots=5, seed=seed,
                        cell_m=0.3)
-    objective = PaperObjective(w1=0.5, distance_floor_m=0.1, variance_scale_mm=10.0)
+    objective = paper_objective(w1=0.5, distance_floor_m=0.1, variance_scale_mm=10.0)
     result = greedy(problem, objective)
     picks: list = []
     for k, gain in enumerate(result.gains):
@@ -72,7 +87,7 @@ def test_paper_greedy_gains_are_true_marginal_gains_and_the_best_over_the_ground
 
 def test_paper_parts_add_up_and_co_located_picks_are_finite():
     problem = instance(days=3, rows=2, cols=2, per_day=2, deployment_days=2)
-    objective = PaperObjective(w1=5.0)
+    objective = paper_objective(w1=5.0)
     plan = Plan.of([(0, 1, 1, 0), (0, 1, 1, 1), (2, 0, 0, 2)])   # two picks on one cell
     parts = objective.parts(problem, plan)
     assert np.isfinite(parts["uncertainty"])
@@ -90,7 +105,7 @@ def test_variance_reduction_lazy_and_full_greedy_agree_and_gains_never_rise(seed
                                                                             footprint):
     problem = instance(days=5, rows=12, cols=10, per_day=4, deployment_days=3, robots=14,
                        seed=seed)
-    objective = VarianceReduction(footprint_m=footprint, tau_days=1.5, emphasis_days=emphasis)
+    objective = variance_reduction(footprint_m=footprint, tau_days=1.5, emphasis_days=emphasis)
     lazy = greedy(problem, objective, lazy=True)
     full = greedy(problem, objective, lazy=False)
     np.testing.assert_allclose(lazy.gains, full.gains, rtol=1e-9)
@@ -101,7 +116,7 @@ def test_variance_reduction_lazy_and_full_greedy_agree_and_gains_never_rise(seed
 
 def test_lazy_evaluation_is_refused_for_the_paper_objective():
     with pytest.raises(PlanningError, match="needs a submodular objective"):
-        greedy(instance(), PaperObjective(), lazy=True)
+        greedy(instance(), paper_objective(), lazy=True)
 
 
 @settings(max_examples=12, deadline=None)
@@ -109,7 +124,7 @@ def test_lazy_evaluation_is_refused_for_the_paper_objective():
 def test_variance_reduction_greedy_keeps_its_bound_against_brute_force(seed, per_day, days):
     problem = instance(days=2, rows=2, cols=2, per_day=per_day, deployment_days=days,
                        robots=max(2, per_day), seed=seed, cell_m=0.2)
-    objective = VarianceReduction(footprint_m=0.2, tau_days=1.0)
+    objective = variance_reduction(footprint_m=0.2, tau_days=1.0)
     value = objective.value(problem, greedy(problem, objective).plan)
     _, optimum = brute_force(problem, objective)
     assert value <= optimum + 1e-9
@@ -119,7 +134,7 @@ def test_variance_reduction_greedy_keeps_its_bound_against_brute_force(seed, per
 def test_variance_reduction_is_monotone_and_submodular_on_random_sets():
     problem = instance(days=3, rows=4, cols=4, per_day=3, deployment_days=3, robots=9, seed=5,
                        cell_m=0.2)
-    objective = VarianceReduction(footprint_m=0.3, tau_days=1.0)
+    objective = variance_reduction(footprint_m=0.3, tau_days=1.0)
     rng = np.random.default_rng(0)
     elements = list(explicit_elements(problem))
     for _ in range(30):
@@ -137,8 +152,9 @@ def test_variance_reduction_is_monotone_and_submodular_on_random_sets():
 def test_no_policy_ever_breaks_a_constraint(seed, per_day, days, horizon, policy, objective):
     problem = instance(days=horizon, rows=7, cols=6, per_day=per_day, deployment_days=days,
                        robots=per_day * days, seed=seed)
-    chosen = PaperObjective() if objective == "paper" else VarianceReduction(footprint_m=0.2)
-    plan = POLICIES[policy](problem, chosen, np.random.default_rng(seed))
+    chosen = (paper_objective() if objective == "paper"
+              else variance_reduction(footprint_m=0.2))
+    plan = get_policy(policy).plan(problem, chosen, np.random.default_rng(seed))
     check_plan(plan, problem)
     assert 0 < len(plan) <= per_day * days
     assert len(set(plan.day.tolist())) <= days
@@ -147,7 +163,7 @@ def test_no_policy_ever_breaks_a_constraint(seed, per_day, days, horizon, policy
 
 def test_heuristic_flies_evenly_spaced_days_on_a_square_lattice():
     problem = instance(days=15, rows=100, cols=100, per_day=9, deployment_days=5, robots=45)
-    plan = POLICIES["heuristic"](problem, PaperObjective(), np.random.default_rng(0))
+    plan = get_policy("heuristic").plan(problem, paper_objective(), np.random.default_rng(0))
     assert sorted(set(plan.day.tolist())) == [0, 4, 7, 10, 14]
     first = plan.day == 0
     assert sorted(set(plan.row[first].tolist())) == [16, 50, 83]
@@ -197,7 +213,7 @@ def test_bad_instances_are_clear_errors(change, message):
         mean = mean[:, :2]
     with pytest.raises(PlanningError, match=message):
         Instance(mean, variance, Robots(np.ones(robots), np.ones(robots)),
-                 Budget(per_day, days))
+                 Budget(per_day, days), 0.1)
 
 
 def test_kriging_pulls_the_forecast_to_a_measurement_and_leaves_far_cells_alone():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pasture.errors import InputError
-from stages.pointclouds import read_cloud, write_cloud
+from adapters.pointclouds import read_cloud, write_cloud
 
 
 @pytest.mark.parametrize("suffix", [".las", ".laz", ".ply"])

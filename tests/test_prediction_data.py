@@ -156,9 +156,11 @@ def tiny_training(max_epochs: int, resume=None, saved=None):
                 for split in ("train", "validation")]
     torch.manual_seed(0)
     model = build_model("simvp", SequenceShape(2, 1, 3, 3),
-                        {"hidden": 8, "blocks": 1, "dropout": 0.2, "climatology_anchor": True})
+                        {"patch": 4, "hidden": 8, "blocks": 1, "kernel": 5, "dropout": 0.2,
+                         "climatology_anchor": True, "level_branch": 0})
     config = TrainConfig(max_epochs=max_epochs, patience=50, batch_size=4, batches_per_epoch=3,
-                         validation_batches=2, seed=5)
+                         validation_batches=2, learning_rate=1e-3, weight_decay=1e-2,
+                         gradient_clip=1.0, seed=5)
     state, best = train(model, *samplers, config, save=saved.append if saved is not None else None,
                         resume=resume)
     return model, state, best

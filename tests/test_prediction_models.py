@@ -20,9 +20,13 @@ from pasture.prediction.mc_dropout import (
 )
 from pasture.prediction.registry import MODELS, SequenceShape, build_model
 from pasture.prediction.tiling import Tiling, blend_window
+from pasture.registry import UnknownMethodError
 
-SMALL = {"convlstm_unet": {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1},
-         "simvp": {"hidden": 8, "blocks": 1}}
+# small architectures; the other hyperparameters as the former config defaults
+SMALL = {"convlstm_unet": {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1,
+                           "dropout": 0.4, "climatology_anchor": False, "level_branch": 0},
+         "simvp": {"patch": 4, "hidden": 8, "blocks": 1, "kernel": 5, "dropout": 0.4,
+                   "climatology_anchor": False, "level_branch": 0}}
 
 
 def sigmoid(value: float) -> float:
@@ -77,7 +81,8 @@ def test_models_forecast_any_field_size_and_start_at_their_anchor(name, size):
 
 
 def test_unknown_model_names_are_refused_with_the_known_ones():
-    with pytest.raises(ValueError, match="unknown model 'unet3d'; known: convlstm_unet, simvp"):
+    with pytest.raises(UnknownMethodError,
+                       match="unknown forecast model 'unet3d'; known: convlstm_unet, simvp"):
         build_model("unet3d", SequenceShape(1, 0, 2, 2), {})
 
 
@@ -104,9 +109,9 @@ def test_batched_mc_dropout_agrees_with_naive_passes(name):
     model = trained_like(name, dropout=0.3)
     inputs, future = torch.randn(1, 3, 1, 12, 12), torch.zeros(1, 2, 0)
     fast_mean, fast_var = mc_forecast(model, inputs, future, samples=400, chunk=64,
-                                      generator_seed=1)
+                                      generator=torch.Generator().manual_seed(1))
     slow_mean, slow_var = naive_mc_forecast(model, inputs, future, samples=400,
-                                            generator_seed=2)
+                                            generator=torch.Generator().manual_seed(2))
     assert float(fast_var.mean()) > 0
     spread = fast_var.sqrt().mean()
     assert float((fast_mean - slow_mean).abs().mean()) < 0.25 * float(spread)
@@ -118,7 +123,8 @@ def test_batched_mc_dropout_agrees_with_naive_passes(name):
 def test_without_dropout_mc_has_no_spread_and_equals_the_deterministic_pass(name):
     model = trained_like(name, dropout=0.0)
     inputs, future = torch.randn(2, 3, 1, 10, 10), torch.zeros(2, 2, 0)
-    mean, variance = mc_forecast(model, inputs, future, samples=5, chunk=2)
+    mean, variance = mc_forecast(model, inputs, future, samples=5, chunk=2,
+                                 generator=torch.Generator().manual_seed(0))
     torch.testing.assert_close(mean, deterministic_forecast(model, inputs, future))
     assert float(variance.abs().max()) < 1e-10
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pasture.synthesis.gmm import Basis, Grid, basis_maps, basis_weights, synthesize_into
+from pasture.grid import FieldGrid
+from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, synthesize_into
 from pasture.synthesis.gp import circulant_eigenvalues, sample_paths, squared_exponential
 
 BASES = [Basis((5.0, 5.0), 1.25, 4.167, 1.2), Basis((8.0, 8.0), 1.75, 6.667, 1.2),
@@ -37,7 +38,7 @@ def test_paths_are_reproducible_and_independent():
 
 
 def test_basis_maps_peak_at_their_centres():
-    grid = Grid(100, 100, 10.0, 10.0)
+    grid = FieldGrid(100, 100, 10.0, 10.0)
     maps = basis_maps(grid, BASES)
     assert maps.shape == (3, 100, 100)
     peak = np.unravel_index(np.argmax(maps[0]), maps[0].shape)
@@ -46,7 +47,7 @@ def test_basis_maps_peak_at_their_centres():
     # x runs along the first axis: the (8, 8) basis peaks near row 80, column 80
     assert np.unravel_index(np.argmax(maps[1]), maps[1].shape) in {(79, 79), (79, 80), (80, 79),
                                                                    (80, 80)}
-    rectangular = basis_maps(Grid(64, 80, 6.4, 16.0), BASES)
+    rectangular = basis_maps(FieldGrid(64, 80, 6.4, 16.0), BASES)
     assert rectangular.shape == (3, 64, 80)
 
 
@@ -57,7 +58,7 @@ def test_weights_are_non_negative_with_multipliers():
     assert (weights >= 0).all()
 
 
-def synthesize(history, grid=Grid(40, 30, 10.0, 10.0), seed=5, chunk_days=16, std=3.0):
+def synthesize(history, grid=FieldGrid(40, 30, 10.0, 10.0), seed=5, chunk_days=16, std=3.0):
     rng = np.random.default_rng(seed)
     maps = basis_maps(grid, BASES)
     weights = basis_weights(len(history), BASES, 2.0, 22.0, rng)
@@ -96,7 +97,7 @@ def test_same_seed_same_maps_and_chunking_does_not_matter():
 
 
 def test_shape_mismatches_are_refused():
-    grid = Grid(10, 10, 1.0, 1.0)
+    grid = FieldGrid(10, 10, 1.0, 1.0)
     maps = basis_maps(grid, BASES)
     out = np.zeros((5, 10, 10), np.float32)
     with pytest.raises(ValueError, match=r"weights shape \(4, 3\) != \(days, bases\) \(5, 3\)"):

@@ -5,16 +5,19 @@ and a linear trend or a shifted climatology would otherwise predict one after a 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 import torch
 from torch import nn
 
 from pasture.prediction.baselines import Baseline
+from pasture.prediction.calibration import spread_scales, standardised_errors
 from pasture.prediction.mc_dropout import forecast_field
-from pasture.prediction.sequences import FeatureEncoder, frame_offsets
+from pasture.evaluation.metrics import MetricAccumulator
+from pasture.prediction.sequences import FeatureEncoder, frame_offsets, sequence_starts
 from pasture.prediction.tiling import Tiling
 
 
@@ -35,12 +38,14 @@ def sequence_frames(heights: np.ndarray, days_of_year: np.ndarray, start: int, a
 
 def forecast_from_inputs(module: nn.Module, encoder: FeatureEncoder, inputs_mm: np.ndarray,
                          days_of_year: np.ndarray, samples: int, chunk: int,
-                         tiling: Tiling | None) -> tuple[np.ndarray, np.ndarray | None]:
+                         tiling: Tiling | None, generator: torch.Generator | None = None,
+                         ) -> tuple[np.ndarray, np.ndarray | None]:
     """Mean (clipped at 0) and std (None for the deterministic pass, `samples` = 0) in mm of the
     alpha frames after `inputs_mm` (alpha, M, N); `days_of_year` covers all 2 alpha frames.
-    The inputs may come from anywhere: synthesised maps or a flight's point clouds."""
+    The inputs may come from anywhere: synthesised maps or a flight's point clouds. MC dropout
+    draws its masks from `generator`."""
     inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64)[None], days_of_year[None])
-    mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling)
+    mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling, generator)
     mean_mm = np.maximum(encoder.to_mm(mean[0].double().numpy()), 0.0)
     std_mm = (None if variance is None
               else np.sqrt(variance[0].double().numpy()) * encoder.std_mm)
@@ -55,9 +60,9 @@ def model_forecasts(module: nn.Module, encoder: FeatureEncoder, heights: np.ndar
     alpha = encoder.alpha
     for start in starts:
         frames, days = sequence_frames(heights, days_of_year, int(start), alpha, encoder.delta)
-        torch.manual_seed(seed * 1_000_003 + int(start))
+        generator = torch.Generator().manual_seed(seed * 1_000_003 + int(start))
         mean_mm, std_mm = forecast_from_inputs(module, encoder, frames[:alpha], days, samples,
-                                               chunk, tiling)
+                                               chunk, tiling, generator)
         yield Forecast(int(start), frames[alpha:], mean_mm, std_mm)
 
 
@@ -68,3 +73,53 @@ def baseline_forecasts(baseline: Baseline, climatology_mm: np.ndarray, heights: 
         frames, days = sequence_frames(heights, days_of_year, int(start), alpha, delta)
         mean = baseline(frames[None, :alpha], days[None], climatology_mm)[0]
         yield Forecast(int(start), frames[alpha:], np.maximum(mean, 0.0), None)
+
+
+def spread_calibration(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
+                       days_of_year: np.ndarray, starts: np.ndarray, samples: int, chunk: int,
+                       tiling: Tiling | None, seed: int, max_pixels: int, level: float,
+                       rng: np.random.Generator) -> np.ndarray:
+    """Per-lead spread factors that make the central `level` interval of MC forecasts from
+    `starts` (validation sequences) cover `level` of their errors; `max_pixels` sampled."""
+    per_forecast = max(1, max_pixels // max(len(starts), 1))
+    errors = [standardised_errors(f.mean_mm[None], f.std_mm[None], f.truth_mm[None],
+                                  per_forecast, rng)
+              for f in model_forecasts(module, encoder, heights, days_of_year, starts, samples,
+                                       chunk, tiling, seed)]
+    return spread_scales(errors, level)
+
+
+def score_forecasts_from_inputs(
+    models: Mapping[str, Callable[[], tuple[nn.Module, FeatureEncoder]]], index: pd.DataFrame,
+    heights: np.ndarray, days_of_year: np.ndarray, measured: Mapping[int, np.ndarray],
+    alpha: int, delta: int, samples: int, chunk: int, seed: int,
+) -> dict[str, object]:
+    """The latest test forecast at `delta` whose alpha input days were all measured: each
+    model's MC dropout forecast from the measured maps (`point_cloud`) and from the
+    synthesised maps of the same days (`synthetic`), scored on the synthesised maps after.
+    `measured` maps heightmap frames to measured maps (mm); `models` loads each model by name
+    (only when there is a forecast to make). Empty when no forecast's inputs were measured."""
+    inputs = frame_offsets(alpha, delta)[:alpha]
+    starts = [s for s in sequence_starts(index, "test", alpha, delta).tolist()
+              if all(int(s + o) in measured for o in inputs)]
+    if not starts:
+        return {}
+    frames = max(starts) + frame_offsets(alpha, delta)
+    truth = np.asarray(heights[frames[alpha:]], np.float64)
+    sources = {"point_cloud": np.stack([measured[int(f)] for f in frames[:alpha]]),
+               "synthetic": np.asarray(heights[frames[:alpha]], np.float64)}
+    scores: dict[str, object] = {
+        "origin": str(pd.Timestamp(index["date"].iloc[int(frames[alpha - 1])]).date())}
+    for name, load in models.items():
+        module, encoder = load()
+        scores[name] = {}
+        for source, frames_mm in sources.items():
+            mean, std = forecast_from_inputs(module, encoder, frames_mm, days_of_year[frames],
+                                             samples, chunk, None,
+                                             torch.Generator().manual_seed(seed))
+            accumulator = MetricAccumulator(alpha, with_uncertainty=True)
+            accumulator.update(mean[None], truth[None], std[None])
+            summary = accumulator.summary()
+            scores[name][source] = {"rmse_mm": summary["rmse"], "mae_mm": summary["mae"],
+                                    "mape_pct": summary["mape"], "astd_mm": summary["astd"]}
+    return scores

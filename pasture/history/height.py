@@ -15,13 +15,15 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from pasture.registry import Registry
+
 
 @dataclass(frozen=True)
 class AgPastureHeight:
-    h_min_mm: float = 25.0
-    h_max_mm: float = 600.0
-    mass_for_max_kg_ha: float = 10000.0
-    exponent: float = 2.8
+    h_min_mm: float
+    h_max_mm: float
+    mass_for_max_kg_ha: float
+    exponent: float
 
     def __call__(self, dry_matter_kg_ha: np.ndarray) -> np.ndarray:
         ratio = np.clip(np.asarray(dry_matter_kg_ha, dtype=float) / self.mass_for_max_kg_ha, 0, 1)
@@ -33,7 +35,7 @@ class AgPastureHeight:
 @dataclass(frozen=True)
 class LinearHeight:
     slope_kg_ha_per_mm: float
-    intercept_kg_ha: float = 0.0
+    intercept_kg_ha: float
 
     def __call__(self, dry_matter_kg_ha: np.ndarray) -> np.ndarray:
         height = (np.asarray(dry_matter_kg_ha, dtype=float) - self.intercept_kg_ha)
@@ -41,18 +43,13 @@ class LinearHeight:
 
 
 HeightRelation = Callable[[np.ndarray], np.ndarray]
-HEIGHT_RELATIONS: dict[str, type] = {"agpasture": AgPastureHeight, "linear": LinearHeight}
+HEIGHT_RELATIONS: Registry[type] = Registry("height relation", {
+    "agpasture": AgPastureHeight, "linear": LinearHeight})
 
 
-def height_relation(name: str, **coefficients: float) -> HeightRelation:
-    """The relation registered under `name`, built with its coefficients."""
-    try:
-        factory = HEIGHT_RELATIONS[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown height relation {name!r}; choose one of {sorted(HEIGHT_RELATIONS)}"
-        ) from None
-    return factory(**coefficients)
+def get_height_relation(name: str) -> type:
+    """The relation class registered under `name`; build it with its coefficients."""
+    return HEIGHT_RELATIONS.get(name)
 
 
 def split_years(

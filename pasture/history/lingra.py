@@ -5,23 +5,17 @@ reserves grow without bound), all campaigns in one engine so the soil water (and
 over; crop states restart each 1 January. Mowing events cut green leaf to a residual mass;
 nitrogen events (`apply_n`) are honoured by the nitrogen-limited model only.
 
-pcse writes settings, a log file and a demo database under `$HOME/.pcse` when imported and
-reconfigures the root logger; `import_pcse` confines both.
+pcse writes settings, a log file and a demo database under `$HOME/.pcse` when first imported
+and reconfigures the root logger; `adapters.pcse.load_pcse` imports it with both confined, and
+callers do that before `simulate_site` (which then finds pcse already imported).
 """
 
 from __future__ import annotations
 
 import calendar
-import contextlib
 import datetime as dt
-import io
-import logging
-import os
-import sys
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
-from pathlib import Path
-from types import ModuleType
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -74,25 +68,25 @@ DEFAULT_SITE_NITROGEN: dict[str, float | list[float]] = {
 class Management:
     """Yearly events: mowing to `residual_kg_ha` on each (month, day); N on its dates."""
 
-    mowing_dates: tuple[tuple[int, int], ...] = ((5, 15), (6, 15), (7, 15), (8, 15), (9, 30))
-    residual_kg_ha: float = 1200.0
-    nitrogen_dates: tuple[tuple[int, int], ...] = ((1, 1), (8, 15))
-    nitrogen_kg_ha: float = 84.0
-    nitrogen_recovery: float = 0.7
+    mowing_dates: tuple[tuple[int, int], ...]
+    residual_kg_ha: float
+    nitrogen_dates: tuple[tuple[int, int], ...]
+    nitrogen_kg_ha: float
+    nitrogen_recovery: float
 
 
 @dataclass(frozen=True)
 class LingraSetup:
-    production_level: ProductionLevel = "water_limited"
-    crop: dict[str, float | list[float]] = field(default_factory=dict)
-    soil: dict[str, float | list[float]] = field(default_factory=dict)
-    site: dict[str, float | list[float]] = field(default_factory=dict)
-    management: Management = Management()
-    wind_m_s: float = 2.0
-    elevation_m: float = 300.0
-    angstrom_a: float = 0.18
-    angstrom_b: float = 0.55
-    co2_ppm: float = 360.0
+    production_level: ProductionLevel
+    crop: dict[str, float | list[float]]     # overrides of DEFAULT_CROP (and _NITROGEN)
+    soil: dict[str, float | list[float]]     # overrides of DEFAULT_SOIL
+    site: dict[str, float | list[float]]     # overrides of DEFAULT_SITE (and _NITROGEN)
+    management: Management
+    wind_m_s: float                          # where the weather has no wind column
+    elevation_m: float
+    angstrom_a: float
+    angstrom_b: float
+    co2_ppm: float
 
     def parameters(self) -> tuple[dict, dict, dict]:
         """Crop, soil and site dicts: defaults for the level, overridden by the user's values."""
@@ -100,45 +94,6 @@ class LingraSetup:
         crop = {**DEFAULT_CROP, **(DEFAULT_CROP_NITROGEN if nitrogen else {}), "CO2A": self.co2_ppm}
         site = {**DEFAULT_SITE, **(DEFAULT_SITE_NITROGEN if nitrogen else {})}
         return {**crop, **self.crop}, {**DEFAULT_SOIL, **self.soil}, {**site, **self.site}
-
-
-def import_pcse(state_dir: Path) -> ModuleType:
-    """Import pcse with its `~/.pcse` inside `state_dir`, its log file off and our loggers kept.
-
-    pcse picks its home from HOME only when USER is set, else from the temp directory; it also
-    calls `logging.config.dictConfig(disable_existing_loggers=True)`.
-    """
-    if "pcse" in sys.modules:
-        return sys.modules["pcse"]
-    state_dir.mkdir(parents=True, exist_ok=True)
-    saved = {name: os.environ.get(name) for name in ("HOME", "USER")}
-    loggers = {
-        name: logger.disabled
-        for name, logger in logging.root.manager.loggerDict.items()
-        if isinstance(logger, logging.Logger)
-    }
-    root_handlers = list(logging.root.handlers)
-    root_level = logging.root.level
-    os.environ["HOME"] = str(state_dir)
-    os.environ["USER"] = saved["USER"] or "pasture"
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            import pcse
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-        for handler in list(logging.root.handlers):
-            if handler not in root_handlers:
-                logging.root.removeHandler(handler)
-                handler.close()
-        logging.root.setLevel(root_level)
-        for name, disabled in loggers.items():
-            logging.getLogger(name).disabled = disabled
-    logging.getLogger("pcse").setLevel(logging.ERROR)
-    return pcse
 
 
 def _weather_provider(weather: pd.DataFrame, setup: LingraSetup, latitude: float,
@@ -210,11 +165,9 @@ def simulate_site(
     latitude: float,
     longitude: float,
     setup: LingraSetup,
-    state_dir: Path,
     on_year: Callable[[int], None] | None = None,
 ) -> pd.DataFrame:
     """Daily yield table (`YIELD_COLUMNS`) of one site from its weather (whole calendar years)."""
-    import_pcse(state_dir)
     from pcse import models
     from pcse.base import ParameterProvider
 

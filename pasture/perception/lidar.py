@@ -1,6 +1,6 @@
 """A simulated LiDAR over a pasture mesh, by real ray casting (open3d's RaycastingScene).
 
-Two sensors, chosen by name from `SENSORS`:
+Two sensors, chosen by name with `get_sensor` (registry `SENSORS`):
 - `paper`: the authors' sensor, 512 x 8 beams over +-15 deg looking straight down, teleported
   over a regular grid at a fixed height, the clouds concatenated;
 - `vlp16`: a Velodyne VLP-16 (16 channels at -15..+15 deg, spinning at `rotation_hz` with
@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from pasture.perception.pasture import Layout, Mesh, Species, build_pasture
+from pasture.registry import Registry
 
 
 class Sensor(Protocol):
@@ -36,15 +37,15 @@ class Sensor(Protocol):
 
 @dataclass(frozen=True)
 class PaperSensor:
-    horizontal_beams: int = 512
-    vertical_beams: int = 8
-    half_fov_deg: float = 15.0
-    grid_spacing_m: float = 0.3
-    height_m: float = 2.0
-    noise_m: float = 0.004          # range noise sigma (paper text: 4 mm)
-    min_range_m: float = 0.9
-    max_range_m: float = 100.0
-    drop_probability: float = 0.0
+    horizontal_beams: int
+    vertical_beams: int
+    half_fov_deg: float
+    grid_spacing_m: float
+    height_m: float
+    noise_m: float  # range noise sigma (paper text: 4 mm)
+    min_range_m: float
+    max_range_m: float
+    drop_probability: float
 
     def rays(self, extent_x_m: float, extent_y_m: float,
              chunk: int = 1_000_000) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -79,19 +80,19 @@ def grid_poses(sensor: PaperSensor, extent_x_m: float, extent_y_m: float,
 
 @dataclass(frozen=True)
 class Vlp16Sensor:
-    channels: int = 16
-    lowest_deg: float = -15.0
-    highest_deg: float = 15.0
-    rotation_hz: float = 10.0
-    azimuth_step_deg: float = 0.2
-    speed_m_s: float = 1.0
-    height_m: float = 2.0
-    lane_spacing_m: float = 1.0
-    overshoot_m: float = 1.0        # lanes start and end this far outside the plot
-    noise_m: float = 0.015          # VLP-16: +-3 cm accuracy
-    min_range_m: float = 0.9
-    max_range_m: float = 100.0
-    drop_probability: float = 0.0
+    channels: int
+    lowest_deg: float
+    highest_deg: float
+    rotation_hz: float
+    azimuth_step_deg: float
+    speed_m_s: float
+    height_m: float
+    lane_spacing_m: float
+    overshoot_m: float  # lanes start and end this far outside the plot
+    noise_m: float  # VLP-16: +-3 cm accuracy
+    min_range_m: float
+    max_range_m: float
+    drop_probability: float
 
     @property
     def firings_per_second(self) -> float:
@@ -159,7 +160,12 @@ def position_on_path(path: np.ndarray, distance_m: np.ndarray) -> tuple[np.ndarr
     return xy, np.arctan2(direction[:, 1], direction[:, 0])
 
 
-SENSORS: dict[str, type] = {"paper": PaperSensor, "vlp16": Vlp16Sensor}
+SENSORS: Registry[type] = Registry("sensor", {"paper": PaperSensor, "vlp16": Vlp16Sensor})
+
+
+def get_sensor(name: str) -> type:
+    """The sensor class registered under `name`; build it with its params section."""
+    return SENSORS.get(name)
 
 
 class RayCaster:

@@ -8,14 +8,16 @@ the cloud raise `PointCloudError`, which the stage turns into an error naming th
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+import pandas as pd
 from scipy import ndimage
+
+from pasture.grid import FieldGrid
+from pasture.registry import Registry
 
 
 class PointCloudError(ValueError):
@@ -117,12 +119,6 @@ def fit_ransac(points: np.ndarray, threshold_m: float = 0.01, iterations: int = 
     return fit_orthogonal(points[best_inliers])
 
 
-PLANE_FITS: dict[str, Callable[[np.ndarray], Plane]] = {
-    "least_squares": fit_least_squares,
-    "orthogonal": fit_orthogonal,
-    "ransac": fit_ransac,
-}
-
 
 class Ground(Protocol):
     """What heights are measured from: a plane, or a surface of any shape."""
@@ -167,7 +163,7 @@ def _node_medians(points: np.ndarray, origin: np.ndarray, node_m: float,
                   shape: tuple[int, int]) -> np.ndarray:
     """Median z of the points nearest each node (NaN where none): the 50th percentile per
     cell of a grid whose cells are centred on the nodes."""
-    grid = RasterGrid(shape[0], shape[1], shape[0] * node_m, shape[1] * node_m,
+    grid = FieldGrid(shape[0], shape[1], shape[0] * node_m, shape[1] * node_m,
                       float(origin[0]) - node_m / 2, float(origin[1]) - node_m / 2)
     return rasterise(grid.cells(points), points[:, 2], grid, 50.0)
 
@@ -181,19 +177,6 @@ def _lowest_per_cell(points: np.ndarray, cell_m: float) -> np.ndarray:
     return points[order[first]]
 
 
-@contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """CSF's C++ code prints its progress on file descriptor 1."""
-    saved = os.dup(1)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
                  class_threshold_m: float = 0.03, node_m: float = 0.25, rigidness: int = 2,
                  thinning_m: float = 0.05) -> GroundSurface:
@@ -202,7 +185,8 @@ def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
     its nearest point, so under a dense canopy it is given only the lowest point per
     `thinning_m` cell; the minima it classes as ground give a first surface, and the median of
     every point within `class_threshold_m` of that surface, per `node_m` node, the final one
-    (minima alone would sit about two noise sigmas low)."""
+    (minima alone would sit about two noise sigmas low). CSF prints its progress on file
+    descriptor 1; `adapters.quiet.native_stdout_silenced` hides it."""
     import CSF
 
     points = check_points(points, "ground points")
@@ -214,8 +198,7 @@ def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
     csf.params.rigidness = rigidness
     csf.setPointCloud(lowest)
     ground, other = CSF.VecInt(), CSF.VecInt()
-    with _quiet_stdout():
-        csf.do_filtering(ground, other, exportCloth=False)
+    csf.do_filtering(ground, other, exportCloth=False)
     found = lowest[np.asarray(ground, dtype=np.int64)]
     if len(found) < 3:
         raise PointCloudError("cloth ground filter: fewer than 3 ground points found")
@@ -232,35 +215,27 @@ def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
     return GroundSurface(first.origin_xy, node_m, nodes_z, fit_orthogonal(nodes))
 
 
-GROUND_FITS = (*PLANE_FITS, "cloth")
+GroundFit = Callable[[np.ndarray, np.ndarray], Ground]
+"""(points of the plot and its perimeter, perimeter points) -> the ground heights are taken from."""
 
 
-@dataclass(frozen=True)
-class RasterGrid:
-    """The map grid: `rows` cells along x from `origin_x`, `cols` along y from `origin_y`."""
-
-    rows: int
-    cols: int
-    extent_x_m: float
-    extent_y_m: float
-    origin_x_m: float = 0.0
-    origin_y_m: float = 0.0
-
-    def inside(self, points: np.ndarray) -> np.ndarray:
-        x, y = points[:, 0], points[:, 1]
-        return ((x >= self.origin_x_m) & (x < self.origin_x_m + self.extent_x_m)
-                & (y >= self.origin_y_m) & (y < self.origin_y_m + self.extent_y_m))
-
-    def cells(self, points: np.ndarray) -> np.ndarray:
-        """Flat cell index of points inside the grid."""
-        i = np.floor((points[:, 0] - self.origin_x_m) / self.extent_x_m * self.rows)
-        j = np.floor((points[:, 1] - self.origin_y_m) / self.extent_y_m * self.cols)
-        i = np.clip(i.astype(np.int64), 0, self.rows - 1)
-        j = np.clip(j.astype(np.int64), 0, self.cols - 1)
-        return i * self.cols + j
+def _on_perimeter(fit: Callable[[np.ndarray], Plane]) -> GroundFit:
+    return lambda cropped, perimeter: fit(perimeter)
 
 
-def rasterise(cells: np.ndarray, values: np.ndarray, grid: RasterGrid,
+GROUND_FITS: Registry[GroundFit] = Registry("ground fit", {
+    "least_squares": _on_perimeter(fit_least_squares),
+    "orthogonal": _on_perimeter(fit_orthogonal),
+    "ransac": _on_perimeter(fit_ransac),
+    "cloth": lambda cropped, perimeter: cloth_ground(cropped),
+})
+
+
+def get_ground_fit(name: str) -> GroundFit:
+    return GROUND_FITS.get(name)
+
+
+def rasterise(cells: np.ndarray, values: np.ndarray, grid: FieldGrid,
               statistic: str | float) -> np.ndarray:
     """Per-cell max (`"max"`) or percentile (a number in 0..100, linear interpolation) of the
     values; NaN where a cell has no point."""
@@ -327,8 +302,8 @@ class Heightmap:
     ground_noise_m: float           # std of perimeter heights about the ground
 
 
-def plot_heights(points: np.ndarray, grid: RasterGrid, fit: str = "least_squares",
-                 crop_margin_m: float = 1.0, ground_sigmas: float | None = 4.0) -> PlotHeights:
+def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m: float,
+                 ground_sigmas: float | None) -> PlotHeights:
     """Crop the cloud to the plot plus `crop_margin_m`, fit the ground plane on the points in
     that margin (the mowed perimeter), or with `fit="cloth"` find the ground surface under the
     whole cropped cloud, and take the plot points' heights above it; plot points lower than
@@ -348,12 +323,7 @@ def plot_heights(points: np.ndarray, grid: RasterGrid, fit: str = "least_squares
     if len(perimeter) == 0:
         raise PointCloudError(f"no perimeter points: nothing within {crop_margin_m} m outside "
                               "the plot to fit the ground plane on")
-    if fit == "cloth":
-        ground: Ground = cloth_ground(cropped)
-    elif fit in PLANE_FITS:
-        ground = PLANE_FITS[fit](perimeter)
-    else:
-        raise ValueError(f"unknown ground fit {fit!r}; known: {', '.join(GROUND_FITS)}")
+    ground = get_ground_fit(fit)(cropped, perimeter)
     ground_noise = float(np.std(ground.height(perimeter)))
     plot_points = cropped[in_plot]
     heights = ground.height(plot_points)
@@ -363,18 +333,19 @@ def plot_heights(points: np.ndarray, grid: RasterGrid, fit: str = "least_squares
     return PlotHeights(ground, grid.cells(plot_points), heights, ground_noise)
 
 
-def heightmap(plot: PlotHeights, grid: RasterGrid, statistic: str | float) -> Heightmap:
+def heightmap(plot: PlotHeights, grid: FieldGrid, statistic: str | float) -> Heightmap:
     """Rasterise with one statistic, fill and filter."""
     raw = rasterise(plot.cells, plot.heights_m, grid, statistic)
     return Heightmap(plot.ground, plot.heights_m, raw, smooth(fill_empty(raw)),
                      plot.ground_noise_m)
 
 
-def heightmap_from_cloud(points: np.ndarray, grid: RasterGrid, statistic: str | float = "max",
-                         fit: str = "least_squares", crop_margin_m: float = 1.0,
-                         ground_sigmas: float | None = 4.0) -> Heightmap:
+def heightmap_from_cloud(points: np.ndarray, grid: FieldGrid, statistic: str | float, *,
+                         fit: str, crop_margin_m: float, ground_sigmas: float | None,
+                         ) -> Heightmap:
     """The whole processing of one flight's cloud over the plot `grid` (see `plot_heights`)."""
-    return heightmap(plot_heights(points, grid, fit, crop_margin_m, ground_sigmas), grid,
+    return heightmap(plot_heights(points, grid, fit=fit, crop_margin_m=crop_margin_m,
+                                  ground_sigmas=ground_sigmas), grid,
                      statistic)
 
 
@@ -401,3 +372,19 @@ def growth_errors(percentiles: dict[str, np.ndarray], truth_mean: np.ndarray,
             per_delta["pooled"] = float(100 * errors / totals)
         result[name] = per_delta
     return result
+
+
+def growth_percentile_table(percentiles: pd.DataFrame, truth_mean_mm: np.ndarray,
+                            days: np.ndarray, deltas: list[int]) -> pd.DataFrame:
+    """Growth between flights `delta` days apart per percentile of point heights, beside the
+    true growth of the field mean (the paper's turfgrass growth table), one row per pair."""
+    rows = []
+    for delta in deltas:
+        first, second = np.nonzero(days[None, :] - days[:, None] == delta)
+        for a, b in zip(first, second, strict=True):
+            row = {"pair": f"{percentiles.index[a]} to {percentiles.index[b]}",
+                   "true": float(truth_mean_mm[b] - truth_mean_mm[a])}
+            row |= {c: float(percentiles[c].iloc[b] - percentiles[c].iloc[a])
+                    for c in percentiles.columns}
+            rows.append(row)
+    return pd.DataFrame(rows).set_index("pair") if rows else pd.DataFrame()

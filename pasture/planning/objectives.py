@@ -1,4 +1,4 @@
-"""Deployment objectives, chosen by name from `OBJECTIVES`.
+"""Deployment objectives, chosen by name with `get_objective` (registry `OBJECTIVES`).
 
 `paper`: the paper's f(S) = sum_s a(s) mean_{s' in S, s' != s} d(s, s') - w1 sum_s (t_s - t1),
 with d = w2 log max(|xy - xy'|, floor) + w3 |t - t'| (metres, days), a(s) the predicted variance
@@ -23,20 +23,51 @@ evaluation is exact.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from scipy import ndimage
 
 from pasture.planning.problem import Feasibility, Instance, Plan
+from pasture.registry import Registry
+
+
+class GainState(Protocol):
+    """What the greedy keeps per plan being built: every candidate's exact gain, updated pick
+    by pick (running sums or patches, never a recomputation of f)."""
+
+    def gains(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
+        """(days, rows, cols) gains of every candidate with the best free robot of its day,
+        and where that robot is taken from the back of the day's robot order."""
+
+    def add(self, day: int, row: int, col: int, robot: int) -> None:
+        """Add the pick; afterwards `gains` and `value` include it."""
+
+    def value(self) -> float:
+        """f of the picks added so far."""
+
+
+class Objective(Protocol):
+    """A set function over picks that a policy maximises or takes its robot order from."""
+
+    name: str
+    submodular: bool   # lazy evaluation is exact only then
+
+    def value(self, instance: Instance, plan: Plan) -> float: ...
+
+    def robot_order(self, instance: Instance) -> np.ndarray:
+        """Robots in the order a day hands them out (e.g. cheapest first)."""
+
+    def state(self, instance: Instance) -> GainState: ...
 
 
 @dataclass(frozen=True)
 class PaperObjective:
-    w1: float = 5.0
-    w2: float = 0.1
-    w3: float = 1.0
-    distance_floor_m: float = 0.1
-    variance_scale_mm: float = 10.0
+    w1: float
+    w2: float
+    w3: float
+    distance_floor_m: float
+    variance_scale_mm: float
     name: str = "paper"
     submodular: bool = False
 
@@ -148,11 +179,11 @@ class PaperGains:
 
 @dataclass(frozen=True)
 class VarianceReduction:
-    footprint_m: float = 0.3
-    tau_days: float = 2.0
-    reference_mm: float = 10.0
-    emphasis_days: float | None = None
-    truncate: float = 3.0
+    footprint_m: float
+    tau_days: float
+    reference_mm: float
+    emphasis_days: float | None
+    truncate: float = 3.0           # footprint kernel cut at this many footprint_m
     name: str = "variance_reduction"
     submodular: bool = True
 
@@ -260,4 +291,10 @@ class VarianceGains:
         self.potential[(slice(None), *patch)] += self._mix(self._spread(change))
 
 
-OBJECTIVES = {"paper": PaperObjective, "variance_reduction": VarianceReduction}
+OBJECTIVES: Registry[type] = Registry("deployment objective", {
+    "paper": PaperObjective, "variance_reduction": VarianceReduction})
+
+
+def get_objective(name: str) -> type:
+    """The objective class registered under `name`; build it with its params section."""
+    return OBJECTIVES.get(name)

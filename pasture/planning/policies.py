@@ -1,15 +1,20 @@
-"""Deployment policies by name (`POLICIES`): each maps an instance, an objective (for its
-preferred robot order, and for `intermittent` the set function it maximises) and a random
-generator to a feasible plan. Robots are handed out through the same oracle for all."""
+"""Deployment policies by name (`get_policy`, registry `POLICIES`): each maps an instance, an
+objective (for its preferred robot order, and for the intermittent ones the set function they
+maximise) and a random generator to a feasible plan. Robots are handed out through the same
+oracle for all. A registered policy names the objective it plans with, so
+`intermittent_submodular` is the same greedy as `intermittent` on `variance_reduction`."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from pasture.planning.greedy import greedy
+from pasture.planning.objectives import Objective
 from pasture.planning.problem import Feasibility, Instance, Plan
+from pasture.registry import Registry
 
 
 def evenly_spaced_days(horizon: int, days: int) -> np.ndarray:
@@ -28,16 +33,16 @@ def lattice(rows: int, cols: int, count: int) -> np.ndarray:
     return np.stack(np.meshgrid(r, c, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
-def _assign(instance: Instance, objective, picks: list[tuple[int, int, int]]) -> Plan:
+def _assign(instance: Instance, objective: Objective, picks: list[tuple[int, int, int]]) -> Plan:
     feasibility = Feasibility(instance, objective.robot_order(instance))
     return Plan.of([(d, r, c, feasibility.take(d)) for d, r, c in picks])
 
 
-def intermittent(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+def intermittent(instance: Instance, objective: Objective, rng: np.random.Generator) -> Plan:
     return greedy(instance, objective).plan
 
 
-def heuristic(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+def heuristic(instance: Instance, objective: Objective, rng: np.random.Generator) -> Plan:
     """Fixed interval days and a fixed lattice of locations, as a person would monitor."""
     horizon, rows, cols = instance.shape
     budget = instance.budget
@@ -47,7 +52,7 @@ def heuristic(instance: Instance, objective, rng: np.random.Generator) -> Plan:
                                          for r, c in cells])
 
 
-def random_policy(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+def random_policy(instance: Instance, objective: Objective, rng: np.random.Generator) -> Plan:
     """Random distinct days, random distinct cells on each."""
     horizon, rows, cols = instance.shape
     budget = instance.budget
@@ -60,7 +65,7 @@ def random_policy(instance: Instance, objective, rng: np.random.Generator) -> Pl
     return _assign(instance, objective, picks)
 
 
-def lawnmower(instance: Instance, objective, rng: np.random.Generator) -> Plan:
+def lawnmower(instance: Instance, objective: Objective, rng: np.random.Generator) -> Plan:
     """One boustrophedon sweep over a lattice of all the budget's picks, continued from day to
     day: fixed-interval days, each taking the next `per_day` points of the sweep."""
     horizon, rows, cols = instance.shape
@@ -76,6 +81,27 @@ def lawnmower(instance: Instance, objective, rng: np.random.Generator) -> Plan:
     return _assign(instance, objective, picks)
 
 
-Policy = Callable[[Instance, object, np.random.Generator], Plan]
-POLICIES: dict[str, Policy] = {"intermittent": intermittent, "heuristic": heuristic,
-                               "random": random_policy, "lawnmower": lawnmower}
+PlanFunction = Callable[[Instance, Objective, np.random.Generator], Plan]
+
+
+@dataclass(frozen=True)
+class Policy:
+    """A planning function and the objective (by name) it plans with: it maximises that
+    objective, or only takes its robot order from it."""
+
+    plan: PlanFunction
+    objective: str
+    maximises: bool = False
+
+
+POLICIES: Registry[Policy] = Registry("deployment policy", {
+    "intermittent": Policy(intermittent, "paper", maximises=True),
+    "intermittent_submodular": Policy(intermittent, "variance_reduction", maximises=True),
+    "heuristic": Policy(heuristic, "paper"),
+    "random": Policy(random_policy, "paper"),
+    "lawnmower": Policy(lawnmower, "paper"),
+})
+
+
+def get_policy(name: str) -> Policy:
+    return POLICIES.get(name)

@@ -59,7 +59,7 @@ class Instance:
     variance_mm2: np.ndarray
     robots: Robots
     budget: Budget
-    cell_m: float = 0.1
+    cell_m: float
 
     def __post_init__(self) -> None:
         variance = np.asarray(self.variance_mm2)

@@ -1,4 +1,4 @@
-"""Baselines every model must beat, chosen by name; none is trained.
+"""Baselines every model must beat, chosen by name (`get_baseline`); none is trained.
 
 Each maps input frames (B, alpha, M, N) in mm, the days of year of all 2 alpha frames (B, 2 alpha)
 and the training-years day-of-year climatology (366 values, mm) to forecasts (B, alpha, M, N).
@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+
+from pasture.registry import Registry
 
 Baseline = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -43,8 +45,12 @@ def linear_trend(inputs_mm: np.ndarray, days_of_year: np.ndarray,
     return level[:, None] + slope[:, None] * leads[None, :, None, None]
 
 
-BASELINES: dict[str, Baseline] = {
+BASELINES: Registry[Baseline] = Registry("baseline", {
     "persistence": persistence,
     "climatology": shifted_climatology,
     "linear_trend": linear_trend,
-}
+})
+
+
+def get_baseline(name: str) -> Baseline:
+    return BASELINES.get(name)

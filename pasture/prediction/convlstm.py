@@ -17,7 +17,14 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pasture.prediction.layers import LevelBranch, anchor, broadcast_channels, conv_block, crop_to
+from pasture.prediction.layers import (
+    Dropout2d,
+    LevelBranch,
+    anchor,
+    broadcast_channels,
+    conv_block,
+    crop_to,
+)
 
 
 class ConvLSTMCell(nn.Module):
@@ -84,12 +91,12 @@ class ConvLSTMUNetConfig:
     future_channels: int
     output_steps: int
     input_steps: int
-    channels: tuple[int, ...] = (32, 64, 128)
-    encoder_layers: int = 2
-    decoder_layers: int = 2
-    dropout: float = 0.4
-    climatology_anchor: bool = False
-    level_branch: int = 0           # width of the field-level MLP; 0: none (the paper)
+    channels: tuple[int, ...]
+    encoder_layers: int
+    decoder_layers: int
+    dropout: float
+    climatology_anchor: bool
+    level_branch: int  # width of the field-level MLP; 0: none (the paper)
 
 
 class ConvLSTMUNet(nn.Module):
@@ -128,7 +135,7 @@ class ConvLSTMUNet(nn.Module):
         self.level = (LevelBranch(config.input_steps, config.output_steps, config.input_channels,
                                   config.future_channels, config.level_branch, config.dropout)
                       if config.level_branch else None)
-        self.dropout = nn.Dropout2d(config.dropout)
+        self.dropout = Dropout2d(config.dropout)
 
     def stem(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
         """The deterministic part (before the first dropout): computed once per MC forecast."""

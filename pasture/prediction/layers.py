@@ -2,9 +2,60 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+
+class _GeneratorDropout:
+    """Dropout that draws its mask from `self.generator` when one is set (see
+    `dropout_generator`), else from torch's global generator as torch's own layers do. The
+    mask is drawn exactly as torch's CPU dropout draws it, so a generator seeded with s gives
+    the masks `torch.manual_seed(s)` would."""
+
+    generator: torch.Generator | None = None
+    channelwise = False
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        p = self.p
+        if not self.training or p == 0 or inputs.numel() == 0:
+            return inputs
+        if p == 1:
+            return inputs * torch.zeros((), dtype=inputs.dtype)
+        if self.channelwise:
+            mask = inputs.new_empty(inputs.shape[:2] + (1,) * (inputs.dim() - 2))
+        else:
+            mask = torch.empty_like(inputs)
+        mask.bernoulli_(1 - p, generator=self.generator)
+        mask.div_(1 - p)
+        return inputs * mask
+
+
+class Dropout(_GeneratorDropout, nn.Dropout):
+    """Element-wise dropout (as `nn.Dropout`) with an optional generator."""
+
+
+class Dropout2d(_GeneratorDropout, nn.Dropout2d):
+    """Channel dropout of (B, C, H, W) maps (as `nn.Dropout2d`) with an optional generator."""
+
+    channelwise = True
+
+
+@contextmanager
+def dropout_generator(model: nn.Module, generator: torch.Generator) -> Iterator[None]:
+    """Every dropout layer of `model` draws from `generator` inside the block: MC dropout and
+    training take their randomness as an argument instead of seeding torch's global one."""
+    layers = [m for m in model.modules() if isinstance(m, _GeneratorDropout)]
+    for layer in layers:
+        layer.generator = generator
+    try:
+        yield
+    finally:
+        for layer in layers:
+            layer.generator = None
 
 
 def conv_block(in_channels: int, out_channels: int, kernel: int = 3) -> nn.Sequential:
@@ -63,8 +114,8 @@ class LevelBranch(nn.Module):
         super().__init__()
         features = input_steps * input_channels + output_steps * future_channels
         self.mlp = nn.Sequential(
-            nn.Linear(features, width), nn.GELU(), nn.Dropout(dropout),
-            nn.Linear(width, width), nn.GELU(), nn.Dropout(dropout),
+            nn.Linear(features, width), nn.GELU(), Dropout(dropout),
+            nn.Linear(width, width), nn.GELU(), Dropout(dropout),
             nn.Linear(width, output_steps),
         )
         nn.init.zeros_(self.mlp[-1].weight)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from pasture.prediction.layers import dropout_generator
 from pasture.prediction.tiling import Tiling
 
 
@@ -61,17 +62,15 @@ def deterministic_forecast(model: nn.Module, inputs: torch.Tensor,
 
 
 def mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor, samples: int,
-                chunk: int = 32, generator_seed: int | None = None,
-                ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and variance (B, T_out, M, N) of `samples` stochastic passes, batched by `chunk`."""
+                chunk: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and variance (B, T_out, M, N) of `samples` stochastic passes, batched by `chunk`,
+    the dropout masks drawn from `generator`."""
     if samples < 2:
         raise ValueError(f"MC dropout needs at least 2 samples, got {samples}")
-    if generator_seed is not None:
-        torch.manual_seed(generator_seed)
     stochastic_mode(model)
     moments = RunningMoments()
     batch = inputs.shape[0]
-    with torch.inference_mode():
+    with torch.inference_mode(), dropout_generator(model, generator):
         stemmed = model.stem(inputs, future)
         done = 0
         while done < samples:
@@ -85,14 +84,12 @@ def mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor, sa
 
 
 def naive_mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor,
-                      samples: int, generator_seed: int | None = None,
+                      samples: int, generator: torch.Generator,
                       ) -> tuple[torch.Tensor, torch.Tensor]:
     """K separate full forward passes: the reference the batched path must match."""
-    if generator_seed is not None:
-        torch.manual_seed(generator_seed)
     stochastic_mode(model)
     moments = RunningMoments()
-    with torch.inference_mode():
+    with torch.inference_mode(), dropout_generator(model, generator):
         for _ in range(samples):
             moments.update(model(inputs, future)[None])
     return moments.mean.float(), moments.variance.float()
@@ -100,9 +97,11 @@ def naive_mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tens
 
 def forecast_field(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor,
                    samples: int, chunk: int, tiling: Tiling | None,
+                   generator: torch.Generator | None = None,
                    ) -> tuple[torch.Tensor, torch.Tensor | None]:
     """A whole field (B, T_in, C, M, N): mean and variance (None with `samples` 0, the
-    deterministic forecast), either fully convolutional (`tiling` None) or by blended windows."""
+    deterministic forecast, which needs no `generator`), either fully convolutional (`tiling`
+    None) or by blended windows."""
     rows, cols = inputs.shape[-2:]
     if tiling is not None:
         windows = tiling.split(inputs)
@@ -113,7 +112,9 @@ def forecast_field(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor,
     if samples == 0:
         mean, variance = deterministic_forecast(model, inputs_used, future_used), None
     else:
-        mean, variance = mc_forecast(model, inputs_used, future_used, samples, chunk)
+        if generator is None:
+            raise ValueError("an MC dropout forecast needs a torch.Generator for its masks")
+        mean, variance = mc_forecast(model, inputs_used, future_used, samples, chunk, generator)
     if tiling is None:
         return mean, variance
     return tiling.blend(mean, variance, rows, cols)

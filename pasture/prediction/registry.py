@@ -1,15 +1,38 @@
-"""Forecasters by name, pysteps-style: `build_model("simvp", shape, **hyperparameters)`."""
+"""Forecast models by name, pysteps style: `get_model(name)` or `build_model(name, shape,
+hyperparameters)`, and the contract every model keeps (`Forecaster`)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
+import torch
 from torch import nn
 
 from pasture.prediction.convlstm import ConvLSTMUNet, ConvLSTMUNetConfig
 from pasture.prediction.simvp import SimVP, SimVPConfig
+from pasture.registry import Registry
+
+
+class Forecaster(Protocol):
+    """The contract of a forecast model (an `nn.Module`), which training, MC dropout and
+    tiling rely on.
+
+    `inputs` (B, T_in, C_in, M, N) are normalised heights and conditioning per input frame,
+    `future` (B, T_out, C_f) the conditioning of each predicted frame; the output
+    (B, T_out, M, N) is normalised height. `stem` is everything before the first dropout (it
+    runs once per MC dropout forecast), `from_stem` the rest, and `forward(inputs, future)`
+    equals `from_stem(stem(inputs, future), inputs, future)`. Any M x N works (fully
+    convolutional), and the dropout layers draw from `layers.dropout_generator`'s generator.
+    """
+
+    def stem(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor: ...
+
+    def from_stem(self, stemmed: torch.Tensor, inputs: torch.Tensor,
+                  future: torch.Tensor) -> torch.Tensor: ...
+
+    def forward(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor: ...
 
 
 @dataclass(frozen=True)
@@ -37,15 +60,18 @@ def _simvp(shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
         output_steps=shape.output_steps, input_steps=shape.input_steps, **hyper))
 
 
-MODELS: dict[str, Callable[[SequenceShape, Mapping[str, Any]], nn.Module]] = {
+ModelFactory = Callable[[SequenceShape, Mapping[str, Any]], nn.Module]
+MODELS: Registry[ModelFactory] = Registry("forecast model", {
     "convlstm_unet": _convlstm_unet,
     "simvp": _simvp,
-}
+})
+
+
+def get_model(name: str) -> ModelFactory:
+    return MODELS.get(name)
 
 
 def build_model(name: str, shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
-    try:
-        factory = MODELS[name]
-    except KeyError:
-        raise ValueError(f"unknown model {name!r}; known: {', '.join(sorted(MODELS))}") from None
-    return factory(shape, hyper)
+    """The untrained model `name`; its parameters are initialised from torch's global
+    generator, which the caller seeds (torch has no per-module generator for that)."""
+    return get_model(name)(shape, hyper)

@@ -14,7 +14,14 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pasture.prediction.layers import LevelBranch, anchor, broadcast_channels, conv_block, pad_to_multiple
+from pasture.prediction.layers import (
+    Dropout2d,
+    LevelBranch,
+    anchor,
+    broadcast_channels,
+    conv_block,
+    pad_to_multiple,
+)
 
 
 @dataclass(frozen=True)
@@ -23,13 +30,13 @@ class SimVPConfig:
     future_channels: int
     output_steps: int
     input_steps: int
-    patch: int = 4
-    hidden: int = 64
-    blocks: int = 4
-    kernel: int = 5
-    dropout: float = 0.4
-    climatology_anchor: bool = False
-    level_branch: int = 0           # width of the field-level MLP; 0: none (the paper)
+    patch: int
+    hidden: int
+    blocks: int
+    kernel: int
+    dropout: float
+    climatology_anchor: bool
+    level_branch: int  # width of the field-level MLP; 0: none (the paper)
 
 
 class MixingBlock(nn.Module):
@@ -58,7 +65,7 @@ class SimVP(nn.Module):
         folded_in = config.input_steps * config.input_channels * area
         self.stem_block = conv_block(folded_in + config.output_steps * config.future_channels,
                                      config.hidden)
-        self.dropout = nn.Dropout2d(config.dropout)
+        self.dropout = Dropout2d(config.dropout)
         self.mixing = nn.Sequential(
             *(MixingBlock(config.hidden, config.kernel, self.dropout) for _ in range(config.blocks))
         )

@@ -36,9 +36,9 @@ def _positions(length: int, tile: int, stride: int, covered_to: int) -> list[int
 
 @dataclass(frozen=True)
 class Tiling:
-    tile: int = 32
-    stride: int = 16
-    pad: int = 16
+    tile: int
+    stride: int
+    pad: int
 
     def __post_init__(self) -> None:
         if not 0 < self.stride <= self.tile:

@@ -1,8 +1,8 @@
 """Training with early stopping on validation years, resumable from a checkpoint.
 
-Every epoch draws its sequences from a generator seeded by (seed, epoch) and re-seeds torch the
-same way, so an interrupted run resumed from its last checkpoint ends with exactly the weights
-of an uninterrupted one. Checkpoints are plain dicts of tensors and numbers: they load with
+Every epoch draws its sequences from a generator seeded by (seed, epoch) and its dropout masks
+from a torch generator seeded from that one, so an interrupted run resumed from its last
+checkpoint ends with exactly the weights of an uninterrupted one. Checkpoints are plain dicts of tensors and numbers: they load with
 `torch.load(..., weights_only=True)`, never unpickling code.
 """
 
@@ -13,24 +13,26 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+
 import numpy as np
 import torch
 from torch import nn
 
+from pasture.prediction.layers import dropout_generator
 from pasture.prediction.sequences import SequenceSampler
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    max_epochs: int = 40
-    patience: int = 10
-    batch_size: int = 16
-    batches_per_epoch: int = 50
-    validation_batches: int = 8
-    learning_rate: float = 1e-3
-    weight_decay: float = 1e-2
-    gradient_clip: float = 1.0
-    seed: int = 0
+    max_epochs: int
+    patience: int
+    batch_size: int
+    batches_per_epoch: int
+    validation_batches: int
+    learning_rate: float
+    weight_decay: float
+    gradient_clip: float
+    seed: int
 
 
 @dataclass
@@ -98,17 +100,18 @@ def train(
     while state.epoch < config.max_epochs and state.epochs_without_improvement < config.patience:
         started = time.perf_counter()
         rng = _epoch_generator(config.seed, state.epoch, 0)
-        torch.manual_seed(int(rng.integers(2**62)))
+        generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
         model.train()
         losses = []
-        for _ in range(config.batches_per_epoch):
-            inputs, future, targets = training.batch(rng, config.batch_size)
-            loss = torch.mean(torch.square(model(inputs, future) - targets))
-            optimiser.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
-            optimiser.step()
-            losses.append(float(loss.detach()))
+        with dropout_generator(model, generator):
+            for _ in range(config.batches_per_epoch):
+                inputs, future, targets = training.batch(rng, config.batch_size)
+                loss = torch.mean(torch.square(model(inputs, future) - targets))
+                optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(model.parameters(), config.gradient_clip)
+                optimiser.step()
+                losses.append(float(loss.detach()))
         val = validation_loss(model, validation_set)
         state.train_loss.append(float(np.mean(losses)))
         state.validation_loss.append(val)

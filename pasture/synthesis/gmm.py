@@ -17,24 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pasture.grid import FieldGrid
 from pasture.synthesis.gp import sample_paths
-
-
-@dataclass(frozen=True)
-class Grid:
-    rows: int
-    cols: int
-    extent_x_m: float
-    extent_y_m: float
-
-    @property
-    def cell_size_m(self) -> tuple[float, float]:
-        return self.extent_x_m / self.rows, self.extent_y_m / self.cols
-
-    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
-        """x of each row and y of each column (metres)."""
-        dx, dy = self.cell_size_m
-        return (np.arange(self.rows) + 0.5) * dx, (np.arange(self.cols) + 0.5) * dy
 
 
 @dataclass(frozen=True)
@@ -42,10 +26,10 @@ class Basis:
     centre_m: tuple[float, float]
     length_scale_m: float
     amplitude: float
-    multiplier: float = 1.0
+    multiplier: float
 
 
-def basis_maps(grid: Grid, bases: list[Basis]) -> np.ndarray:
+def basis_maps(grid: FieldGrid, bases: list[Basis]) -> np.ndarray:
     """K_b exp(-|x - c_b|^2 / (2 s_b^2)) on the grid: (B, M, N)."""
     x, y = grid.cell_centres()
     maps = np.empty((len(bases), grid.rows, grid.cols))

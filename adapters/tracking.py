@@ -13,6 +13,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import yaml
 
 
 def flatten(values: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
@@ -28,6 +29,18 @@ def flatten(values: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
         else:
             flat[name] = str(value)[:6000]
     return flat
+
+
+def dataset_hash(lock_file: Path, path: Path) -> str:
+    """DVC's hash of the output `path` as recorded in dvc.lock ("untracked" without one)."""
+    if not lock_file.exists():
+        return "untracked"
+    stages = (yaml.safe_load(lock_file.read_text()) or {}).get("stages", {})
+    for stage in stages.values():
+        for out in stage.get("outs", []):
+            if out.get("path") == str(path):
+                return str(out.get("md5", "untracked"))
+    return "untracked"
 
 
 def git_commit(root: Path = Path(".")) -> str:

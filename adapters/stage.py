@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable
 
 from pasture.errors import InputError
-from stages.params import Params, ParamsError, load_params
+from adapters.params import Params, ParamsError, load_params
 
 
 def run(main: Callable[[Params], None]) -> None:

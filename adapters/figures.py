@@ -11,6 +11,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from pasture.evaluation.forecasts import Forecast  # noqa: E402
+
 
 def _save(figure: plt.Figure, path: Path) -> None:
     figure.tight_layout()
@@ -68,6 +70,31 @@ def mean_against_history_figure(index: pd.DataFrame, path: Path) -> None:
     axes[1].set(ylabel="map mean - history (mm)", xlabel="date")
     axes[0].legend(fontsize=8)
     _save(figure, path)
+
+
+class FigureSamples:
+    """What the figures need from a stream of forecasts: the maps of one forecast, a pixel
+    sample for scatter plots and the field means per lead for box plots."""
+
+    def __init__(self, map_start: int, pixels: int, rng: np.random.Generator) -> None:
+        self.map_start, self.pixels, self.rng = map_start, pixels, rng
+        self.maps: Forecast | None = None
+        self.truth: list[np.ndarray] = []
+        self.mean: list[np.ndarray] = []
+        self.std: list[np.ndarray] = []
+        self.field_means: list[np.ndarray] = []
+        self.truth_means: list[np.ndarray] = []
+
+    def add(self, forecast: Forecast, std: np.ndarray | None, per_forecast: int) -> None:
+        if forecast.start == self.map_start:
+            self.maps = Forecast(forecast.start, forecast.truth_mm, forecast.mean_mm, std)
+        chosen = self.rng.integers(0, forecast.truth_mm.size, size=per_forecast)
+        self.truth.append(forecast.truth_mm.ravel()[chosen])
+        self.mean.append(forecast.mean_mm.ravel()[chosen])
+        if std is not None:
+            self.std.append(std.ravel()[chosen])
+        self.field_means.append(forecast.mean_mm.mean(axis=(1, 2)))
+        self.truth_means.append(forecast.truth_mm.mean(axis=(1, 2)))
 
 
 def lead_maps_figure(samples: dict, leads: list[int], delta: int, path: Path) -> None:
@@ -299,3 +326,30 @@ def budget_curve_figure(means: pd.DataFrame, per_day: int, path: Path) -> None:
              title=f"budget curve, {per_day} picks a day")
     axis.legend()
     _save(figure, path)
+
+
+def plan_figures(table: pd.DataFrame, curve: pd.DataFrame, trials: list, w1s: list[float],
+                 curve_per_day: int, folder: Path, series: Path) -> None:
+    """The plan stage's figures (box plots per w1, deployments of the first trial, the error
+    raster, the budget curve) in `folder`, and the budget curve per policy in `series`."""
+    folder.mkdir()
+    series.mkdir()
+    baseline = table[table["policy"] == "no_deployment"]
+    for w1 in w1s:
+        policy_boxplots_figure(table[table["w1"] == w1], baseline, w1,
+                               folder / f"policies_w1_{w1:g}.png")
+    first = trials[0]
+    first_w1 = f"intermittent@w1={w1s[0]:g}"
+    shown = (("intermittent", first_w1), ("intermittent_submodular", "intermittent_submodular"),
+             ("heuristic", "heuristic"))
+    deployment_maps_figure(first.std_mm ** 2, {name: first.plans[key] for name, key in shown
+                                               if key in first.plans},
+                           folder / "deployments.png")
+    error_maps = {name: np.mean([t.error_maps[name] for t in trials], axis=0)
+                  for name in first.error_maps}
+    error_raster_figure(error_maps, first_w1, folder / "error_raster.png")
+    means = curve.groupby(["days", "policy"])["post_error_mm"].mean().unstack()
+    for policy in means.columns:
+        means[[policy]].rename(columns={policy: "post_error_mm"}).reset_index().to_csv(
+            series / f"{policy}.csv", index=False)
+    budget_curve_figure(means, curve_per_day, folder / "budget_curve.png")

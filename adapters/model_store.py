@@ -1,4 +1,5 @@
-"""Trained-model folders (`data/models/<model>-delta<d>/`): weights and what rebuilds them.
+"""The trained-model store (`catalog.TRAINED_MODEL` folders): weights and what rebuilds them,
+training checkpoints, and the spread calibration `evaluate` recorded for each model.
 
 `weights.pt` holds only tensors and loads with `torch.load(..., weights_only=True)`; the
 architecture, its hyperparameters and the feature encoder are plain JSON beside it.
@@ -17,14 +18,6 @@ from torch import nn
 from pasture.errors import InputError
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
-
-MODEL_ROOT = Path("data/models")
-CHECKPOINT_ROOT = Path(".state/checkpoints")
-
-
-def model_folder(model: str, delta: int) -> Path:
-    return MODEL_ROOT / f"{model}-delta{delta}"
-
 
 def run_label(model: str, delta: int) -> str:
     """The DVC stage name of a training run (matrix stage `train`)."""
@@ -83,3 +76,13 @@ class CheckpointFile:
 
     def remove(self) -> None:
         self.path.unlink(missing_ok=True)
+
+
+def spread_scale(evaluation: Path, model: str, delta: int) -> tuple[float, ...]:
+    """The per-lead spread factors `evaluate` calibrated for `model` at `delta`."""
+    try:
+        scores = json.loads(evaluation.read_text())
+        return tuple(scores[f"delta_{delta}"][model]["spread_scale"])
+    except (FileNotFoundError, KeyError) as exc:
+        raise InputError(str(evaluation), f"no spread_scale for {model} at delta {delta} "
+                         f"({exc}); `dvc repro evaluate` writes it") from None

@@ -10,7 +10,7 @@ from typing import Any
 
 import yaml
 
-from stages.params import PARAMS_FILE, ParamsError, parse_params
+from adapters.params import PARAMS_FILE, Params, ParamsError, parse_params
 
 
 def flatten_profile(values: Mapping[str, Any], base: Mapping[str, Any],
@@ -36,8 +36,8 @@ def _apply(base: dict[str, Any], dotted: str, value: Any) -> None:
     node[leaf] = value
 
 
-def set_arguments(profile: Path, params_file: Path = PARAMS_FILE) -> list[str]:
-    """`-S key=value` arguments; the profile merged into params.yaml must pass the schema."""
+def _merged(profile: Path, params_file: Path) -> tuple[Params, dict[str, Any]]:
+    """params.yaml with the profile applied (validated), and the profile's dotted overrides."""
     try:
         overrides = yaml.safe_load(profile.read_text()) or {}
     except FileNotFoundError:
@@ -46,5 +46,15 @@ def set_arguments(profile: Path, params_file: Path = PARAMS_FILE) -> list[str]:
     flat = flatten_profile(overrides, merged)
     for key, value in flat.items():
         _apply(merged, key, value)
-    parse_params(merged, f"{params_file} with {profile}")
+    return parse_params(merged, f"{params_file} with {profile}"), flat
+
+
+def load_profile(profile: Path, params_file: Path = PARAMS_FILE) -> Params:
+    """The params a profile gives: params.yaml with the profile's values on top."""
+    return _merged(profile, params_file)[0]
+
+
+def set_arguments(profile: Path, params_file: Path = PARAMS_FILE) -> list[str]:
+    """`-S key=value` arguments; the profile merged into params.yaml must pass the schema."""
+    flat = _merged(profile, params_file)[1]
     return [f"-S {key}={json.dumps(value, separators=(',', ':'))}" for key, value in flat.items()]

@@ -1,4 +1,4 @@
-"""Atomic outputs and the project's file formats.
+"""Atomic outputs and the tabular and array formats: Parquet (with units), JSON, NPY, heightmaps.
 
 A stage writes every output to a temporary sibling and renames them all only when the stage
 body has finished without error, so a failed run leaves the previous outputs untouched and
@@ -20,6 +20,8 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from pasture.grid import FieldGrid
 
 
 class StagedOutputs:
@@ -127,15 +129,23 @@ class Heightmaps:
     index: pd.DataFrame
     heights: np.ndarray
     truth: np.ndarray
-    grid: dict[str, object]
+    grid: FieldGrid
+
+
+def grid_metadata(grid: FieldGrid) -> dict[str, object]:
+    """The grid as stored in the heightmaps' index metadata."""
+    return {"rows": grid.rows, "cols": grid.cols, "extent_x_m": grid.extent_x_m,
+            "extent_y_m": grid.extent_y_m, "axes": ["x", "y"], "cell_centre": "(i+0.5)*dx"}
 
 
 def open_heightmaps(folder: Path) -> Heightmaps:
-    """Open `data/processed/heightmaps` lazily: the arrays stay on disk until sliced."""
+    """Open a `synthesize` output folder lazily: the arrays stay on disk until sliced."""
     index_path = folder / "index.parquet"
+    stored = parquet_metadata(index_path)["grid"]
     return Heightmaps(
         index=pd.read_parquet(index_path),
         heights=np.load(folder / "heights.npy", mmap_mode="r"),
         truth=np.load(folder / "truth.npy", mmap_mode="r"),
-        grid=parquet_metadata(index_path)["grid"],
+        grid=FieldGrid(int(stored["rows"]), int(stored["cols"]), float(stored["extent_x_m"]),
+                       float(stored["extent_y_m"])),
     )

@@ -1,0 +1,65 @@
+"""The catalog: every path the pipeline reads or writes, relative to the repository root.
+
+Stages name their inputs and outputs only through this module, and `dvc.yaml` declares the
+same paths as the stages' deps and outs (tests/test_architecture.py checks that the two agree).
+Per-item outputs of the `train` matrix are templates, filled with the model and the stride.
+User inputs whose folder is a parameter (`weather.input_dir`, `growth.apsim.path`,
+`perceive.input_dir`) are not here: params.yaml names them and dvc.yaml interpolates them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class PathTemplate:
+    """A path with `{field}` placeholders, e.g. one per trained model and stride."""
+
+    template: str
+
+    def __call__(self, **fields: object) -> Path:
+        return Path(self.template.format(**fields))
+
+
+PARAMS_FILE = Path("params.yaml")
+LOCK_FILE = Path("dvc.lock")
+
+WEATHER = Path("data/interim/weather.parquet")
+WEATHER_METRICS = Path("metrics/weather.json")
+
+YIELDS = Path("data/interim/yield.parquet")
+GROWTH_METRICS = Path("metrics/growth.json")
+
+HEIGHT_HISTORY = Path("data/processed/height.parquet")
+HEIGHT_BY_DAY_OF_YEAR = Path("data/processed/height_doy.parquet")
+HEIGHT_METRICS = Path("metrics/height.json")
+HEIGHT_FIGURES = Path("plots/height")
+HEIGHT_SERIES = Path("plots/series/height/doy_mean.csv")
+
+HEIGHTMAPS = Path("data/processed/heightmaps")
+SYNTHESIZE_METRICS = Path("metrics/synthesize.json")
+SYNTHESIZE_FIGURES = Path("plots/synthesize")
+
+MODELS = Path("data/models")
+TRAINED_MODEL = PathTemplate("data/models/{model}-delta{delta}")
+TRAIN_METRICS = PathTemplate("metrics/train/{model}-delta{delta}.json")
+TRAIN_SERIES = PathTemplate("plots/series/train/{model}-delta{delta}.csv")
+CHECKPOINT = PathTemplate(".state/checkpoints/{model}-delta{delta}/last.pt")
+
+EVALUATE_METRICS = Path("metrics/evaluate.json")
+EVALUATE_FIGURES = Path("plots/evaluate")
+EVALUATE_SERIES = Path("plots/series/evaluate/rmse_by_lead")
+
+LIDAR = Path("data/lidar")
+FLIGHTS_TABLE = "flights.parquet"      # beside the clouds of a flight folder
+
+PERCEPTION = Path("data/perception")
+PERCEPTION_METRICS = Path("metrics/perception.json")
+PERCEPTION_FIGURES = Path("plots/perception")
+
+PLAN = Path("data/plan")
+PLAN_METRICS = Path("metrics/plan.json")
+PLAN_FIGURES = Path("plots/plan")
+PLAN_SERIES = Path("plots/series/plan/budget_curve")

@@ -1,0 +1,27 @@
+"""Map a function over items, past one process: the fan-out of Monte Carlo trials.
+
+`map_items` runs in this process with one worker, on a local process pool with more, or on
+any `concurrent.futures.Executor` given to it (a Dask `Client.get_executor()` spreads the
+items over a cluster). The function and items must pickle: a module-level function and plain
+data. A Prefect task-runner variant for flows is `flows.fanout.map_on_task_runner`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from concurrent.futures import Executor, ProcessPoolExecutor
+from typing import TypeVar
+
+Item = TypeVar("Item")
+Result = TypeVar("Result")
+
+
+def map_items(function: Callable[[Item], Result], items: Iterable[Item], workers: int = 1,
+              executor: Executor | None = None) -> list[Result]:
+    """`function(item)` for every item, in the items' order."""
+    if executor is not None:
+        return list(executor.map(function, items))
+    if workers <= 1:
+        return [function(item) for item in items]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(function, items))

@@ -1,0 +1,582 @@
+"""The typed schema of params.yaml, validated at every stage start.
+
+Each stage reads only its own section, but the whole file is validated so that a typo anywhere
+(an unknown key, a wrong type, a value out of range) stops the pipeline with a message naming
+the key and what is allowed.
+
+params.yaml is the default profile and the one source of every value it sets: the schema says
+what is allowed, and gives defaults only where params.yaml has no place for a value (the
+`vlp16` sensor's settings, the optional tiling). Method names are those of the domain's
+registries; domain configs are built from these sections (`build_*` methods).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from adapters.catalog import PARAMS_FILE
+from pasture.history.height import HEIGHT_RELATIONS
+from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
+from pasture.perception.processing import GROUND_FITS
+from pasture.planning.objectives import Objective, get_objective
+from pasture.planning.policies import POLICIES
+from pasture.planning.trials import Assimilation, TrialSettings
+from pasture.prediction.registry import MODELS
+
+ModelName = Literal[MODELS.names()]
+PolicyName = Literal[POLICIES.names()]
+GroundFitName = Literal[GROUND_FITS.names()]
+HeightRelationName = Literal[HEIGHT_RELATIONS.names()]
+ProductionLevel = Literal[tuple(MODEL_CLASSES)]
+MonthDay = Annotated[str, Field(pattern=r"^(0[1-9]|1[0-2])-(0[1-9]|[12][0-9]|3[01])$")]
+
+
+class Section(BaseModel):
+    """Base of every section: unknown keys are errors; validated values are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --- weather ------------------------------------------------------------------------------------
+class WeatherParams(Section):
+    input_dir: str
+    gap_fill: Literal["none", "linear"]
+    max_gap_days: int = Field(ge=0, le=31)
+    first_year: int | None = Field(ge=1800, le=2200)
+    last_year: int | None = Field(ge=1800, le=2200)
+
+    @model_validator(mode="after")
+    def _years_ordered(self) -> WeatherParams:
+        if self.first_year and self.last_year and self.first_year > self.last_year:
+            raise ValueError(f"first_year {self.first_year} is after last_year {self.last_year}")
+        return self
+
+
+# --- growth -------------------------------------------------------------------------------------
+class MowingParams(Section):
+    dates: list[MonthDay]
+    residual_kg_ha: float = Field(gt=0, le=10000)
+
+
+class NitrogenParams(Section):
+    dates: list[MonthDay]
+    amount_kg_ha: float = Field(ge=0, le=500)
+    recovery: float = Field(gt=0, le=1)
+
+
+class LingraParams(Section):
+    production_level: ProductionLevel
+    wind_m_s: float = Field(gt=0, le=30, description="used where a file has no wind")
+    elevation_m: float = Field(ge=-500, le=6000)
+    angstrom_a: float = Field(gt=0, lt=1)
+    angstrom_b: float = Field(gt=0, lt=1)
+    co2_ppm: float = Field(gt=0, le=2000)
+    crop: dict[str, float | list[float]]
+    soil: dict[str, float | list[float]]
+    site: dict[str, float | list[float]]
+    mowing: MowingParams
+    nitrogen: NitrogenParams
+
+    @model_validator(mode="after")
+    def _known_model_parameters(self) -> LingraParams:
+        # pcse silently ignores parameters it does not know: a typo would change nothing.
+        from pasture.history import lingra
+
+        known = {
+            "crop": {**lingra.DEFAULT_CROP, **lingra.DEFAULT_CROP_NITROGEN},
+            "soil": lingra.DEFAULT_SOIL,
+            "site": {**lingra.DEFAULT_SITE, **lingra.DEFAULT_SITE_NITROGEN},
+        }
+        for group, names in known.items():
+            unknown = sorted(set(getattr(self, group)) - set(names))
+            if unknown:
+                raise ValueError(
+                    f"unknown LINGRA {group} parameters {unknown} in growth.lingra.{group}; "
+                    f"known: {sorted(names)}"
+                )
+        return self
+
+    def build_setup(self) -> LingraSetup:
+        def month_days(dates: list[str]) -> tuple[tuple[int, int], ...]:
+            return tuple((int(text[:2]), int(text[3:])) for text in dates)
+
+        return LingraSetup(
+            production_level=self.production_level, crop=dict(self.crop),
+            soil=dict(self.soil), site=dict(self.site),
+            management=Management(
+                mowing_dates=month_days(self.mowing.dates),
+                residual_kg_ha=self.mowing.residual_kg_ha,
+                nitrogen_dates=month_days(self.nitrogen.dates),
+                nitrogen_kg_ha=self.nitrogen.amount_kg_ha,
+                nitrogen_recovery=self.nitrogen.recovery),
+            wind_m_s=self.wind_m_s, elevation_m=self.elevation_m, angstrom_a=self.angstrom_a,
+            angstrom_b=self.angstrom_b, co2_ppm=self.co2_ppm)
+
+
+class ApsimColumns(Section):
+    date: str
+    green_dm_kg_ha: str
+    harvested_kg_ha: str | None
+    lai: str | None
+    site: str | None
+
+
+class ApsimParams(Section):
+    path: str
+    table: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
+    columns: ApsimColumns
+
+
+class GrowthParams(Section):
+    backend: Literal["lingra", "apsim"]
+    lingra: LingraParams
+    apsim: ApsimParams
+
+
+# --- height -------------------------------------------------------------------------------------
+class AgPastureHeightParams(Section):
+    h_min_mm: float = Field(ge=0)
+    h_max_mm: float = Field(gt=0)
+    mass_for_max_kg_ha: float = Field(gt=0)
+    exponent: float = Field(gt=1)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> AgPastureHeightParams:
+        if self.h_min_mm >= self.h_max_mm:
+            raise ValueError(f"h_min_mm {self.h_min_mm} must be below h_max_mm {self.h_max_mm}")
+        return self
+
+
+class LinearHeightParams(Section):
+    """H = (DM - intercept) / slope: the user's own calibration (no default is published)."""
+
+    slope_kg_ha_per_mm: float = Field(gt=0)
+    intercept_kg_ha: float
+
+
+class SplitParams(Section):
+    validation_years: int = Field(ge=0)
+    test_years: int = Field(ge=1)
+
+
+class HeightParams(Section):
+    relation: HeightRelationName
+    agpasture: AgPastureHeightParams
+    linear: LinearHeightParams | None
+    split: SplitParams
+    growing_season_months: list[int]
+    winter_months: list[int]
+
+    @field_validator("growing_season_months", "winter_months")
+    @classmethod
+    def _months(cls, months: list[int]) -> list[int]:
+        if not months or any(not 1 <= month <= 12 for month in months):
+            raise ValueError(f"expected a non-empty list of months 1..12, got {months}")
+        return months
+
+    @model_validator(mode="after")
+    def _linear_needs_coefficients(self) -> HeightParams:
+        if self.relation == "linear" and self.linear is None:
+            raise ValueError(
+                "relation 'linear' needs height.linear: {slope_kg_ha_per_mm, intercept_kg_ha}"
+            )
+        return self
+
+
+# --- synthesize ---------------------------------------------------------------------------------
+class GridParams(Section):
+    rows: int = Field(ge=2, le=4096, description="cells along x (first axis)")
+    cols: int = Field(ge=2, le=4096, description="cells along y (second axis)")
+    extent_x_m: float = Field(gt=0)
+    extent_y_m: float = Field(gt=0)
+
+
+class BasisParams(Section):
+    centre_m: tuple[float, float]
+    length_scale_m: float = Field(gt=0)
+    amplitude: float = Field(gt=0)
+    multiplier: float = Field(gt=0)
+
+
+class WeightProcessParams(Section):
+    variance: float = Field(gt=0)
+    length_scale_days: float = Field(gt=0, le=3650)
+
+
+class PixelNoiseParams(Section):
+    mean_mm: float
+    std_mm: float = Field(ge=0)
+
+
+class SynthesizeParams(Section):
+    seed: int = Field(ge=0)
+    grid: GridParams
+    bases: list[BasisParams] = Field(min_length=1)
+    weights: WeightProcessParams
+    pixel_noise: PixelNoiseParams
+    chunk_days: int = Field(ge=1, le=100000)
+    example_days: list[MonthDay]
+
+
+# --- prediction ---------------------------------------------------------------------------------
+class SequenceParams(Section):
+    alpha: int = Field(ge=1, le=120, description="input frames = output frames")
+    deltas: list[int] = Field(min_length=1, description="strides (days)")
+    condition: Literal["climatology", "none"]
+
+    @field_validator("deltas")
+    @classmethod
+    def _distinct_positive(cls, deltas: list[int]) -> list[int]:
+        if any(delta < 1 for delta in deltas) or len(set(deltas)) != len(deltas):
+            raise ValueError("deltas must be distinct integers >= 1")
+        return deltas
+
+
+class LoopParams(Section):
+    seed: int = Field(ge=0)
+    crop: int = Field(ge=4, description="training window side (px)")
+    max_epochs: int = Field(ge=1)
+    patience: int = Field(ge=1)
+    batch_size: int = Field(ge=1)
+    batches_per_epoch: int = Field(ge=1)
+    validation_batches: int = Field(ge=1)
+    learning_rate: float = Field(gt=0)
+    weight_decay: float = Field(ge=0)
+    gradient_clip: float = Field(gt=0)
+    threads: int = Field(ge=1, description="torch CPU threads")
+
+
+class LoopOverrides(Section):
+    """Per-model changes to train.loop (a slow model may get fewer batches per epoch)."""
+
+    crop: int | None = Field(default=None, ge=4)
+    max_epochs: int | None = Field(default=None, ge=1)
+    patience: int | None = Field(default=None, ge=1)
+    batch_size: int | None = Field(default=None, ge=1)
+    batches_per_epoch: int | None = Field(default=None, ge=1)
+    validation_batches: int | None = Field(default=None, ge=1)
+    learning_rate: float | None = Field(default=None, gt=0)
+
+
+class ConvLSTMUNetParams(Section):
+    channels: list[int] = Field(min_length=1)
+    encoder_layers: int = Field(ge=1)
+    decoder_layers: int = Field(ge=1)
+    dropout: float = Field(ge=0, lt=1)
+    climatology_anchor: bool
+    level_branch: int = Field(ge=0, description="field-level MLP width; 0: none")
+    loop: LoopOverrides
+
+
+class SimVPParams(Section):
+    patch: int = Field(ge=1)
+    hidden: int = Field(ge=1)
+    blocks: int = Field(ge=1)
+    kernel: int = Field(ge=1)
+    dropout: float = Field(ge=0, lt=1)
+    climatology_anchor: bool
+    level_branch: int = Field(ge=0, description="field-level MLP width; 0: none")
+    loop: LoopOverrides
+
+
+class TrainParams(Section):
+    models: list[ModelName] = Field(min_length=1)
+    loop: LoopParams
+    convlstm_unet: ConvLSTMUNetParams
+    simvp: SimVPParams
+
+    def hyperparameters(self, model: str) -> dict[str, object]:
+        """The architecture's keyword arguments (`train.<model>` without its `loop`)."""
+        return getattr(self, model).model_dump(exclude={"loop"})
+
+    def loop_for(self, model: str) -> LoopParams:
+        """train.loop with the model's own overrides applied."""
+        overrides = getattr(self, model).loop.model_dump(exclude_none=True)
+        return self.loop.model_copy(update=overrides)
+
+
+class TilingParams(Section):
+    tile: int = Field(default=32, ge=4)
+    stride: int = Field(default=16, ge=1)
+    pad: int = Field(default=16, ge=0)
+
+    @model_validator(mode="after")
+    def _stride_within_tile(self) -> TilingParams:
+        if self.stride > self.tile:
+            raise ValueError(f"stride ({self.stride}) must not exceed tile ({self.tile})")
+        return self
+
+
+class CalibrationParams(Section):
+    level: float = Field(gt=0, lt=1, description="interval matched on validation")
+    forecast_every_days: int = Field(ge=1)
+    max_pixels: int = Field(ge=100, description="pixels sampled per delta")
+
+
+class EvaluateParams(Section):
+    mc_samples: int = Field(ge=2, description="K stochastic passes (paper: 500)")
+    mc_chunk: int = Field(ge=1, description="passes batched together (memory)")
+    forecast_every_days: int = Field(ge=1, description="test forecast start spacing")
+    tiling: TilingParams | None
+    calibration: CalibrationParams
+    map_leads: list[int] = Field(min_length=1)
+    scatter_pixels: int = Field(ge=100)
+    seed: int = Field(ge=0)
+
+
+# --- perception ---------------------------------------------------------------------------------
+class RangeParams(Section):
+    min_range_m: float = Field(ge=0)
+    max_range_m: float = Field(gt=0)
+    drop_probability: float = Field(ge=0, lt=1, description="returns lost at random")
+
+
+class PaperSensorParams(RangeParams):
+    """The `paper` sensor: 512 x 8 beams over +-15 deg looking down, teleported over a grid."""
+
+    mode: Literal["paper"]
+    horizontal_beams: int = Field(ge=1)
+    vertical_beams: int = Field(ge=1)
+    half_fov_deg: float = Field(gt=0, lt=90)
+    grid_spacing_m: float = Field(gt=0)
+    height_m: float = Field(gt=0)
+    noise_m: float = Field(ge=0, description="range noise sigma (paper: 4 mm)")
+
+
+class Vlp16SensorParams(RangeParams):
+    """A VLP-16 mounted pushbroom, flown along a lawnmower path."""
+
+    mode: Literal["vlp16"]
+    channels: int = Field(default=16, ge=1)
+    lowest_deg: float = Field(default=-15.0, ge=-90, le=90)
+    highest_deg: float = Field(default=15.0, ge=-90, le=90)
+    rotation_hz: float = Field(default=10.0, gt=0, description="VLP-16: 5-20 Hz")
+    azimuth_step_deg: float = Field(default=0.2, gt=0, description="VLP-16: 0.1-0.4 deg")
+    speed_m_s: float = Field(default=1.0, gt=0)
+    height_m: float = Field(default=2.0, gt=0)
+    lane_spacing_m: float = Field(default=1.0, gt=0)
+    overshoot_m: float = Field(default=1.0, ge=0)
+    noise_m: float = Field(default=0.015, ge=0, description="VLP-16: +-3 cm accuracy")
+    min_range_m: float = Field(default=0.9, ge=0)
+    max_range_m: float = Field(default=100.0, gt=0)
+    drop_probability: float = Field(default=0.0, ge=0, lt=1, description="returns lost at random")
+
+    @model_validator(mode="after")
+    def _channels_span(self) -> Vlp16SensorParams:
+        if self.highest_deg < self.lowest_deg:
+            raise ValueError("highest_deg must not be below lowest_deg")
+        return self
+
+
+class LidarParams(Section):
+    origin: MonthDay = Field(description="last flown day, MM-DD of the test year")
+    deltas: list[int] = Field(min_length=1,
+                              description="fly the alpha input days of a forecast per stride")
+    plants: int = Field(ge=1)
+    seed: int = Field(ge=0)
+    gap_fraction: float | None = Field(gt=0, lt=1,
+                                       description="blade widths calibrated to this canopy gap")
+    margin_m: float = Field(gt=0, description="mowed ring around the plot")
+    ring: Literal["bare", "mowed"]
+    ring_height_m: float = Field(gt=0, description="grass height of a mowed ring")
+    tilt_deg: float = Field(ge=0, lt=30)
+    sensor: PaperSensorParams | Vlp16SensorParams = Field(discriminator="mode")
+    format: Literal["laz", "las", "ply"]
+
+    @field_validator("deltas")
+    @classmethod
+    def _positive_deltas(cls, deltas: list[int]) -> list[int]:
+        if any(d < 1 for d in deltas) or len(set(deltas)) != len(deltas):
+            raise ValueError("deltas must be distinct positive day strides")
+        return deltas
+
+
+class PredictionFromCloudsParams(Section):
+    mc_samples: int = Field(ge=2, description="MC dropout passes per forecast")
+    mc_chunk: int = Field(ge=1)
+    seed: int = Field(ge=0)
+
+
+class PerceiveParams(Section):
+    input_dir: str
+    statistics: list[Literal["max"] | float]
+    fit: GroundFitName
+    crop_margin_m: float = Field(gt=0)
+    ground_sigmas: float | None = Field(ge=0)
+    max_las_scale_m: float = Field(gt=0)
+    percentiles: list[float]
+    growth_deltas: list[int]
+    prediction: PredictionFromCloudsParams
+
+
+# --- planning -----------------------------------------------------------------------------------
+class PlanBudgetParams(Section):
+    days: list[int] = Field(min_length=2, max_length=2,
+                            description="l drawn uniformly from this inclusive range")
+    per_day: list[int] = Field(min_length=1, description="l_t drawn from these")
+
+    @model_validator(mode="after")
+    def _positive(self) -> PlanBudgetParams:
+        if not 1 <= self.days[0] <= self.days[1]:
+            raise ValueError("days must be [low, high] with 1 <= low <= high")
+        if min(self.per_day) < 1:
+            raise ValueError("per_day budgets must be at least 1")
+        return self
+
+
+class PlanRobotParams(Section):
+    noise_mm: list[float] = Field(min_length=2, max_length=2,
+                                  description="sensing noise drawn uniformly from this range")
+    cost: list[float] = Field(min_length=2, max_length=2,
+                              description="cost weights drawn uniformly from this range")
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PlanRobotParams:
+        if not (0 <= self.noise_mm[0] <= self.noise_mm[1] and 0 < self.cost[0] <= self.cost[1]):
+            raise ValueError("noise_mm and cost must be [low, high] ranges (noise >= 0, cost > 0)")
+        return self
+
+
+class PaperObjectiveParams(Section):
+    w1: list[float] = Field(min_length=1, description="waiting penalties")
+    w2: float
+    w3: float
+    distance_floor_m: float = Field(gt=0)
+    variance_scale_mm: float = Field(gt=0, description="variance in cm^2")
+
+
+class VarianceReductionParams(Section):
+    footprint_m: float = Field(gt=0)
+    tau_days: float = Field(gt=0)
+    reference_mm: float = Field(gt=0, description="spread for robot quality")
+    emphasis_days: float | None = Field(gt=0, description="weight days towards the horizon end")
+
+
+class UpdateParams(Section):
+    footprint_cells: int = Field(ge=0, description="measurement window half-width")
+    length_m: float = Field(gt=0, description="residual correlation length")
+    tau_days: float = Field(gt=0, description="residual correlation time")
+    leads: int = Field(ge=1, description="predicted steps scored after the horizon")
+
+
+class BudgetCurveParams(Section):
+    per_day: int = Field(ge=1)
+    days: list[int] = Field(min_length=2)
+    instances: int = Field(ge=1)
+
+
+class PlanParams(Section):
+    model: ModelName
+    delta: int = Field(ge=1, description="the trained stride forecasting the horizon")
+    trials: int = Field(ge=1)
+    seed: int = Field(ge=0)
+    mc_samples: int = Field(ge=2)
+    policies: list[PolicyName] = Field(min_length=1)
+    budget: PlanBudgetParams
+    robots: PlanRobotParams
+    paper: PaperObjectiveParams
+    variance_reduction: VarianceReductionParams
+    update: UpdateParams
+    budget_curve: BudgetCurveParams
+    workers: int = Field(ge=1, description="trial processes (1: in the stage's own)")
+
+    def build_objectives(self, w1: float) -> dict[str, Objective]:
+        """Every registered objective, configured by its section, with waiting weight `w1`."""
+        sections = {"paper": self.paper.model_dump(exclude={"w1"}) | {"w1": w1},
+                    "variance_reduction": self.variance_reduction.model_dump()}
+        return {name: get_objective(name)(**values) for name, values in sections.items()}
+
+    def build_trial_settings(self, spread_scale: tuple[float, ...],
+                             w1s: list[float] | None = None) -> TrialSettings:
+        """The trials' settings, scored for each of `w1s` (default: every `paper.w1`)."""
+        return TrialSettings(
+            delta=self.delta, mc_samples=self.mc_samples, spread_scale=spread_scale,
+            noise_mm=tuple(self.robots.noise_mm), cost=tuple(self.robots.cost),
+            policies=tuple(self.policies),
+            objectives={w1: self.build_objectives(w1) for w1 in (w1s or self.paper.w1)},
+            assimilation=Assimilation(self.update.footprint_cells, self.update.length_m,
+                                      self.update.tau_days),
+            leads=self.update.leads)
+
+
+# --- mlflow -------------------------------------------------------------------------------------
+class TrackingParams(Section):
+    experiment: str = Field(min_length=1)
+
+
+class Params(Section):
+    weather: WeatherParams
+    growth: GrowthParams
+    height: HeightParams
+    synthesize: SynthesizeParams
+    sequences: SequenceParams
+    train: TrainParams
+    evaluate: EvaluateParams
+    lidar: LidarParams
+    perceive: PerceiveParams
+    plan: PlanParams
+    tracking: TrackingParams
+
+    @model_validator(mode="after")
+    def _anchor_needs_climatology(self) -> Params:
+        for model in self.train.models:
+            if (getattr(self.train, model).climatology_anchor
+                    and self.sequences.condition != "climatology"):
+                raise ValueError(f"train.{model}.climatology_anchor needs "
+                                 "sequences.condition: climatology")
+        return self
+
+    @model_validator(mode="after")
+    def _plan_uses_a_trained_model(self) -> Params:
+        if self.plan.model not in self.train.models or self.plan.delta not in self.sequences.deltas:
+            raise ValueError(f"plan.model {self.plan.model!r} at plan.delta {self.plan.delta} is "
+                             f"not trained (train.models {self.train.models}, sequences.deltas "
+                             f"{self.sequences.deltas})")
+        return self
+
+
+class ParamsError(ValueError):
+    """params.yaml does not match the schema; the message lists every offending key."""
+
+
+def _describe(error: dict) -> str:
+    key = ".".join(str(part) for part in error["loc"])
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        return f"{key}: unknown key"
+    if kind == "missing":
+        return f"{key}: required key is missing"
+    given = error.get("input")
+    shown = repr(given) if not isinstance(given, (dict, list)) or len(str(given)) < 60 else "..."
+    return f"{key}: {error['msg']} (got {shown})"
+
+
+def parse_params(data: object, source: str = str(PARAMS_FILE)) -> Params:
+    """Validate already-loaded YAML data; `ParamsError` names each bad key."""
+    if data is None:
+        data = {}
+    try:
+        params = Params.model_validate(data)
+    except ValidationError as exc:
+        problems = "\n".join(f"  - {_describe(error)}" for error in exc.errors())
+        allowed = ", ".join(Params.model_fields)
+        raise ParamsError(
+            f"{source} is invalid:\n{problems}\n(top-level sections allowed: {allowed})"
+        ) from None
+    return params
+
+
+def load_params(path: Path = PARAMS_FILE) -> Params:
+    """Read and validate params.yaml."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ParamsError(f"{path} not found (run from the repository root)") from None
+    except yaml.YAMLError as exc:
+        raise ParamsError(f"{path} is not valid YAML: {exc}") from None
+    return parse_params(data, str(path))
+

@@ -1,0 +1,76 @@
+"""`pasture plan`: a deployment plan for the forecast from a given day, as CSV and GeoJSON.
+
+The trained model of `plan.model` / `plan.delta` forecasts the alpha frames after the alpha
+heightmaps ending on `origin` (MC dropout, calibrated spread); the chosen policy plans on it
+with the given budget and team. Points are in field coordinates (metres from the plot's corner,
+x along rows, y along columns; not WGS 84), one per pick with its day and robot.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import torch
+
+from adapters import catalog
+from adapters.missions import read_team, write_plan_files
+from adapters.model_store import load_trained, spread_scale
+from adapters.params import Params
+from adapters.tables import open_heightmaps
+from pasture.errors import InputError
+from pasture.planning.policies import get_policy
+from pasture.planning.problem import Budget, Instance, PlanningError
+from pasture.planning.trials import World, horizon_forecast, random_team
+from pasture.prediction.sequences import calendar_days
+
+
+def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str, w1: float,
+               team: Path | None, out: Path, seed: int = 0) -> pd.DataFrame:
+    settings, alpha = params.plan, params.sequences.alpha
+    maps = open_heightmaps(catalog.HEIGHTMAPS)
+    dates = pd.to_datetime(maps.index["date"])
+    matches = np.flatnonzero(dates == pd.Timestamp(origin))
+    index_file = str(catalog.HEIGHTMAPS / "index.parquet")
+    if len(matches) == 0:
+        raise InputError(index_file, f"no heightmap on {origin}")
+    last = int(matches[0])
+    start = last - settings.delta * (alpha - 1)
+    if start < 0 or last + settings.delta * (2 * alpha) > len(dates):
+        raise InputError(index_file,
+                         f"{origin}: the {alpha} inputs and the horizon do not fit in the maps")
+    trained = load_trained(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta))
+    world = World(trained.module, trained.encoder, maps.heights,
+                  calendar_days(maps.index["date"]), maps.grid.square_cell_m)
+    frames, mean, std = horizon_forecast(
+        world, start, settings.delta, settings.mc_samples,
+        spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
+        torch.Generator().manual_seed(seed))
+    rng = np.random.default_rng(seed)
+    robots = read_team(team) if team else random_team(
+        tuple(settings.robots.noise_mm), tuple(settings.robots.cost), per_day * days, rng)
+    try:
+        instance = Instance(mean, std**2, robots, Budget(per_day, days), world.cell_m)
+    except PlanningError as exc:
+        raise InputError("pasture plan", str(exc)) from None
+    chosen = get_policy(policy)
+    plan = chosen.plan(instance, settings.build_objectives(w1)[chosen.objective], rng)
+    horizon_dates = dates.to_numpy()[frames[alpha:2 * alpha]]
+    table = pd.DataFrame({
+        "date": pd.to_datetime(horizon_dates[plan.day]).strftime("%Y-%m-%d"),
+        "horizon_day": plan.day + 1, "robot": plan.robot,
+        "x_m": (plan.row + 0.5) * world.cell_m, "y_m": (plan.col + 0.5) * world.cell_m,
+        "row": plan.row, "col": plan.col,
+        "predicted_mm": mean[plan.day, plan.row, plan.col],
+        "predicted_std_mm": std[plan.day, plan.row, plan.col],
+        "robot_noise_mm": robots.noise_mm[plan.robot], "robot_cost": robots.cost[plan.robot]})
+    write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
+                                  "per_day": per_day})
+    return table
+
+
+def describe(table: pd.DataFrame) -> str:
+    per_day = table.groupby("date").size()
+    return json.dumps({"picks": int(len(table)), "days": per_day.to_dict()})

@@ -1,0 +1,58 @@
+"""What the Monte Carlo trials say: per-policy summaries, paired tests against the baselines,
+and the deployment days a policy saves at the heuristic's error (tables of `trials` rows in)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.stats import wilcoxon
+
+INTERMITTENT = ("intermittent", "intermittent_submodular")
+BASELINE_POLICIES = ("heuristic", "random", "lawnmower")
+
+
+def policy_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Mean and spread of the post-deployment error per policy (and of the utility and its
+    parts where the policy has them: not the no-deployment rows)."""
+    summary = {}
+    for policy, rows in table.groupby("policy", sort=False):
+        values = {"post_error_mm_mean": float(rows["post_error_mm"].mean()),
+                  "post_error_mm_std": float(rows["post_error_mm"].std(ddof=0)),
+                  "horizon_error_mm_mean": float(rows["horizon_error_mm"].mean())}
+        if rows["utility"].notna().all():
+            values |= {"utility_mean": float(rows["utility"].mean()),
+                       "utility_std": float(rows["utility"].std(ddof=0)),
+                       "uncertainty_mean": float(rows["uncertainty"].mean()),
+                       "waiting_mean": float(rows["waiting"].mean()),
+                       "picks_mean": float(rows["picks"].mean()),
+                       "days_used_mean": float(rows["days_used"].mean())}
+        summary[str(policy)] = values
+    return summary
+
+
+def paired_tests(table: pd.DataFrame, policies: list[str]) -> dict[str, dict[str, float]]:
+    """Post-deployment error of each intermittent policy against each baseline, paired by
+    trial: mean difference (negative: intermittent better), trials won, Wilcoxon p."""
+    errors = table.pivot_table(index="trial", columns="policy", values="post_error_mm")
+    tests = {}
+    for ours in INTERMITTENT:
+        for other in BASELINE_POLICIES:
+            if ours in policies and other in policies:
+                difference = errors[ours] - errors[other]
+                p = float(wilcoxon(difference).pvalue) if np.any(difference != 0) else 1.0
+                tests[f"{ours}_vs_{other}"] = {"mean_difference_mm": float(difference.mean()),
+                                               "wins": int((difference < 0).sum()),
+                                               "trials": int(len(difference)), "p_value": p}
+    return tests
+
+
+def days_saved(curve: pd.DataFrame, ours: str) -> float | None:
+    """Deployment days `ours` saves at the heuristic's error with the most days: the most
+    days minus the fewest days at which `ours` is at least as accurate (None: never)."""
+    means = curve.groupby(["policy", "days"])["post_error_mm"].mean()
+    if ours not in means.index.get_level_values(0):
+        return None
+    most = int(curve["days"].max())
+    target = means.loc[("heuristic", most)]
+    enough = [d for d, error in means.loc[ours].items() if error <= target]
+    return float(most - min(enough)) if enough else None

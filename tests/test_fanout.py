@@ -1,0 +1,49 @@
+"""The fan-out: a function mapped over items in order, in-process, on a process pool, on any
+executor, and as Prefect tasks on a Prefect task runner."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from adapters.fanout import map_items
+from tests.conftest import REPO_ROOT, project_environment
+
+
+def square_and_pid(item: int) -> tuple[int, int]:
+    return item * item, os.getpid()
+
+
+def test_map_items_keeps_the_order_in_process_and_on_a_pool():
+    serial = map_items(square_and_pid, range(6))
+    assert [value for value, _ in serial] == [0, 1, 4, 9, 16, 25]
+    assert {pid for _, pid in serial} == {os.getpid()}
+    pooled = map_items(square_and_pid, range(6), workers=2)
+    assert [value for value, _ in pooled] == [0, 1, 4, 9, 16, 25]
+    assert os.getpid() not in {pid for _, pid in pooled}
+
+
+def test_map_items_runs_on_any_executor():
+    with ThreadPoolExecutor(2) as executor:
+        assert [v for v, _ in map_items(square_and_pid, [3, 1], executor=executor)] == [9, 1]
+
+
+@pytest.mark.slow
+def test_map_on_task_runner_runs_one_prefect_task_per_item(tmp_path):
+    env = project_environment(REPO_ROOT, tmp_path / "home")
+    (tmp_path / "home").mkdir()
+    env["PREFECT_HOME"] = str(tmp_path / "prefect")
+    code = ("from prefect.task_runners import ThreadPoolTaskRunner;"
+            "from flows.fanout import map_on_task_runner;"
+            "from tests.test_fanout import square_and_pid;"
+            "print('RESULT', [v for v, _ in map_on_task_runner(square_and_pid, [1, 2, 3],"
+            " ThreadPoolTaskRunner(max_workers=2))])")
+    result = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "RESULT [1, 4, 9]" in result.stdout
+    assert "square_and_pid" in result.stdout + result.stderr   # the tasks' run names

@@ -1,0 +1,187 @@
+"""The Monte Carlo trial engine and its analysis, on stub forecasters and known values."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from torch import nn
+
+from pasture.planning.comparison import days_saved, paired_tests, policy_summary
+from pasture.planning.objectives import PaperObjective
+from pasture.planning.policies import POLICIES, get_policy
+from pasture.planning.problem import Budget, Instance, Plan, Robots
+from pasture.planning.trials import (
+    Assimilation,
+    Trial,
+    deployment_outcome,
+    draw_trials,
+    random_team,
+    run_trial,
+)
+from pasture.prediction.layers import Dropout, Dropout2d, dropout_generator
+from pasture.registry import Registry, UnknownMethodError
+
+DAYS, ROWS, COLS = 3, 4, 4
+ASSIMILATION = Assimilation(footprint_cells=0, length_m=1.0, tau_days=3.0)
+PAPER = PaperObjective(w1=5.0, w2=0.1, w3=1.0, distance_floor_m=0.1, variance_scale_mm=10.0)
+
+
+def persistence(corrected: np.ndarray) -> np.ndarray:
+    """A stub forecaster: the last corrected frame, for every step after the horizon."""
+    return np.repeat(corrected[-1:], 2, axis=0)
+
+
+def flat_trial(noise_mm: float = 0.0, robots: int = ROWS * COLS) -> Trial:
+    """Forecast 100 mm everywhere, truth 110 mm on the horizon and after it."""
+    instance = Instance(np.full((DAYS, ROWS, COLS), 100.0), np.full((DAYS, ROWS, COLS), 25.0),
+                        Robots(np.full(robots, noise_mm), np.ones(robots)),
+                        Budget(per_day=ROWS * COLS, days=DAYS), cell_m=0.5)
+    return Trial(instance, np.full((DAYS, ROWS, COLS), 5.0), np.full((DAYS, ROWS, COLS), 110.0),
+                 np.full((2, ROWS, COLS), 110.0))
+
+
+def every_cell_every_day() -> Plan:
+    return Plan.of([(d, r, c, r * COLS + c) for d in range(DAYS) for r in range(ROWS)
+                    for c in range(COLS)])
+
+
+def test_without_measurements_the_forecast_keeps_its_error():
+    outcome = deployment_outcome(flat_trial(), Plan.of([]), persistence, ASSIMILATION,
+                                 np.random.default_rng(0))
+    assert outcome.horizon_error_mm == pytest.approx(10.0)
+    assert outcome.post_error_mm == pytest.approx(10.0)
+    np.testing.assert_allclose(outcome.error_map_mm, 10.0)
+
+
+def test_exact_measurements_everywhere_correct_the_horizon_and_what_follows():
+    outcome = deployment_outcome(flat_trial(), every_cell_every_day(), persistence,
+                                 ASSIMILATION, np.random.default_rng(0))
+    assert outcome.horizon_error_mm < 0.01
+    assert outcome.post_error_mm < 0.01
+
+
+def test_noisy_measurements_help_less_and_the_noise_stream_is_common():
+    exact = deployment_outcome(flat_trial(), every_cell_every_day(), persistence, ASSIMILATION,
+                               np.random.default_rng(0))
+    noisy = [deployment_outcome(flat_trial(noise_mm=8.0), every_cell_every_day(), persistence,
+                                ASSIMILATION, np.random.default_rng(3)) for _ in range(2)]
+    assert exact.horizon_error_mm < noisy[0].horizon_error_mm < 10.0
+    assert noisy[0].post_error_mm == noisy[1].post_error_mm   # same stream, same outcome
+
+
+def test_run_trial_plans_within_the_budget_and_scores_the_plan():
+    trial = flat_trial()
+    outcome = run_trial(trial, persistence, get_policy("heuristic"), PAPER, ASSIMILATION,
+                        np.random.default_rng(0), np.random.default_rng(1))
+    assert len(outcome.plan) == 4 * 4 * 3   # the lattice of l_t = 16 on all 3 days
+    assert outcome.post_error_mm < 10.0
+
+
+def test_policies_name_the_objective_they_plan_with():
+    assert get_policy("intermittent").objective == "paper"
+    assert get_policy("intermittent_submodular").objective == "variance_reduction"
+    assert get_policy("intermittent").plan is get_policy("intermittent_submodular").plan
+    assert [name for name in POLICIES if get_policy(name).maximises] == [
+        "intermittent", "intermittent_submodular"]
+
+
+def test_trial_draws_are_reproducible_and_within_their_ranges():
+    starts = np.arange(100, 140)
+    draws = draw_trials(30, starts, (5, 12), [4, 9, 16], seed=21)
+    assert draws == draw_trials(30, starts, (5, 12), [4, 9, 16], seed=21)
+    assert {d.days for d in draws} <= set(range(5, 13)) and len({d.days for d in draws}) > 3
+    assert {d.per_day for d in draws} <= {4, 9, 16}
+    assert all(d.start in starts for d in draws)
+    assert [d.seed for d in draws[:2]] == [21000, 21001]
+
+
+def test_random_team_draws_noise_and_cost_in_their_ranges():
+    team = random_team((2.0, 8.0), (0.5, 1.5), 200, np.random.default_rng(0))
+    assert len(team) == 200
+    assert 2.0 <= team.noise_mm.min() and team.noise_mm.max() <= 8.0
+    assert 0.5 <= team.cost.min() and team.cost.max() <= 1.5
+
+
+# --- analysis of the trial table ------------------------------------------------------------------
+def trial_table(errors: dict[str, list[float]]) -> pd.DataFrame:
+    rows = []
+    for policy, values in errors.items():
+        for trial, error in enumerate(values):
+            planned = policy != "no_deployment"
+            rows.append({"policy": policy, "trial": trial, "post_error_mm": error,
+                         "horizon_error_mm": error / 2,
+                         "utility": float(trial) if planned else None,
+                         "uncertainty": 2.0 * trial if planned else None,
+                         "waiting": float(trial) if planned else None,
+                         "picks": 10 if planned else None, "days_used": 2 if planned else None})
+    return pd.DataFrame(rows)
+
+
+def test_policy_summary_known_values():
+    summary = policy_summary(trial_table({"heuristic": [4.0, 6.0], "no_deployment": [9.0, 11.0]}))
+    assert summary["heuristic"] == {
+        "post_error_mm_mean": 5.0, "post_error_mm_std": 1.0, "horizon_error_mm_mean": 2.5,
+        "utility_mean": 0.5, "utility_std": 0.5, "uncertainty_mean": 1.0, "waiting_mean": 0.5,
+        "picks_mean": 10.0, "days_used_mean": 2.0}
+    assert summary["no_deployment"] == {"post_error_mm_mean": 10.0, "post_error_mm_std": 1.0,
+                                        "horizon_error_mm_mean": 5.0}
+
+
+def test_paired_tests_known_values():
+    table = trial_table({"intermittent": [1.0, 2.0, 3.0, 4.0, 5.0],
+                         "heuristic": [2.0, 4.0, 6.0, 8.0, 10.0],
+                         "random": [1.0, 2.0, 3.0, 4.0, 5.0]})
+    tests = paired_tests(table, ["intermittent", "heuristic", "random"])
+    assert set(tests) == {"intermittent_vs_heuristic", "intermittent_vs_random"}
+    # five negative differences: the exact two-sided signed-rank p is 2 / 2^5
+    assert tests["intermittent_vs_heuristic"] == {"mean_difference_mm": -3.0, "wins": 5,
+                                                  "trials": 5, "p_value": pytest.approx(0.0625)}
+    assert tests["intermittent_vs_random"]["p_value"] == 1.0   # identical errors
+    assert tests["intermittent_vs_random"]["wins"] == 0
+
+
+def curve(errors: dict[str, list[float]], days=(2, 4, 6)) -> pd.DataFrame:
+    return pd.DataFrame([{"policy": policy, "days": d, "post_error_mm": e}
+                         for policy, values in errors.items()
+                         for d, e in zip(days, values, strict=True)])
+
+
+def test_days_saved_at_the_heuristics_error():
+    # the heuristic reaches 6 mm with 6 days; ours is at least as good from 4 days on
+    table = curve({"heuristic": [10.0, 8.0, 6.0], "intermittent": [7.0, 5.0, 4.0]})
+    assert days_saved(table, "intermittent") == 2.0
+    assert days_saved(curve({"heuristic": [10.0, 8.0, 6.0], "intermittent": [5.0, 5.0, 5.0]}),
+                      "intermittent") == 4.0
+
+
+def test_days_saved_is_none_when_never_as_good_or_not_run():
+    table = curve({"heuristic": [10.0, 8.0, 6.0], "intermittent": [11.0, 9.0, 7.0]})
+    assert days_saved(table, "intermittent") is None
+    assert days_saved(table, "intermittent_submodular") is None
+
+
+# --- registries and randomness passed in ---------------------------------------------------------
+def test_a_registry_miss_names_the_family_and_the_known_methods():
+    registry = Registry("deployment policy", {"a": 1, "b": 2})
+    assert registry.get("b") == 2 and "a" in registry and registry.names() == ("a", "b")
+    with pytest.raises(UnknownMethodError, match="unknown deployment policy 'c'; known: a, b"):
+        registry.get("c")
+    with pytest.raises(LookupError, match="known: intermittent, intermittent_submodular"):
+        get_policy("greedy")
+
+
+@pytest.mark.parametrize(("ours", "torchs", "shape"), [
+    (Dropout, nn.Dropout, (6, 9)), (Dropout2d, nn.Dropout2d, (4, 3, 7, 5))])
+def test_dropout_from_a_generator_draws_the_masks_torch_would_after_seeding(ours, torchs, shape):
+    """What keeps outputs identical to the earlier global seeding, and training resumable."""
+    x = torch.randn(*shape)
+    layer, reference = nn.Sequential(ours(0.4)).train(), torchs(0.4).train()
+    torch.manual_seed(17)
+    expected = [reference(x), reference(x)]
+    with dropout_generator(layer, torch.Generator().manual_seed(17)):
+        got = [layer(x), layer(x)]
+    assert all(torch.equal(a, b) for a, b in zip(got, expected, strict=True))
+    assert not torch.equal(got[0], got[1])
+    assert layer[0].generator is None     # the generator is the block's only
