@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from pasture.evaluation.forecasts import Forecast  # noqa: E402
+from pasture.grid import FieldGrid  # noqa: E402
 
 
 def _save(figure: plt.Figure, path: Path) -> None:
@@ -353,3 +354,29 @@ def plan_figures(table: pd.DataFrame, curve: pd.DataFrame, trials: list, w1s: li
         means[[policy]].rename(columns={policy: "post_error_mm"}).reset_index().to_csv(
             series / f"{policy}.csv", index=False)
     budget_curve_figure(means, curve_per_day, folder / "budget_curve.png")
+
+
+def synthesis_figures(
+    index: pd.DataFrame,
+    noisy: np.ndarray,
+    example_days: list[str],
+    grid: FieldGrid,
+    folder: Path,
+) -> None:
+    """Example maps of the last year on `example_days`, and the map mean against history."""
+    site = index["site"].iloc[0]
+    frames = index[index["site"] == site]
+    last_year = frames[frames["year"] == frames["year"].max()]
+    chosen = [
+        last_year[last_year["date"].dt.strftime("%m-%d") == day] for day in example_days
+    ]
+    chosen = [row.iloc[0] for row in chosen if not row.empty]
+    if chosen:
+        images = [np.asarray(noisy[int(row["frame"])]) for row in chosen]
+        titles = [f"{row['date'].date()} (mean {row['mean_mm']:.0f} mm)" for row in chosen]
+        example_maps_figure(images, titles, (grid.extent_x_m, grid.extent_y_m),
+                            folder / "example_maps.png")
+    else:
+        example_maps_figure([np.asarray(noisy[0])], [str(index["date"].iloc[0].date())],
+                            (grid.extent_x_m, grid.extent_y_m), folder / "example_maps.png")
+    mean_against_history_figure(index, folder / "mean_vs_history.png")

@@ -117,6 +117,14 @@ def write_json(data: object, path: Path) -> None:
     path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
+def write_csv(path: Path, columns: dict[str, object]) -> None:
+    """Equal-length columns as CSV, numbers written as Python prints them (a `dvc plots` source)."""
+    names = list(columns)
+    rows = zip(*(columns[name] for name in names), strict=True)
+    path.write_text("\n".join([",".join(names), *(",".join(map(str, row)) for row in rows)])
+                    + "\n")
+
+
 def create_npy(path: Path, shape: tuple[int, ...], dtype: str = "float32") -> np.memmap:
     """A writable memory-mapped `.npy` file, so large arrays are filled without a RAM copy."""
     return np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)

@@ -105,3 +105,19 @@ def flat_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, floa
         elif isinstance(value, int | float) and not isinstance(value, bool):
             flat[name] = float(value)
     return flat
+
+
+def log_trained_model(model: object, folder: Path, registered_name: str) -> None:
+    """Inside an active run: the trained model's folder as `best_checkpoint`, and the module
+    itself as an MLflow model registered under `registered_name`."""
+    import mlflow
+    import torch
+
+    for name in ("weights.pt", "model.json"):
+        mlflow.log_artifact(str(folder / name), artifact_path="best_checkpoint")
+    model.eval()
+    mlflow.pytorch.log_model(
+        model, name="model", serialization_format="pickle",
+        pip_requirements=[f"torch=={torch.__version__.split('+')[0]}"],
+        registered_model_name=registered_name,
+    )

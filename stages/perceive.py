@@ -37,6 +37,7 @@ from pasture.perception.processing import (
     growth_errors,
     growth_percentile_table,
     heightmap,
+    heightmap_errors,
     plot_heights,
 )
 from pasture.prediction.sequences import calendar_days
@@ -89,12 +90,9 @@ def main(params: Params) -> None:
         progress.advance()
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]
-    by_statistic = {}
-    for name in names if scored else []:
-        errors = np.stack([processed[name][i] - truths[i] for i in scored])
-        by_statistic[name] = {"rmse_mm": float(np.sqrt(np.mean(errors**2))),
-                              "mae_mm": float(np.mean(np.abs(errors))),
-                              "bias_mm": float(np.mean(errors))}
+    by_statistic = {name: heightmap_errors([processed[name][i] for i in scored],
+                                           [truths[i] for i in scored])
+                    for name in (names if scored else [])}
     best = min(by_statistic, key=lambda n: by_statistic[n]["rmse_mm"]) if by_statistic \
         else names[0]
     percentile_table = pd.DataFrame(percentile_rows, index=[
@@ -112,14 +110,12 @@ def main(params: Params) -> None:
                                             truth_mean.tolist(), strict=True))
         dates = pd.to_datetime([rows[i]["date"] for i in dated])
         days = ((dates - dates.min()) / pd.Timedelta(days=1)).to_numpy().astype(np.int64)
-        series = {name: percentile_table[name].to_numpy()[dated]
-                  for name in percentile_table.columns}
-        pooled = growth_errors(series, truth_mean, days, settings.growth_deltas, pooled=True)
-        metrics["growth_error_pct"] = {name: by_delta["pooled"] for name, by_delta in
+        pooled = growth_errors({name: percentile_table[name].to_numpy()[dated]
+                                for name in percentile_table.columns},
+                               truth_mean, days, settings.growth_deltas, pooled=True)
+        metrics["growth_error_pct"] = {name: by_delta.pop("pooled") for name, by_delta in
                                        pooled.items() if "pooled" in by_delta}
-        metrics["growth_error_pct_by_delta"] = {
-            name: {k: v for k, v in by_delta.items() if k != "pooled"}
-            for name, by_delta in pooled.items()}
+        metrics["growth_error_pct_by_delta"] = pooled
         growth_table = growth_percentile_table(percentile_table.iloc[dated], truth_mean, days,
                                                settings.growth_deltas)
         flown = {rows[i]["frame"]: processed[best][i] for i in scored}

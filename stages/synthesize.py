@@ -13,19 +13,18 @@ from __future__ import annotations
 
 import time
 import zlib
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from adapters import catalog
-from adapters.figures import example_maps_figure, mean_against_history_figure
+from adapters.figures import synthesis_figures
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import create_npy, grid_metadata, staged_outputs, write_json, write_parquet
 from adapters.tracking import log_run
 from pasture.grid import FieldGrid
-from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, synthesize_into
+from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, relief_p95, synthesize_into
 
 
 def site_generator(seed: int, site: str) -> np.random.Generator:
@@ -97,12 +96,12 @@ def main(params: Params) -> None:
             ),
             "min_height_mm": float(min(noisy.min(), truth.min())),
             "max_height_mm": float(max(noisy.max(), truth.max())),
-            "relief_p95_mm": _relief_p95(truth, truth_mean),
+            "relief_p95_mm": relief_p95(truth, truth_mean),
         }
         write_json(metrics, out.path(catalog.SYNTHESIZE_METRICS))
         figures = out.path(catalog.SYNTHESIZE_FIGURES)
         figures.mkdir()
-        _figures(index, noisy, config.example_days, grid, figures)
+        synthesis_figures(index, noisy, config.example_days, grid, figures)
     log_run(
         params.tracking.experiment,
         "synthesize",
@@ -111,37 +110,6 @@ def main(params: Params) -> None:
         | {"seconds": seconds},
         artifacts=[catalog.SYNTHESIZE_METRICS, *sorted(catalog.SYNTHESIZE_FIGURES.glob("*"))],
     )
-
-
-def _relief_p95(truth: np.ndarray, truth_mean: np.ndarray, n_sample: int = 200) -> float:
-    """95th percentile of |map - map mean| over a sample of days: the field's spatial relief."""
-    frames = np.linspace(0, len(truth_mean) - 1, min(n_sample, len(truth_mean))).astype(int)
-    return float(np.percentile(np.abs(truth[frames] - truth_mean[frames, None, None]), 95))
-
-
-def _figures(
-    index: pd.DataFrame,
-    noisy: np.ndarray,
-    example_days: list[str],
-    grid: FieldGrid,
-    folder: Path,
-) -> None:
-    site = index["site"].iloc[0]
-    frames = index[index["site"] == site]
-    last_year = frames[frames["year"] == frames["year"].max()]
-    chosen = [
-        last_year[last_year["date"].dt.strftime("%m-%d") == day] for day in example_days
-    ]
-    chosen = [row.iloc[0] for row in chosen if not row.empty]
-    if chosen:
-        images = [np.asarray(noisy[int(row["frame"])]) for row in chosen]
-        titles = [f"{row['date'].date()} (mean {row['mean_mm']:.0f} mm)" for row in chosen]
-        example_maps_figure(images, titles, (grid.extent_x_m, grid.extent_y_m),
-                            folder / "example_maps.png")
-    else:
-        example_maps_figure([np.asarray(noisy[0])], [str(index["date"].iloc[0].date())],
-                            (grid.extent_x_m, grid.extent_y_m), folder / "example_maps.png")
-    mean_against_history_figure(index, folder / "mean_vs_history.png")
 
 
 if __name__ == "__main__":

@@ -19,8 +19,14 @@ from adapters import catalog
 from adapters.model_store import CheckpointFile, run_label, save_trained
 from adapters.params import Params, ParamsError
 from adapters.stage import Progress, run
-from adapters.tables import open_heightmaps, staged_outputs, write_json
-from adapters.tracking import configure_tracking, dataset_hash, flatten, git_commit
+from adapters.tables import open_heightmaps, staged_outputs, write_csv, write_json
+from adapters.tracking import (
+    configure_tracking,
+    dataset_hash,
+    flatten,
+    git_commit,
+    log_trained_model,
+)
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import (
     FeatureEncoder,
@@ -119,24 +125,15 @@ def main(params: Params, argv: list[str] | None = None) -> None:
             save_trained(outputs.path(folder), name, shape, hyperparameters, encoder, best,
                          summary)
             write_json(summary, outputs.path(metrics_path))
-            curve = outputs.path(curve_path)
-            rows = ["epoch,train_loss,validation_loss"] + [
-                f"{epoch + 1},{train_loss},{val_loss}" for epoch, (train_loss, val_loss)
-                in enumerate(zip(state.train_loss, state.validation_loss, strict=True))]
-            curve.write_text("\n".join(rows) + "\n")
+            write_csv(outputs.path(curve_path), {"epoch": range(1, state.epoch + 1),
+                                                 "train_loss": state.train_loss,
+                                                 "validation_loss": state.validation_loss})
         mlflow.log_metrics({"best_validation_loss": state.best_validation,
                             "epochs": state.epoch, "best_epoch": state.best_epoch + 1,
                             "seconds": state.seconds,
                             "sequences_per_second": state.sequences_seen
                             / max(state.seconds, 1e-9)})
-        mlflow.log_artifact(str(folder / "weights.pt"), artifact_path="best_checkpoint")
-        mlflow.log_artifact(str(folder / "model.json"), artifact_path="best_checkpoint")
-        model.eval()
-        mlflow.pytorch.log_model(
-            model, name="model", serialization_format="pickle",
-            pip_requirements=[f"torch=={torch.__version__.split('+')[0]}"],
-            registered_model_name=f"pasture-{name}-delta{delta}",
-        )
+        log_trained_model(model, folder, f"pasture-{name}-delta{delta}")
     checkpoints.remove()
 
 

@@ -185,3 +185,29 @@ def test_outputs_of_one_stage_read_by_another_are_its_deps(dvc_stages):
 def test_no_figure_is_declared_per_parameter_value():
     text = (REPO_ROOT / "dvc.yaml").read_text()
     assert not re.search(r"plots/\S*(w1_|delta)\d", text)
+
+
+# --- method names come from the registries -------------------------------------------------------
+def test_the_schema_and_the_cli_take_method_names_from_the_registries(capsys):
+    from typing import get_args
+
+    from adapters import params
+    from flows.cli import main
+    from pasture.perception.lidar import SENSORS
+    from pasture.perception.processing import GROUND_FITS
+    from pasture.planning.policies import POLICIES
+    from pasture.prediction.registry import MODELS
+
+    fields = {"models": params.TrainParams.model_fields["models"].annotation,
+              "policies": params.PlanParams.model_fields["policies"].annotation}
+    assert get_args(get_args(fields["models"])[0]) == MODELS.names()
+    assert get_args(get_args(fields["policies"])[0]) == POLICIES.names()
+    assert get_args(params.PerceiveParams.model_fields["fit"].annotation) == GROUND_FITS.names()
+    sensors = get_args(params.LidarParams.model_fields["sensor"].annotation)
+    assert tuple(get_args(s.model_fields["mode"].annotation)[0] for s in sensors) \
+        == SENSORS.names()
+    with pytest.raises(SystemExit):
+        main(["plan", "--origin", "2020-07-01", "--days", "1", "--per-day", "1", "--out", "x",
+              "--policy", "greedy"])
+    assert "invalid choice: 'greedy'" in capsys.readouterr().err
+    assert "intermittent_submodular" in main.__globals__["POLICIES"].names()

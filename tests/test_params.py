@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import re
 
 import pytest
 import yaml
@@ -121,3 +122,47 @@ def test_the_paper_profile_gives_valid_dvc_set_arguments(tmp_path):
     bad.write_text("evaluate: {mc_sample: 5}\n")
     with pytest.raises(ParamsError, match="evaluate.mc_sample: unknown key"):
         set_arguments(bad, REPO_ROOT / "params.yaml")
+
+
+def without(defaults: dict, path: str) -> dict:
+    data = copy.deepcopy(defaults)
+    *parents, leaf = path.split(".")
+    node = data
+    for key in parents:
+        node = node[key]
+    del node[leaf]
+    return data
+
+
+@pytest.mark.parametrize(("path", "named"), [
+    ("evaluate.mc_samples", "evaluate.mc_samples"),
+    ("plan.variance_reduction.footprint_m", "plan.variance_reduction.footprint_m"),
+    ("lidar.sensor.noise_m", "lidar.sensor.paper.noise_m"),
+    ("synthesize.bases", "synthesize.bases"), ("tracking", "tracking")])
+def test_params_yaml_is_the_one_source_of_its_values(defaults, path, named):
+    """A value params.yaml sets has no second default in the schema: leaving it out is an
+    error naming it, never a silent fallback that DVC would not track."""
+    with pytest.raises(ParamsError, match=f"{re.escape(named)}: required key is missing"):
+        parse_params(without(defaults, path))
+
+
+def test_domain_configs_are_built_from_the_validated_sections(defaults):
+    params = parse_params(defaults)
+    objectives = params.plan.build_objectives(7.0)
+    assert objectives["paper"].w1 == 7.0 and objectives["paper"].w2 == params.plan.paper.w2
+    assert objectives["variance_reduction"].footprint_m == \
+        params.plan.variance_reduction.footprint_m
+    settings = params.plan.build_trial_settings((1.0, 2.0))
+    assert list(settings.objectives) == params.plan.paper.w1
+    assert settings.policies == tuple(params.plan.policies)
+    setup = params.growth.lingra.build_setup()
+    assert setup.management.residual_kg_ha == params.growth.lingra.mowing.residual_kg_ha
+    assert setup.management.mowing_dates[0] == (5, 15)
+
+
+def test_the_paper_profile_loads_as_params():
+    from adapters.profiles import load_profile
+
+    paper = load_profile(REPO_ROOT / "profiles/paper.yaml", REPO_ROOT / "params.yaml")
+    assert paper.evaluate.mc_samples == 500
+    assert paper.train.convlstm_unet.channels == [32, 64, 128]

@@ -349,6 +349,14 @@ def heightmap_from_cloud(points: np.ndarray, grid: FieldGrid, statistic: str | f
                      statistic)
 
 
+def heightmap_errors(measured_mm: list[np.ndarray], truth_mm: list[np.ndarray],
+                     ) -> dict[str, float]:
+    """RMSE, MAE and bias (mm) of measured heightmaps against the true fields, pooled."""
+    errors = np.stack([m - t for m, t in zip(measured_mm, truth_mm, strict=True)])
+    return {"rmse_mm": float(np.sqrt(np.mean(errors**2))),
+            "mae_mm": float(np.mean(np.abs(errors))), "bias_mm": float(np.mean(errors))}
+
+
 def growth_errors(percentiles: dict[str, np.ndarray], truth_mean: np.ndarray,
                   days: np.ndarray, deltas: list[int],
                   pooled: bool = False) -> dict[str, dict[str, float]]:

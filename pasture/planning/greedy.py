@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pasture.planning.objectives import Objective
 from pasture.planning.problem import Feasibility, Instance, Plan, PlanningError
 
 
@@ -18,7 +19,7 @@ class GreedyResult:
     gains: np.ndarray       # the marginal gain of each pick when it was made
 
 
-def greedy(instance: Instance, objective, lazy: bool = False,
+def greedy(instance: Instance, objective: Objective, lazy: bool = False,
            fill_budget: bool = True) -> GreedyResult:
     """Pick the feasible element of largest exact marginal gain until the budget is spent
     (`fill_budget`, Algorithm 1) or no pick gains anything. Ties go to the larger variance.
@@ -56,7 +57,7 @@ def greedy(instance: Instance, objective, lazy: bool = False,
     return GreedyResult(Plan.of(picks), np.array(gains))
 
 
-def _lazy_picks(instance: Instance, objective, state, feasibility: Feasibility, picks: list,
+def _lazy_picks(instance: Instance, objective: Objective, state, feasibility: Feasibility, picks: list,
                 gains: list, fill_budget: bool) -> None:
     """Lazy greedy: a stale gain bounds the current one from above (submodularity, and a
     day's next robot is never better than the one the bound was computed with). A candidate
@@ -89,7 +90,7 @@ def _lazy_picks(instance: Instance, objective, state, feasibility: Feasibility, 
         heapq.heappush(heap, (-gain, flat))  # the same cell and day by another robot
 
 
-def brute_force(instance: Instance, objective) -> tuple[Plan, float]:
+def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:
     """The best feasible plan by enumeration over the explicit ground set (days x cells x
     robots): for instances of a few dozen elements only."""
     days, rows, cols = instance.shape

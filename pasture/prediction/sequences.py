@@ -85,7 +85,7 @@ class FeatureEncoder:
     mean_mm: float
     std_mm: float
     climatology_mm: tuple[float, ...]
-    condition: str = "climatology"
+    condition: str                       # "climatology" or "none"
 
     @classmethod
     def fit(cls, heights: np.ndarray, index: pd.DataFrame, alpha: int, delta: int,

@@ -118,3 +118,9 @@ def _match_mean_and_clip(field: np.ndarray, target_mm: np.ndarray) -> np.ndarray
     field += shift.astype(np.float32)[:, None]
     np.maximum(field, np.float32(0.0), out=field)
     return field
+
+
+def relief_p95(truth: np.ndarray, truth_mean: np.ndarray, n_sample: int = 200) -> float:
+    """95th percentile of |map - map mean| over a sample of days: the field's spatial relief."""
+    frames = np.linspace(0, len(truth_mean) - 1, min(n_sample, len(truth_mean))).astype(int)
+    return float(np.percentile(np.abs(truth[frames] - truth_mean[frames, None, None]), 95))
