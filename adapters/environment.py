@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -50,7 +49,3 @@ def shell_exports(root: Path = REPO_ROOT) -> str:
         f'export {name}="${{{name}:-{value}}}"\n'
         for name, value in hermetic_environment(root).items()
     )
-
-
-if __name__ == "__main__":
-    sys.stdout.write(shell_exports())

@@ -28,7 +28,7 @@ fi
 # `source .venv/bin/activate` also brings the hermetic environment (a block kept at its end).
 marker="# pasture hermetic environment"
 sed -i "/^$marker\$/,\$d" .venv/bin/activate
-{ echo "$marker"; .venv/bin/python -m adapters.environment; } >> .venv/bin/activate
+{ echo "$marker"; .venv/bin/python -c "import sys; from adapters.environment import shell_exports; sys.stdout.write(shell_exports())"; } >> .venv/bin/activate
 
 # DVC's site cache (otherwise /var/tmp/dvc) for plain `dvc` calls made outside make.
 .venv/bin/dvc config --local core.site_cache_dir "$repo/.state/dvc-site-cache"
