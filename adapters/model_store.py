@@ -15,9 +15,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from adapters.tables import Heightmaps
 from pasture.errors import InputError
 from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder
+from pasture.planning.trials import World
+from pasture.prediction.sequences import FeatureEncoder, calendar_days
 
 def run_label(model: str, delta: int) -> str:
     """The DVC stage name of a training run (matrix stage `train`)."""
@@ -55,6 +57,13 @@ def load_trained(folder: Path) -> TrainedModel:
     module.load_state_dict(weights)
     return TrainedModel(description["model"], module,
                         FeatureEncoder.from_dict(description["encoder"]), description)
+
+
+def load_world(folder: Path, maps: Heightmaps) -> World:
+    """The trained model in `folder` with the heightmaps it plans and is scored on."""
+    trained = load_trained(folder)
+    return World(trained.module, trained.encoder, maps.heights,
+                 calendar_days(maps.index["date"]), maps.grid.square_cell_m)
 
 
 class CheckpointFile:

@@ -17,14 +17,13 @@ import torch
 
 from adapters import catalog
 from adapters.missions import read_team, write_plan_files
-from adapters.model_store import load_trained, spread_scale
+from adapters.model_store import load_world, spread_scale
 from adapters.params import Params
 from adapters.tables import open_heightmaps
 from pasture.errors import InputError
 from pasture.planning.policies import get_policy
 from pasture.planning.problem import Budget, Instance, PlanningError
-from pasture.planning.trials import World, horizon_forecast, random_team
-from pasture.prediction.sequences import calendar_days
+from pasture.planning.trials import horizon_forecast, random_team
 
 
 def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str, w1: float,
@@ -41,9 +40,7 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
     if start < 0 or last + settings.delta * (2 * alpha) > len(dates):
         raise InputError(index_file,
                          f"{origin}: the {alpha} inputs and the horizon do not fit in the maps")
-    trained = load_trained(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta))
-    world = World(trained.module, trained.encoder, maps.heights,
-                  calendar_days(maps.index["date"]), maps.grid.square_cell_m)
+    world = load_world(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta), maps)
     frames, mean, std = horizon_forecast(
         world, start, settings.delta, settings.mc_samples,
         spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),

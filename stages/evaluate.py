@@ -21,7 +21,7 @@ from adapters.figures import (
 from adapters.model_store import load_trained
 from adapters.params import Params
 from adapters.stage import Progress, run
-from adapters.tables import Heightmaps, staged_outputs, open_heightmaps, write_json
+from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_csv, write_json
 from adapters.tracking import flat_metrics, log_run
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import baseline_forecasts, model_forecasts, spread_calibration
@@ -110,8 +110,9 @@ def main(params: Params) -> None:
             for name, values in results[f"delta_{delta}"].items():
                 if isinstance(values, dict):
                     rmse = values["by_lead"]["rmse"]
-                    (series / f"delta{delta}-{name}.csv").write_text("lead,rmse_mm\n" + "".join(
-                        f"{lead + 1},{value:.4f}\n" for lead, value in enumerate(rmse)))
+                    write_csv(series / f"delta{delta}-{name}.csv",
+                              {"lead": range(1, len(rmse) + 1),
+                               "rmse_mm": [f"{value:.4f}" for value in rmse]})
     log_run(params.tracking.experiment, "evaluate",
             {"evaluate": params.evaluate.model_dump(), "sequences": params.sequences.model_dump(),
              "models": params.train.models}, flat_metrics(results),

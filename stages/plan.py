@@ -26,7 +26,7 @@ import torch
 from adapters import catalog
 from adapters.fanout import map_items
 from adapters.figures import plan_figures
-from adapters.model_store import load_trained, spread_scale
+from adapters.model_store import load_world, spread_scale
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
@@ -44,17 +44,15 @@ from pasture.planning.trials import (
     monte_carlo_trial,
     random_team,
 )
-from pasture.prediction.sequences import calendar_days, window_starts
+from pasture.prediction.sequences import window_starts
 
 
 @lru_cache(maxsize=1)
 def _world(model: str, delta: int) -> World:
     """The trained model and the maps, loaded once per worker process."""
     torch.set_num_threads(1)
-    trained = load_trained(catalog.TRAINED_MODEL(model=model, delta=delta))
-    maps = open_heightmaps(catalog.HEIGHTMAPS)
-    return World(trained.module, trained.encoder, maps.heights,
-                 calendar_days(maps.index["date"]), maps.grid.square_cell_m)
+    return load_world(catalog.TRAINED_MODEL(model=model, delta=delta),
+                      open_heightmaps(catalog.HEIGHTMAPS))
 
 
 @dataclass(frozen=True)

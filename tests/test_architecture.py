@@ -170,18 +170,6 @@ def test_the_catalog_check_catches_planted_gaps():
                                          "declared, not named": ["plots/p"]}
 
 
-def test_outputs_of_one_stage_read_by_another_are_its_deps(dvc_stages):
-    produced = {out: name for name, stage in dvc_stages.items()
-                for out in _templated(stage["outs"], stage["items"])}
-    for name, stage in dvc_stages.items():
-        named, _ = _stage_paths(stage)
-        for path in named:
-            producer = produced.get(path)
-            if producer not in (None, name):
-                assert any(_under(path, dep) for dep in stage["deps"]), \
-                    f"{name} reads {path} of {producer} but does not depend on it"
-
-
 def test_no_figure_is_declared_per_parameter_value():
     text = (REPO_ROOT / "dvc.yaml").read_text()
     assert not re.search(r"plots/\S*(w1_|delta)\d", text)

@@ -12,7 +12,6 @@ policy the same policy stream, so paired differences between policies are theirs
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -151,7 +150,6 @@ def horizon_forecast(world: World, start: int, delta: int, mc_samples: int,
 class TrialResult:
     rows: list[dict[str, object]]        # one per policy and w1, plus no deployment
     error_maps: dict[str, np.ndarray]    # per policy (and w1 for `intermittent`)
-    policy_seconds: dict[str, float]     # wall clock per policy (plan, measure, forecast): logs
     plans: dict[str, Plan] | None = None
     mean_mm: np.ndarray | None = None
     std_mm: np.ndarray | None = None
@@ -189,7 +187,7 @@ def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
     rows: list[dict[str, object]] = [{"policy": "no_deployment", "w1": None,
                                       "post_error_mm": none.post_error_mm,
                                       "horizon_error_mm": none.horizon_error_mm}]
-    error_maps, plans, seconds = {"no_deployment": none.error_map_mm}, {}, {}
+    error_maps, plans = {"no_deployment": none.error_map_mm}, {}
     outcomes: dict[str, Outcome] = {}
     for w1, objectives in settings.objectives.items():
         paper = objectives["paper"]
@@ -198,11 +196,9 @@ def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
             depends_on_w1 = policy.maximises and policy.objective == "paper"
             key = _key(name, w1, depends_on_w1)
             if depends_on_w1 or name not in outcomes:
-                started = time.perf_counter()
                 outcomes[name] = run_trial(trial, forecast_next, policy,
                                            objectives[policy.objective], settings.assimilation,
                                            np.random.default_rng(draw.seed + 2), noise())
-                seconds[key] = time.perf_counter() - started
             outcome = outcomes[name]
             parts = paper.parts(trial.instance, outcome.plan)
             rows.append({"policy": name, "w1": w1,
@@ -217,5 +213,5 @@ def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
         row |= {"trial": draw.index, "start": draw.start, "days": draw.days,
                 "per_day": draw.per_day}
     if not keep_maps:
-        return TrialResult(rows, error_maps, seconds)
-    return TrialResult(rows, error_maps, seconds, plans, mean, std)
+        return TrialResult(rows, error_maps)
+    return TrialResult(rows, error_maps, plans, mean, std)
