@@ -2,9 +2,13 @@
 # against adapters/params.py at start (unknown keys, wrong types and out-of-range values stop it).
 
 weather:
-  input_dir: data/raw/weather     # every *.met file here is one site (site = file name)
+  input_dir: data/raw/weather     # every .met/.MET file here is one site (site = file name)
   gap_fill: none                  # none: a missing day is an error; linear: interpolate short gaps
   max_gap_days: 0                 # longest gap that gap_fill: linear may fill
+  repair: refuse                  # day-level defects (mint > maxt, negative radn or rain, a
+                                  # repeated date): refuse | fill (interpolate the bad values,
+                                  # keep the first row of a date) | swap (swap inverted
+                                  # temperatures, fill the rest); repaired days are listed
   first_year: null                # optional year window
   last_year: null
 

@@ -13,7 +13,7 @@ registries; domain configs are built from these sections (`build_*` methods).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from adapters.catalog import PARAMS_FILE
 from pasture.history.height import HEIGHT_RELATIONS
 from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
+from pasture.history.weather import Repair
 from pasture.perception.processing import GROUND_FITS
 from pasture.planning.objectives import Objective, get_objective
 from pasture.planning.policies import POLICIES
@@ -46,6 +47,7 @@ class WeatherParams(Section):
     input_dir: str
     gap_fill: Literal["none", "linear"]
     max_gap_days: int = Field(ge=0, le=31)
+    repair: Literal[get_args(Repair)]
     first_year: int | None = Field(ge=1800, le=2200)
     last_year: int | None = Field(ge=1800, le=2200)
 

@@ -92,7 +92,8 @@ def write_parquet(
     ]
     schema_metadata = dict(table.schema.metadata or {})
     if metadata:
-        schema_metadata[b"pasture"] = json.dumps(metadata, sort_keys=True).encode()
+        schema_metadata[b"pasture"] = json.dumps(json_safe(metadata), sort_keys=True,
+                                                 allow_nan=False).encode()
     table = table.cast(pa.schema(fields, metadata=schema_metadata))
     pq.write_table(table, path)
 
@@ -113,8 +114,22 @@ def parquet_metadata(path: Path) -> dict[str, object]:
     return json.loads(metadata.get(b"pasture", b"{}"))
 
 
+def json_safe(data: object) -> object:
+    """`data` with every NaN or infinite float as None: JSON has no NaN, and a metrics file
+    with one is not JSON (DVC, browsers and `json.loads` in other languages refuse it)."""
+    if isinstance(data, float | np.floating):
+        return float(data) if np.isfinite(data) else None
+    if isinstance(data, dict):
+        return {key: json_safe(value) for key, value in data.items()}
+    if isinstance(data, list | tuple):
+        return [json_safe(value) for value in data]
+    return data
+
+
 def write_json(data: object, path: Path) -> None:
-    path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    """Indented, sorted JSON; non-finite numbers become null (`json_safe`)."""
+    path.write_text(json.dumps(json_safe(data), indent=2, sort_keys=True, allow_nan=False)
+                    + "\n")
 
 
 def write_csv(path: Path, columns: dict[str, object]) -> None:

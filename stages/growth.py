@@ -37,11 +37,16 @@ def simulate_lingra(config: LingraParams) -> pd.DataFrame:
         try:
             tables.append(simulate_site(
                 frame.reset_index(drop=True), str(site), sites[site]["latitude"],
-                sites[site]["longitude"], setup, on_year=lambda _year: tracker.advance(),
+                _number(sites[site]["longitude"]), setup, on_year=lambda _year: tracker.advance(),
             ))
         except ValueError as exc:
             raise InputError(sites[site]["source"], str(exc)) from None
     return pd.concat(tables, ignore_index=True)
+
+
+def _number(value: float | None) -> float:
+    """A site fact as a float: the weather metadata writes an unknown one as null."""
+    return float("nan") if value is None else float(value)
 
 
 def main(params: Params) -> None:

@@ -1,7 +1,9 @@
-"""Stage `weather`: every `.met` file in the input folder to one validated daily table."""
+"""Stage `weather`: every `.met` file in the input folder (any case of the extension) to one
+validated daily table, with what was estimated, ignored and repaired listed per site."""
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from pathlib import Path
 
 from adapters import catalog
@@ -9,50 +11,49 @@ from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import staged_outputs, write_json, write_parquet
 from pasture.errors import InputError
-from pasture.history.weather import UNITS, combine_sites, parse_met
+from pasture.history.weather import UNITS, MetData, combine_sites, parse_met
+
+
+def site_facts(path: Path, item: MetData) -> dict[str, object]:
+    climate = item.climate
+    return {
+        "source": str(path), "latitude": climate.latitude, "longitude": climate.longitude,
+        "tav": round(climate.tav, 3), "amp": round(climate.amp, 3),
+        "tav_header": climate.header.get("tav"), "amp_header": climate.header.get("amp"),
+        "filled_days": climate.filled_days, "estimated": list(climate.estimated),
+        "ignored_columns": list(climate.ignored_columns),
+        "repaired_days": len(climate.repaired),
+        "repaired": [asdict(day) for day in climate.repaired],
+    }
 
 
 def main(params: Params) -> None:
     config = params.weather
     folder = Path(config.input_dir)
-    files = sorted(folder.glob("*.met"))
+    files = sorted(path for path in folder.glob("*") if path.suffix.lower() == ".met")
     if not files:
         raise InputError(str(folder), "no .met files found (one file per site expected)")
-    parsed = [
-        parse_met(
-            path.read_text(),
-            source=str(path),
-            site=path.stem,
-            gap_fill=config.gap_fill,
-            max_gap_days=config.max_gap_days,
-        )
-        for path in files
-    ]
+    parsed = []
+    for path in files:
+        try:
+            text = path.read_text(encoding="utf-8-sig", errors="strict")
+        except UnicodeDecodeError as exc:
+            raise InputError(str(path), f"not a UTF-8 text file (byte {exc.start})") from None
+        parsed.append(parse_met(text, source=str(path), site=path.stem,
+                                gap_fill=config.gap_fill, max_gap_days=config.max_gap_days,
+                                repair=config.repair))
     table = combine_sites(parsed)
     if config.first_year is not None:
         table = table[table["year"] >= config.first_year]
     if config.last_year is not None:
         table = table[table["year"] <= config.last_year]
     if table.empty:
-        raise InputError(
-            "params.yaml", f"weather.first_year/last_year leave no days in {folder}"
-        )
-    sites = {
-        item.climate.site: {
-            "source": str(path),
-            "latitude": item.climate.latitude,
-            "longitude": item.climate.longitude,
-            "tav": round(item.climate.tav, 3),
-            "amp": round(item.climate.amp, 3),
-            "tav_header": item.climate.header.get("tav"),
-            "amp_header": item.climate.header.get("amp"),
-            "filled_days": item.climate.filled_days,
-        }
-        for path, item in zip(files, parsed)
-    }
-    units = {name: unit for name, unit in UNITS.items() if name in table.columns and unit}
+        raise InputError("params.yaml", f"weather.first_year/last_year leave no days in {folder}")
+    sites = {item.climate.site: site_facts(path, item) for path, item in zip(files, parsed)}
+    units = {name: UNITS[name][0] for name in UNITS if name in table.columns}
     units["date"] = "day"
-    metadata = {"sites": sites, "gap_fill": config.gap_fill, "max_gap_days": config.max_gap_days}
+    metadata = {"sites": sites, "gap_fill": config.gap_fill, "max_gap_days": config.max_gap_days,
+                "repair": config.repair}
     with staged_outputs() as out:
         write_parquet(table.reset_index(drop=True), out.path(catalog.WEATHER), units, metadata)
         write_json(
@@ -61,6 +62,7 @@ def main(params: Params) -> None:
                 "n_days": int(len(table)),
                 "years": [int(table["year"].min()), int(table["year"].max())],
                 "filled_days": int(table["filled"].sum()),
+                "repaired_days": int(table["repaired"].sum()),
                 "annual_rain_mm": round(
                     float(table.groupby(["site", "year"])["rain"].sum().mean()), 1
                 ),

@@ -27,7 +27,8 @@ def iowa_met_text() -> str:
 def iowa_weather(iowa_met_text: str) -> pd.DataFrame:
     from pasture.history.weather import parse_met
 
-    return parse_met(iowa_met_text, str(IOWA_MET), "central-iowa").table
+    return parse_met(iowa_met_text, str(IOWA_MET), "central-iowa", gap_fill="none",
+                     max_gap_days=0, repair="refuse").table
 
 
 def copy_working_tree(destination: Path) -> Path:

@@ -109,8 +109,9 @@ def _weather_provider(weather: pd.DataFrame, setup: LingraSetup, latitude: float
             self.latitude, self.longitude, self.elevation = latitude, longitude, setup.elevation_m
             self.angstA, self.angstB = setup.angstrom_a, setup.angstrom_b
             self.description = ["pasture weather table"]
-            wind = weather["wind"] if "wind" in weather else pd.Series(setup.wind_m_s,
-                                                                       index=weather.index)
+            # a site without a wind column has NaN there when other sites have one
+            wind = (weather["wind"] if "wind" in weather
+                    else pd.Series(np.nan, index=weather.index)).fillna(setup.wind_m_s)
             columns = zip(weather["date"].dt.date, weather["radn"], weather["mint"],
                           weather["maxt"], weather["vp"], weather["rain"], wind)
             for day, radn, mint, maxt, vp, rain, wind_m_s in columns:

@@ -1,14 +1,21 @@
-"""APSIM `.met` weather files to one validated daily table.
+"""APSIM `.met` weather files to one validated daily table, read the way APSIM reads them.
 
-The format: optional `!` comment lines and `[section]` lines, `name = value` header lines
-(latitude, longitude, tav, amp, ...), one line of column names, an optional line of units in
-parentheses, then whitespace-separated daily rows. Year and day may be written as floats.
+The format (APSIM's `ApsimTextFile`): `!` comment lines and `[section]` lines anywhere,
+`name = value` constants (latitude, longitude, tav, amp, ...; a unit in parentheses and a
+`! comment` may follow the value) before the data, the column-name line *just before* the units
+line (free text may come earlier), a units line in parentheses, then whitespace-separated daily
+rows. Year and day may be floats; a `date` column may replace them. Text columns APSIM ignores
+(site, code, ...) are ignored here too; units of the columns used are checked.
+
+Day-level defects (mint > maxt, a negative radiation or rain, a repeated date) are refused by
+default; a `Repair` policy lets a run proceed and lists every repaired day.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -16,34 +23,64 @@ import pandas as pd
 
 from pasture.errors import InputError
 
-REQUIRED_COLUMNS = ("year", "day", "radn", "maxt", "mint", "rain")
-#: Units of the columns this project understands (APSIM's own units).
-UNITS = {
-    "radn": "MJ/m2/day",
-    "maxt": "degC",
-    "mint": "degC",
-    "rain": "mm/day",
-    "vp": "hPa",
-    "wind": "m/s",
-    "evap": "mm/day",
-    "swe": "kg/m2",
-    "code": "",
+WEATHER_COLUMNS = ("radn", "maxt", "mint", "rain")
+"""Required besides the day (year and day, or date)."""
+#: Canonical unit of every column used, then the spellings accepted for it (compared
+#: lower-case with spaces, `^` and `.` removed).
+UNITS: dict[str, tuple[str, frozenset[str]]] = {
+    "radn": ("MJ/m2/day", frozenset({"mj/m2/day", "mj/m2/d", "mj/m2", "mjm-2", "mjm-2d-1",
+                                     "mjm-2day-1", "mj/m2/dy", "mj/(m2day)", "mj/(m2d)"})),
+    "maxt": ("degC", frozenset({"oc", "degc", "c", "celsius", "degreesc", "degreec", "°c"})),
+    "mint": ("degC", frozenset({"oc", "degc", "c", "celsius", "degreesc", "degreec", "°c"})),
+    "rain": ("mm/day", frozenset({"mm", "mm/day", "mm/d", "mmd-1", "mmday-1"})),
+    "evap": ("mm/day", frozenset({"mm", "mm/day", "mm/d", "mmd-1", "mmday-1"})),
+    "vp": ("hPa", frozenset({"hpa", "mb", "mbar", "millibar", "millibars"})),
+    "wind": ("m/s", frozenset({"m/s", "ms-1", "m/sec", "mps"})),
+    "swe": ("kg/m2", frozenset({"kg/m2", "kgm-2", "mm"})),
 }
-NON_NEGATIVE = ("radn", "rain", "vp", "wind", "evap", "swe")
+NON_NEGATIVE = ("radn", "rain", "evap", "vp", "wind", "swe")
+DAY_COLUMNS = ("year", "day", "date")
 GapFill = Literal["none", "linear"]
+Repair = Literal["refuse", "fill", "swap"]
+"""What to do with day-level defects: `refuse` names them and stops; `fill` interpolates each
+defective value (both temperatures of an inverted day) from the neighbouring days and drops
+repeated dates (the first row of a date is kept); `swap` swaps inverted temperatures (the usual
+transposed columns) and fills the rest."""
+
+
+def saturated_vapour_pressure_hpa(temperature_c: np.ndarray) -> np.ndarray:
+    """FAO-56 eq. 11 (Tetens), in hPa. At the daily minimum temperature it is FAO-56's estimate
+    of the actual vapour pressure when humidity is not measured (dew point ~ Tmin, eq. 48), and
+    what APSIM's weather model assumes when `vp` is absent."""
+    t = np.asarray(temperature_c, np.float64)
+    return 6.108 * np.exp(17.27 * t / (t + 237.3))
+
+
+@dataclass(frozen=True)
+class Repaired:
+    """One repaired day: where it was, what was wrong and what was done."""
+
+    date: str
+    line: int
+    problem: str
+    action: str
 
 
 @dataclass(frozen=True)
 class SiteClimate:
-    """Site-level facts of one weather file; tav/amp recomputed from the data."""
+    """Site-level facts of one weather file; tav/amp recomputed from the data (NaN when the file
+    has no complete year)."""
 
     site: str
     latitude: float
     longitude: float
     tav: float
     amp: float
-    header: dict[str, str] = field(default_factory=dict)
-    filled_days: int = 0
+    header: dict[str, str]
+    filled_days: int
+    estimated: tuple[str, ...]          # columns absent from the file and estimated (vp)
+    ignored_columns: tuple[str, ...]    # columns APSIM would not use either (text, codes)
+    repaired: tuple[Repaired, ...]
 
 
 @dataclass(frozen=True)
@@ -62,95 +99,153 @@ def _is_number(token: str) -> bool:
     return math.isfinite(value)
 
 
-def parse_met(
-    text: str,
-    source: str,
-    site: str,
-    gap_fill: GapFill = "none",
-    max_gap_days: int = 0,
-) -> MetData:
-    """Parse and validate the text of one `.met` file.
+def _normal_unit(unit: str) -> str:
+    return re.sub(r"[\s^.]", "", unit.lower()).replace("²", "2")
 
-    Raises `InputError` naming `source`, the line and the problem for missing required columns,
-    non-numeric cells, a repeated header block, gaps (unless filled), tmin > tmax and negative
-    rain or radiation. Gaps of at most `max_gap_days` are filled by linear interpolation when
-    `gap_fill == "linear"`; filled days are flagged in the `filled` column.
-    """
+
+@dataclass(frozen=True)
+class _Layout:
+    header: dict[str, str]
+    columns: list[str]
+    units: list[str] | None
+    column_line: int                    # 1-based line numbers
+    units_line: int | None
+    first_data: int                     # index into the lines of the first data row
+
+
+def _significant(line: str) -> bool:
+    return bool(line) and not line.startswith("!") and not (
+        line.startswith("[") and line.endswith("]"))
+
+
+def _layout(lines: list[str], source: str) -> _Layout:
+    """Constants, column names and units: the column line is the significant line just before
+    the units line (or, with no units line, just before the first data row); free text before
+    it is skipped, as APSIM does."""
     header: dict[str, str] = {}
-    columns: list[str] | None = None
-    rows: list[list[float]] = []
-    row_lines: list[int] = []
-    for number, raw in enumerate(text.splitlines(), start=1):
+    candidate: tuple[int, list[str]] | None = None
+    for index, raw in enumerate(lines):
         line = raw.strip()
-        if not line or line.startswith("!") or (line.startswith("[") and line.endswith("]")):
+        if not _significant(line):
             continue
+        if line.startswith("("):
+            if candidate is None:
+                raise InputError(source, "a units line with no column-name line before it",
+                                 index + 1)
+            units = re.findall(r"\(([^)]*)\)", line)
+            if len(units) != len(candidate[1]):
+                raise InputError(source, f"{len(units)} units for {len(candidate[1])} columns "
+                                 f"({' '.join(candidate[1])})", index + 1)
+            return _Layout(header, [c.lower() for c in candidate[1]], units, candidate[0] + 1,
+                           index + 1, index + 1)
+        tokens = line.split()
+        if candidate is not None and len(tokens) == len(candidate[1]) and _is_number(tokens[0]):
+            break
         if "=" in line:
-            if columns is not None:
-                raise InputError(
-                    source, f"repeated header block ({line!r} after the data began)", number
-                )
             name, _, value = line.partition("=")
             header[name.strip().lower()] = value.split("!")[0].strip()
             continue
+        candidate = (index, tokens)
+    if candidate is None:
+        raise InputError(source, "no column line found; expected at least year day (or date) "
+                         f"{' '.join(WEATHER_COLUMNS)}")
+    return _Layout(header, [c.lower() for c in candidate[1]], None, candidate[0] + 1, None,
+                   candidate[0] + 1)
+
+
+def _check_columns(layout: _Layout, source: str) -> None:
+    columns = layout.columns
+    if len(set(columns)) != len(columns):
+        raise InputError(source, f"repeated column names in {columns}", layout.column_line)
+    has_day = {"year", "day"} <= set(columns) or "date" in columns
+    missing = [name for name in WEATHER_COLUMNS if name not in columns]
+    if missing or not has_day:
+        raise InputError(
+            source, f"missing required columns {missing + ([] if has_day else ['year, day'])}; "
+            f"found {columns}, expected year day (or date) and {list(WEATHER_COLUMNS)}",
+            layout.column_line)
+    for name, unit in zip(columns, layout.units or [], strict=False):
+        if name in UNITS and unit.strip() and _normal_unit(unit) not in UNITS[name][1]:
+            raise InputError(source, f"column '{name}': unit ({unit}) is not {UNITS[name][0]} "
+                             "or one of its spellings; convert the column", layout.units_line)
+
+
+def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_days: int,
+              repair: Repair) -> MetData:
+    """Parse and validate the text of one `.met` file.
+
+    Raises `InputError` naming `source`, the line and the problem for missing required columns,
+    unknown units, non-numeric cells in a used column, a repeated header block, gaps (unless
+    filled), and day-level defects unless `repair` allows them. Gaps of at most `max_gap_days`
+    are filled by linear interpolation when `gap_fill == "linear"` (column `filled`); repaired
+    days are flagged in `repaired` and listed in the climate. An absent `vp` is estimated from
+    the daily minimum temperature (`saturated_vapour_pressure_hpa`).
+    """
+    lines = text.splitlines()
+    layout = _layout(lines, source)
+    columns = layout.columns
+    _check_columns(layout, source)
+    used = [n for n in columns if n in UNITS or n in ("year", "day")]
+    positions = [columns.index(n) for n in used]
+    date_position = columns.index("date") if "date" in columns and "year" not in columns else None
+    rows: list[list[float]] = []
+    dates_text: list[str] = []
+    row_lines: list[int] = []
+    for number, raw in enumerate(lines[layout.first_data:], start=layout.first_data + 1):
+        line = raw.strip()
+        if not _significant(line):
+            continue
+        if "=" in line:
+            raise InputError(source, f"repeated header block ({line!r} after the data began)",
+                             number)
         tokens = line.split()
-        if columns is None:
-            columns = [token.lower() for token in tokens]
-            missing = [name for name in REQUIRED_COLUMNS if name not in columns]
-            if missing:
-                raise InputError(
-                    source,
-                    f"missing required columns {missing}; found {columns}, "
-                    f"expected at least {list(REQUIRED_COLUMNS)}",
-                    number,
-                )
-            if len(set(columns)) != len(columns):
-                raise InputError(source, f"repeated column names in {columns}", number)
-            continue
         if line.startswith("("):
-            if rows:
-                raise InputError(source, "repeated units line after the data began", number)
-            continue
+            raise InputError(source, "repeated units line after the data began", number)
         if [token.lower() for token in tokens] == columns:
             raise InputError(source, "repeated header block (column names again)", number)
         if len(tokens) != len(columns):
-            raise InputError(
-                source, f"expected {len(columns)} values ({' '.join(columns)}), got {len(tokens)}",
-                number,
-            )
-        for name, token in zip(columns, tokens):
-            if not _is_number(token):
-                raise InputError(
-                    source, f"column '{name}': expected a finite number, got {token!r}", number
-                )
-        rows.append([float(token) for token in tokens])
+            raise InputError(source, f"expected {len(columns)} values ({' '.join(columns)}), "
+                             f"got {len(tokens)}", number)
+        for name, at in zip(used, positions, strict=True):
+            if not _is_number(tokens[at]):
+                raise InputError(source, f"column '{name}': expected a finite number, got "
+                                 f"{tokens[at]!r}", number)
+        rows.append([float(tokens[at]) for at in positions])
+        if date_position is not None:
+            dates_text.append(tokens[date_position])
         row_lines.append(number)
-    if columns is None:
-        raise InputError(source, f"no column line found; expected {list(REQUIRED_COLUMNS)}")
     if not rows:
         raise InputError(source, "no data rows")
 
-    values = np.asarray(rows)
-    lines = np.asarray(row_lines)
-    frame = pd.DataFrame(values, columns=columns)
-    _check_rows(frame, lines, source)
-    frame["date"] = _dates(frame, lines, source)
-    frame = _check_sequence(frame, lines, source, gap_fill, max_gap_days)
+    frame = pd.DataFrame(np.asarray(rows), columns=used)
+    lines_array = np.asarray(row_lines)
+    frame["date"] = (_dates(frame, lines_array, source) if date_position is None
+                     else _parse_date_column(dates_text, lines_array, source))
+    frame["line"] = lines_array
+    estimated = ()
+    if "vp" not in frame:
+        frame["vp"] = saturated_vapour_pressure_hpa(frame["mint"].to_numpy())
+        estimated = ("vp",)
+    frame, repaired = _repair_days(frame, source, repair)
+    frame = _check_sequence(frame, source, gap_fill, max_gap_days)
     table = _tidy(frame, site)
     climate = SiteClimate(
         site=site,
-        latitude=_header_float(header, "latitude", source),
-        longitude=_header_float(header, "longitude", source, default=float("nan")),
+        latitude=_header_float(layout.header, "latitude", source),
+        longitude=_header_float(layout.header, "longitude", source, default=float("nan")),
         tav=tav_from_daily(table),
         amp=amp_from_daily(table),
-        header=header,
+        header=layout.header,
         filled_days=int(table["filled"].sum()),
+        estimated=estimated,
+        ignored_columns=tuple(n for n in columns if n not in used and n not in DAY_COLUMNS),
+        repaired=tuple(repaired),
     )
     return MetData(table=table, climate=climate)
 
 
-def _header_float(
-    header: dict[str, str], name: str, source: str, default: float | None = None
-) -> float:
+def _header_float(header: dict[str, str], name: str, source: str,
+                  default: float | None = None) -> float:
     if name not in header:
         if default is not None:
             return default
@@ -161,60 +256,102 @@ def _header_float(
     return float(value)
 
 
-def _check_rows(frame: pd.DataFrame, lines: np.ndarray, source: str) -> None:
-    for name in ("year", "day"):
-        fractional = frame[name] != np.round(frame[name])
-        if fractional.any():
-            at = int(np.argmax(fractional.to_numpy()))
-            raise InputError(
-                source, f"column '{name}': expected a whole number, got {frame[name].iloc[at]}",
-                int(lines[at]),
-            )
-    for name in NON_NEGATIVE:
-        if name in frame:
-            negative = (frame[name] < 0).to_numpy()
-            if negative.any():
-                at = int(np.argmax(negative))
-                raise InputError(
-                    source, f"column '{name}': negative value {frame[name].iloc[at]}",
-                    int(lines[at]),
-                )
-    inverted = (frame["mint"] > frame["maxt"]).to_numpy()
-    if inverted.any():
-        at = int(np.argmax(inverted))
-        raise InputError(
-            source,
-            f"mint {frame['mint'].iloc[at]} > maxt {frame['maxt'].iloc[at]}",
-            int(lines[at]),
-        )
-
-
 def _dates(frame: pd.DataFrame, lines: np.ndarray, source: str) -> pd.Series:
+    for name in ("year", "day"):
+        fractional = (frame[name] != np.round(frame[name])).to_numpy()
+        if fractional.any():
+            at = int(np.argmax(fractional))
+            raise InputError(source, f"column '{name}': expected a whole number, got "
+                             f"{frame[name].iloc[at]}", int(lines[at]))
     years = frame["year"].astype(int).to_numpy()
     days = frame["day"].astype(int).to_numpy()
     leap = (years % 4 == 0) & ((years % 100 != 0) | (years % 400 == 0))
     bad = (days < 1) | (days > np.where(leap, 366, 365))
     if bad.any():
         at = int(np.argmax(bad))
-        raise InputError(
-            source, f"column 'day': {days[at]} is not a day of year {years[at]}", int(lines[at])
-        )
+        raise InputError(source, f"column 'day': {days[at]} is not a day of year {years[at]}",
+                         int(lines[at]))
     starts = pd.to_datetime({"year": years, "month": 1, "day": 1})
     return starts + pd.to_timedelta(days - 1, unit="D")
 
 
-def _check_sequence(
-    frame: pd.DataFrame, lines: np.ndarray, source: str, gap_fill: GapFill, max_gap_days: int
-) -> pd.DataFrame:
+DATE_FORMATS = ("%Y-%m-%d", "%d/%m/%Y", "%Y/%m/%d")
+"""Formats tried for a `date` column, in order; a slashed date with the year last is read
+day first (d/m/yyyy, APSIM's and SILO's convention)."""
+
+
+def _parse_date_column(texts: list[str], lines: np.ndarray, source: str) -> pd.Series:
+    values = pd.Series(texts)
+    tried = [pd.to_datetime(values, format=form, errors="coerce") for form in DATE_FORMATS]
+    dates = max(tried, key=lambda parsed: int(parsed.notna().sum()))
+    if dates.notna().all():
+        return dates
+    at = int(np.argmax(dates.isna().to_numpy()))
+    raise InputError(source, f"column 'date': {texts[at]!r} is not a date in any of "
+                     f"{', '.join(DATE_FORMATS)}", int(lines[at]))
+
+
+def _repair_days(frame: pd.DataFrame, source: str,
+                 repair: Repair) -> tuple[pd.DataFrame, list[Repaired]]:
+    """Find day-level defects; refuse them, or repair them as `repair` says."""
+    defects: list[tuple[int, str, str]] = []            # (row, problem, action)
+    frame = frame.copy()
+    inverted = np.flatnonzero((frame["mint"] > frame["maxt"]).to_numpy())
+    for at in inverted:
+        problem = f"mint {frame['mint'].iloc[at]} > maxt {frame['maxt'].iloc[at]}"
+        defects.append((int(at), problem, "swapped" if repair == "swap" else "interpolated"))
+    for name in NON_NEGATIVE:
+        if name in frame:
+            for at in np.flatnonzero((frame[name] < 0).to_numpy()):
+                defects.append((int(at), f"{name} {frame[name].iloc[at]} is negative",
+                                "interpolated"))
+    steps = frame["date"].diff().dt.days.to_numpy()
+    for at in np.flatnonzero(steps == 0):
+        defects.append((int(at), f"date {frame['date'].iloc[at].date()} repeats",
+                        "dropped (the first row of the date is kept)"))
+    if not defects:
+        return frame.assign(repaired=False), []
+    defects.sort()
+    if repair == "refuse":
+        first = defects[0][0]
+        listed = "; ".join(f"line {int(frame['line'].iloc[r])} ({frame['date'].iloc[r].date()}): "
+                           f"{problem}" for r, problem, _ in defects[:5])
+        more = f" and {len(defects) - 5} more" if len(defects) > 5 else ""
+        raise InputError(source, f"{len(defects)} day-level defects: {listed}{more}; set "
+                         "weather.repair (fill or swap) to repair them, each listed in the "
+                         "outputs", int(frame["line"].iloc[first]))
+    repaired = np.zeros(len(frame), dtype=bool)
+    drop = np.zeros(len(frame), dtype=bool)
+    for at, problem, action in defects:
+        repaired[at] = True
+        if action.startswith("dropped"):
+            drop[at] = True
+        elif action == "swapped" and problem.startswith("mint"):
+            low, high = frame.loc[at, "maxt"], frame.loc[at, "mint"]
+            frame.loc[at, ["mint", "maxt"]] = [low, high]
+        elif problem.startswith("mint"):
+            frame.loc[at, ["mint", "maxt"]] = np.nan
+        else:
+            frame.loc[at, problem.split()[0]] = np.nan
+    records = [Repaired(str(frame["date"].iloc[r].date()), int(frame["line"].iloc[r]), problem,
+                        action) for r, problem, action in defects]
+    frame = frame.assign(repaired=repaired)[~drop].reset_index(drop=True)
+    measured = [n for n in frame.columns if n in UNITS]
+    indexed = frame.set_index("date")
+    frame[measured] = (indexed[measured].interpolate(method="time", limit_direction="both")
+                       .to_numpy())
+    return frame, records
+
+
+def _check_sequence(frame: pd.DataFrame, source: str, gap_fill: GapFill,
+                    max_gap_days: int) -> pd.DataFrame:
+    lines = frame["line"].to_numpy()
     steps = frame["date"].diff().dt.days.to_numpy()[1:]
     not_forward = np.flatnonzero(steps < 1)
     if not_forward.size:
         at = int(not_forward[0]) + 1
-        raise InputError(
-            source,
-            f"date {frame['date'].iloc[at].date()} repeats or goes back in time",
-            int(lines[at]),
-        )
+        raise InputError(source, f"date {frame['date'].iloc[at].date()} repeats or goes back "
+                         "in time", int(lines[at]))
     gaps = np.flatnonzero(steps > 1)
     frame = frame.assign(filled=False)
     if not gaps.size:
@@ -223,39 +360,34 @@ def _check_sequence(
     first = int(gaps[0]) + 1
     if gap_fill == "none" or longest > max_gap_days:
         allowed = "no gaps (gap_fill: none)" if gap_fill == "none" else (
-            f"gaps of at most {max_gap_days} days (gap_fill: linear)"
-        )
+            f"gaps of at most {max_gap_days} days (gap_fill: linear)")
         raise InputError(
             source,
             f"{int(steps[gaps].sum() - gaps.size)} missing days in {gaps.size} gaps (the first "
             f"before {frame['date'].iloc[first].date()}, the longest {longest} days); "
-            f"expected {allowed}",
-            int(lines[first]),
-        )
+            f"expected {allowed}", int(lines[first]))
     full = pd.date_range(frame["date"].iloc[0], frame["date"].iloc[-1], freq="D")
-    numeric = [name for name in frame.columns if name not in ("date", "filled", "year", "day")]
+    measured = [name for name in frame.columns if name in UNITS]
     filled = frame.set_index("date").reindex(full)
     filled["filled"] = filled["filled"].isna()
-    filled[numeric] = filled[numeric].interpolate(method="linear")
-    filled = filled.rename_axis("date").reset_index()
-    filled["year"] = filled["date"].dt.year.astype(float)
-    filled["day"] = filled["date"].dt.day_of_year.astype(float)
-    return filled
+    filled["repaired"] = filled["repaired"].fillna(False).astype(bool)
+    filled[measured] = filled[measured].interpolate(method="linear")
+    return filled.rename_axis("date").reset_index()
 
 
 def _tidy(frame: pd.DataFrame, site: str) -> pd.DataFrame:
-    measured = [name for name in frame.columns if name not in ("year", "day", "date", "filled")]
-    table = pd.DataFrame(
-        {
-            "site": pd.Series([site] * len(frame), dtype="string"),
-            "date": frame["date"].astype("datetime64[s]").to_numpy(),
-            "year": frame["year"].astype("int32").to_numpy(),
-            "doy": frame["day"].astype("int16").to_numpy(),
-        }
-    )
-    for name in measured:
-        table[name] = frame[name].astype("float64").to_numpy()
+    dates = frame["date"]
+    table = pd.DataFrame({
+        "site": pd.Series([site] * len(frame), dtype="string"),
+        "date": dates.astype("datetime64[s]").to_numpy(),
+        "year": dates.dt.year.astype("int32").to_numpy(),
+        "doy": dates.dt.day_of_year.astype("int16").to_numpy(),
+    })
+    for name in UNITS:
+        if name in frame:
+            table[name] = frame[name].astype("float64").to_numpy()
     table["filled"] = frame["filled"].astype(bool).to_numpy()
+    table["repaired"] = frame["repaired"].astype(bool).to_numpy()
     return table
 
 
@@ -279,7 +411,8 @@ def tav_from_daily(table: pd.DataFrame) -> float:
 
 
 def amp_from_daily(table: pd.DataFrame) -> float:
-    """APSIM `amp`: mean over complete years of (warmest - coldest monthly mean temperature)."""
+    """APSIM `amp`: mean over complete years of (warmest - coldest monthly mean temperature);
+    NaN without a complete year."""
     monthly = _monthly_means(table)
     if monthly.empty:
         return float("nan")
