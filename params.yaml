@@ -33,11 +33,12 @@ growth:
       recovery: 0.7
   apsim:                          # APSIM Next Generation output: .db (Report table) or .csv export
     path: data/raw/apsim/simulation.db
-    table: Report
-    columns:
-      date: Clock.Today
+    table: Report                 # a daily report ([Clock].DoReport), not a per-harvest one
+    checkpoint: Current           # APSIM's latest run; name another saved checkpoint to read it
+    columns:                      # AgPasture variables ([species].Name as APSIM reports them);
+      date: Clock.Today           # harvested_kg_ha, lai and site may be absent from the report
       green_dm_kg_ha: AGPTallFescue.AboveGroundLiveWt
-      harvested_kg_ha: AGPTallFescue.HarvestWt
+      harvested_kg_ha: AGPTallFescue.HarvestedWt
       lai: AGPTallFescue.LAITotal
       site: SimulationName
 

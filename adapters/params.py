@@ -130,6 +130,7 @@ class ApsimColumns(Section):
 class ApsimParams(Section):
     path: str
     table: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")
+    checkpoint: str = Field(min_length=1)
     columns: ApsimColumns
 
 

@@ -52,10 +52,14 @@ def _number(value: float | None) -> float:
 def main(params: Params) -> None:
     config = params.growth
     started = time.perf_counter()
+    source: dict[str, object] = {}
     if config.backend == "lingra":
         yields = simulate_lingra(config.lingra)
     else:
-        yields = read_apsim(config.apsim)
+        output = read_apsim(config.apsim)
+        yields = output.yields
+        source = {"apsim": {"checkpoint": output.checkpoint,
+                            "absent_columns": output.absent_columns}}
     print(f"growth: {config.backend} in {time.perf_counter() - started:.1f} s", file=sys.stderr)
     annual = yields.groupby(["site", "year"])["harvested_kg_ha"].sum()
     monthly = yields.groupby(yields["date"].dt.month)["green_dm_kg_ha"].mean()
@@ -67,7 +71,7 @@ def main(params: Params) -> None:
                                  "min": round(float(annual.min()), 1),
                                  "max": round(float(annual.max()), 1)},
         "monthly_green_dm_kg_ha": [round(float(value), 1) for value in monthly],
-    }
+    } | source
     with staged_outputs() as out:
         write_parquet(yields, out.path(catalog.YIELDS), YIELD_UNITS, {"backend": config.backend})
         write_json(metrics, out.path(catalog.GROWTH_METRICS))

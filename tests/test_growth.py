@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import sqlite3
 from dataclasses import replace
 from pathlib import Path
@@ -40,19 +41,23 @@ def lingra_setup(**changes) -> LingraSetup:
     return replace(setup, management=management, **changes)
 
 
-def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None) -> pd.DataFrame:
-    """An APSIM NG output as APSIM writes it: _Simulations, _Checkpoints, _Units, Report."""
+def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None,
+                   checkpoints: tuple[str, ...] = ("Current",)) -> pd.DataFrame:
+    """An APSIM NG output as APSIM writes it: _Simulations, _Checkpoints, _Units, Report; with
+    several `checkpoints`, the report holds every checkpoint's rows (IDs 1, 2, ...), values of
+    checkpoint k offset by 10000 (k - 1)."""
     dates = pd.date_range("2009-04-01", periods=n_days, freq="D")
     rows = []
-    for simulation_id in (1, 2):
+    for checkpoint_id, simulation_id in itertools.product(range(1, len(checkpoints) + 1), (1, 2)):
         for index, day in enumerate(dates):
             if index == drop_day:
                 continue
             rows.append({
-                "CheckpointID": 1, "SimulationID": simulation_id, "Zone": "Field",
+                "CheckpointID": checkpoint_id, "SimulationID": simulation_id, "Zone": "Field",
                 "Clock.Today": day.strftime("%Y-%m-%d 00:00:00"),
-                "AGPTallFescue.AboveGroundLiveWt": 1000.0 + 50 * index + simulation_id,
-                "AGPTallFescue.HarvestWt": 0.0 if index != 5 else 400.0,
+                "AGPTallFescue.AboveGroundLiveWt": (1000.0 + 50 * index + simulation_id
+                                                    + 10000 * (checkpoint_id - 1)),
+                "AGPTallFescue.HarvestedWt": 0.0 if index != 5 else 400.0,
                 "AGPTallFescue.LAITotal": 1.0 + 0.1 * index,
             })
     report = pd.DataFrame(rows)
@@ -63,6 +68,8 @@ def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None) ->
                                [(1, "AmesFescue", "Sims"), (2, "NashuaFescue", "Sims")])
         connection.execute("CREATE TABLE _Checkpoints (ID INTEGER, Name TEXT, Version TEXT, "
                            "Date TEXT)")
+        connection.executemany("INSERT INTO _Checkpoints VALUES (?, ?, '', '')",
+                               list(enumerate(checkpoints, start=1)))
         connection.execute("CREATE TABLE _Units (TableName TEXT, ColumnHeading TEXT, "
                            "Units TEXT)")
         report.to_sql("Report", connection, index=False)
@@ -72,12 +79,14 @@ def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None) ->
 def test_apsim_db_round_trip(tmp_path):
     path = tmp_path / "sim.db"
     report = write_apsim_db(path)
-    yields = read_apsim(apsim_params(path=str(path)))
+    output = read_apsim(apsim_params(path=str(path)))
+    yields = output.yields
+    assert (output.checkpoint, output.absent_columns) == ("Current", [])
     assert sorted(yields["site"].unique()) == ["AmesFescue", "NashuaFescue"]
     ames = yields[yields["site"] == "AmesFescue"].reset_index(drop=True)
     expected = report[report["SimulationID"] == 1].reset_index(drop=True)
     np.testing.assert_allclose(ames["green_dm_kg_ha"], expected["AGPTallFescue.AboveGroundLiveWt"])
-    np.testing.assert_allclose(ames["harvested_kg_ha"], expected["AGPTallFescue.HarvestWt"])
+    np.testing.assert_allclose(ames["harvested_kg_ha"], expected["AGPTallFescue.HarvestedWt"])
     np.testing.assert_allclose(ames["lai"], expected["AGPTallFescue.LAITotal"])
     assert ames["date"].iloc[0] == pd.Timestamp("2009-04-01") and ames["doy"].iloc[0] == 91
     assert list(yields.columns) == ["date", "site", "year", "doy", "green_dm_kg_ha",
@@ -91,7 +100,7 @@ def test_apsim_csv_export_with_custom_columns(tmp_path):
     config = apsim_params(path=str(path), columns={"date": "Date", "green_dm_kg_ha": "Live",
                                                    "harvested_kg_ha": None, "lai": None,
                                                    "site": None})
-    yields = read_apsim(config)
+    yields = read_apsim(config).yields
     assert yields["green_dm_kg_ha"].tolist() == [900.0, 950.0]
     assert yields["harvested_kg_ha"].tolist() == [0.0, 0.0] and yields["lai"].isna().all()
     assert yields["site"].tolist() == ["apsim", "apsim"]
@@ -100,7 +109,8 @@ def test_apsim_csv_export_with_custom_columns(tmp_path):
 def test_apsim_errors_name_file_and_problem(tmp_path):
     path = tmp_path / "sim.db"
     write_apsim_db(path)
-    with pytest.raises(InputError, match=r"sim.db: no table 'Daily'; tables: \['Report'"):
+    with pytest.raises(InputError, match=r"sim.db: no table 'Daily' \(growth.apsim.table\); "
+                                         "report tables: Report"):
         read_apsim(apsim_params(path=str(path), table="Daily"))
     config = apsim_params(path=str(path), columns={"green_dm_kg_ha": "AGPRyegrass.LiveWt"})
     with pytest.raises(InputError, match="column 'AGPRyegrass.LiveWt' .* not found; the report "
@@ -112,6 +122,71 @@ def test_apsim_errors_name_file_and_problem(tmp_path):
     write_apsim_db(gappy, drop_day=4)
     with pytest.raises(InputError, match="site 'AmesFescue': days missing after 2009-04-04"):
         read_apsim(apsim_params(path=str(gappy)))
+
+
+def test_apsim_checkpoint_is_chosen_and_others_left_out(tmp_path):
+    path = tmp_path / "sim.db"
+    write_apsim_db(path, checkpoints=("Current", "Baseline"))
+    current = read_apsim(apsim_params(path=str(path))).yields
+    baseline = read_apsim(apsim_params(path=str(path), checkpoint="Baseline")).yields
+    assert len(current) == len(baseline) == 20
+    assert current["green_dm_kg_ha"].max() < 2000 < baseline["green_dm_kg_ha"].min()
+    with pytest.raises(InputError, match="checkpoint 'Old' .* its checkpoints: Current, Baseline"):
+        read_apsim(apsim_params(path=str(path), checkpoint="Old"))
+    with sqlite3.connect(path) as connection:
+        connection.execute("DELETE FROM _Checkpoints WHERE Name = 'Baseline'")
+    with pytest.raises(InputError, match="name checkpoints 2 that _Checkpoints does not list"):
+        read_apsim(apsim_params(path=str(path)))
+
+
+def test_apsim_optional_columns_may_be_absent(tmp_path):
+    path = tmp_path / "sim.db"
+    write_apsim_db(path)
+    config = apsim_params(path=str(path), columns={"lai": "AGPTallFescue.LAIGreen"})
+    output = read_apsim(config)
+    assert output.absent_columns == ["AGPTallFescue.LAIGreen (lai)"]
+    assert output.yields["lai"].isna().all()
+
+
+def test_apsim_csv_with_several_checkpoints(tmp_path):
+    path = tmp_path / "export.csv"
+    frame = pd.DataFrame({"CheckpointID": [1, 1, 2, 2],
+                          "Clock.Today": ["2010-01-01", "2010-01-02"] * 2,
+                          "AGPTallFescue.AboveGroundLiveWt": [900.0, 950.0, 1.0, 2.0]})
+    frame.to_csv(path, index=False)
+    with pytest.raises(InputError, match=r"several checkpoints \(CheckpointID 1, 2\)"):
+        read_apsim(apsim_params(path=str(path)))
+    frame.assign(CheckpointName=["Current"] * 2 + ["Old"] * 2).to_csv(path, index=False)
+    yields = read_apsim(apsim_params(path=str(path))).yields
+    assert yields["green_dm_kg_ha"].tolist() == [900.0, 950.0]
+
+
+@pytest.mark.parametrize(("name", "content", "fragment"), [
+    ("broken.db", b"SQLite format 3\x00" + bytes(range(256)) * 8,
+     "not a readable APSIM DataStore (sqlite: "),
+    ("text.db", b"year,day\n1,2\n", "not a readable APSIM DataStore (sqlite: file is not a "
+     "database)"),
+    ("binary.csv", bytes(range(256)) * 4, "not a readable CSV export"),
+])
+def test_apsim_unreadable_files_are_one_line_errors(tmp_path, name, content, fragment):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(InputError) as caught:
+        read_apsim(apsim_params(path=str(path)))
+    assert fragment in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_real_apsim_harvest_report_is_refused_as_not_daily():
+    """tests/data/apsim/apsimngpy-maize-harvest.db: a real APSIM NG DataStore (see
+    tests/data/PROVENANCE.md), whose Report has one row per maize harvest."""
+    config = apsim_params(path="tests/data/apsim/apsimngpy-maize-harvest.db",
+                          columns={"green_dm_kg_ha": "Maize.AboveGround.Wt"})
+    with pytest.raises(InputError, match=r"site 'ExperimentFactorFromFile1': 10 rows from "
+                                         r"1991-05-28 to 2000-04-05, a median 3\d\d days apart: "
+                                         "this looks like a per-harvest"):
+        read_apsim(config)
+    with pytest.raises(InputError, match="column 'AGPTallFescue.AboveGroundLiveWt' .* not found"):
+        read_apsim(apsim_params(path="tests/data/apsim/apsimngpy-maize-harvest.db"))
 
 
 def test_lingra_mowing_leaves_the_residual_and_is_deterministic(iowa_weather):

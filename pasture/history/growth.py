@@ -85,6 +85,12 @@ def check_daily(table: pd.DataFrame, source: str) -> pd.DataFrame:
     table = table.sort_values(["site", "date"]).reset_index(drop=True)
     for site, frame in table.groupby("site"):
         steps = frame["date"].diff().dt.days.to_numpy()[1:]
+        if len(steps) and np.median(steps) > 1:
+            raise InputError(
+                source, f"site {site!r}: {len(frame)} rows from {frame['date'].iloc[0].date()} "
+                f"to {frame['date'].iloc[-1].date()}, a median {np.median(steps):g} days apart: "
+                "this looks like a per-harvest or periodic report; the growth stage needs a "
+                "daily report (one row per day, reported on [Clock].DoReport)")
         if (steps == 0).any():
             day = frame["date"].iloc[int(np.argmax(steps == 0)) + 1].date()
             raise InputError(source, f"site {site!r}: date {day} appears twice")
