@@ -140,6 +140,20 @@ lidar:                            # simulated flights over test-year days
 
 perceive:                         # every LAS/LAZ/PLY in input_dir; your own flights too
   input_dir: data/lidar
+  plot:                           # where the plot lies in the clouds' coordinates
+    origin_m: [0.0, 0.0]          # the plot corner (x, y in the clouds' CRS, metres)
+    rotation_deg: 0.0             # the plot's x axis (map rows), counter-clockwise from east
+    outline: null                 # or a GeoJSON file: the plot's rectangle, corners counter-
+                                  # clockwise from the origin (replaces origin_m, rotation_deg)
+    crs: null                     # the clouds' CRS where their files carry none (EPSG:32615)
+  max_points: 50000000            # refuse larger clouds (thin or tile them)
+  quality:                        # per-flight gates, reported in metrics/perception.json
+    max_tilt_deg: 10.0            # ground plane tilt
+    min_perimeter_spread: 0.5     # perimeter's smallest principal spread / the plot's
+    min_kept_share: 0.05          # plot points kept after the ground cut
+    min_occupied_share: 0.3       # map cells with points before filling
+    max_ground_residual_mm: 25.0  # RMS of perimeter heights about the ground fit
+  on_bad_flight: refuse           # refuse (exit 2 naming the flight) | flag (keep, marked)
   statistics: [max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights; the best is kept
   fit: least_squares              # least_squares (paper) | orthogonal | ransac | cloth (CSF)
   crop_margin_m: 1.0              # perimeter band outside the plot used for the ground plane

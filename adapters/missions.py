@@ -1,15 +1,23 @@
-"""Robot teams in and deployment plans out: a team CSV (`noise_mm`, `cost` per robot), and a
-plan as CSV and GeoJSON (points in field metres from the plot corner, not WGS 84)."""
+"""Robot teams in and deployment plans out: a team CSV (`noise_mm`, `cost` per robot); a plan
+as CSV, as RFC 7946 GeoJSON in WGS 84 when the field's CRS is known (`plan.geojson`, which GIS
+tools and web maps place correctly) or else as `plan.local.json` (field metres from the plot
+corner: not GeoJSON, so nothing puts it on a map by mistake), and the forecast it was planned on
+as GeoTIFFs (`forecast_mean.tif`, `forecast_std.tif`, one band per horizon day)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
+from adapters.georeference import Georeference, to_wgs84, write_geotiff
 from adapters.tables import staged_outputs, write_json
 from pasture.errors import InputError
+from pasture.grid import FieldGrid
 from pasture.planning.problem import PlanningError, Robots
+
+GEOJSON_DECIMALS = 8    # about 1 mm of longitude or latitude
 
 
 def read_team(path: Path) -> Robots:
@@ -26,18 +34,37 @@ def read_team(path: Path) -> Robots:
         raise InputError(str(path), str(exc)) from None
 
 
-def write_plan_files(table: pd.DataFrame, folder: Path, properties: dict[str, object]) -> None:
-    """`plan.csv` and `plan.geojson` (one point per pick) in `folder`, both or neither."""
-    geojson = {"type": "FeatureCollection",
-               "properties": {"coordinates": "field metres from the plot corner, not WGS 84",
-                              **properties},
-               "features": [{"type": "Feature",
-                             "geometry": {"type": "Point", "coordinates": [row.x_m, row.y_m]},
-                             "properties": {"date": row.date, "robot": int(row.robot),
-                                            "predicted_mm": round(float(row.predicted_mm), 2)}}
-                            for row in table.itertuples()]}
+def plan_features(table: pd.DataFrame, coordinates: np.ndarray) -> list[dict[str, object]]:
+    return [{"type": "Feature",
+             "geometry": {"type": "Point", "coordinates": [float(x), float(y)]},
+             "properties": {"date": row.date, "robot": int(row.robot),
+                            "predicted_mm": round(float(row.predicted_mm), 2)}}
+            for row, (x, y) in zip(table.itertuples(), coordinates, strict=True)]
+
+
+def write_plan_files(table: pd.DataFrame, folder: Path, properties: dict[str, object],
+                     georeference: Georeference, grid: FieldGrid,
+                     forecast: tuple[np.ndarray, np.ndarray, list[str]]) -> None:
+    """`plan.csv`, `plan.geojson` or `plan.local.json`, and the forecast GeoTIFFs in `folder`,
+    all or none. `forecast` is the horizon's mean and std maps (mm) and their dates."""
+    local = table[["x_m", "y_m"]].to_numpy(np.float64)
+    mapped = georeference.crs_wkt is not None
+    if mapped:
+        lonlat = np.round(to_wgs84(local, georeference), GEOJSON_DECIMALS)
+        table = table.assign(longitude=lonlat[:, 0], latitude=lonlat[:, 1])
     with staged_outputs() as outputs:
         out = outputs.path(folder)
         out.mkdir(parents=True)
-        table.to_csv(out / "plan.csv", index=False, float_format="%.4f")
-        write_json(geojson, out / "plan.geojson")
+        table.to_csv(out / "plan.csv", index=False, float_format="%.8f")
+        if mapped:
+            write_json({"type": "FeatureCollection", "properties": properties,
+                        "features": plan_features(table, lonlat)}, out / "plan.geojson")
+        else:
+            write_json({"type": "FeatureCollection",
+                        "properties": {"coordinates": "field metres from the plot corner (x "
+                                       "along rows, y along columns), not WGS 84: the field "
+                                       "has no CRS", **properties},
+                        "features": plan_features(table, local)}, out / "plan.local.json")
+        mean, std, dates = forecast
+        for name, maps in (("forecast_mean.tif", mean), ("forecast_std.tif", std)):
+            write_geotiff(out / name, maps, grid, georeference, dates)

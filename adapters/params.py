@@ -23,6 +23,7 @@ from pasture.history.height import HEIGHT_RELATIONS
 from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
 from pasture.history.weather import Repair
 from pasture.perception.processing import GROUND_FITS
+from pasture.perception.quality import QualityGates
 from pasture.planning.objectives import Objective, get_objective
 from pasture.planning.policies import POLICIES
 from pasture.planning.trials import Assimilation, TrialSettings
@@ -404,13 +405,35 @@ class PredictionFromCloudsParams(Section):
     seed: int = Field(ge=0)
 
 
+class PlotParams(Section):
+    origin_m: list[float] = Field(min_length=2, max_length=2)
+    rotation_deg: float = Field(ge=-360, le=360)
+    outline: str | None
+    crs: str | None
+
+
+class QualityParams(Section):
+    max_tilt_deg: float = Field(gt=0, le=90)
+    min_perimeter_spread: float = Field(ge=0)
+    min_kept_share: float = Field(ge=0, le=1)
+    min_occupied_share: float = Field(ge=0, le=1)
+    max_ground_residual_mm: float = Field(gt=0)
+
+    def build(self) -> QualityGates:
+        return QualityGates(**self.model_dump())
+
+
 class PerceiveParams(Section):
     input_dir: str
+    plot: PlotParams
     statistics: list[Literal["max"] | float]
     fit: GroundFitName
     crop_margin_m: float = Field(gt=0)
     ground_sigmas: float | None = Field(ge=0)
     max_las_scale_m: float = Field(gt=0)
+    max_points: int = Field(ge=1)
+    quality: QualityParams
+    on_bad_flight: Literal["refuse", "flag"]
     percentiles: list[float]
     growth_deltas: list[int]
     prediction: PredictionFromCloudsParams

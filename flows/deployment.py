@@ -1,9 +1,10 @@
-"""`pasture plan`: a deployment plan for the forecast from a given day, as CSV and GeoJSON.
+"""`pasture plan`: a deployment plan for the forecast from a given day.
 
 The trained model of `plan.model` / `plan.delta` forecasts the alpha frames after the alpha
 heightmaps ending on `origin` (MC dropout, calibrated spread); the chosen policy plans on it
-with the given budget and team. Points are in field coordinates (metres from the plot's corner,
-x along rows, y along columns; not WGS 84), one per pick with its day and robot.
+with the given budget and team. One point per pick with its day and robot, in field metres and,
+where the field is on the map (the `perceive` stage's georeference, or `perceive.plot` with a
+CRS), in WGS 84 (`plan.geojson`); the forecast as GeoTIFFs on the same spot.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import pandas as pd
 import torch
 
 from adapters import catalog
+from adapters.georeference import GEOREFERENCE_FILE, field_georeference
 from adapters.missions import read_team, write_plan_files
 from adapters.model_store import load_world, spread_scale
 from adapters.params import Params
@@ -63,8 +65,12 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
         "predicted_mm": mean[plan.day, plan.row, plan.col],
         "predicted_std_mm": std[plan.day, plan.row, plan.col],
         "robot_noise_mm": robots.noise_mm[plan.robot], "robot_cost": robots.cost[plan.robot]})
+    georeference = field_georeference(params.perceive.plot, maps.grid,
+                                      catalog.PERCEPTION / GEOREFERENCE_FILE)
+    horizon_days = [str(pd.Timestamp(day).date()) for day in horizon_dates]
     write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
-                                  "per_day": per_day})
+                                  "per_day": per_day}, georeference, maps.grid,
+                     (mean, std, horizon_days))
     return table
 
 

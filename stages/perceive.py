@@ -6,15 +6,21 @@ Where the flights hold the alpha input days of a forecast at a trained stride, t
 forecast from the flights' heightmaps and from the synthesised maps of the same days, both
 scored on the synthesised maps that follow (the paper's "Point Cloud Data" columns).
 
-Writes data/perception/ (heightmaps.npy in mm for the best statistic, index.parquet),
-metrics/perception.json (heightmap errors per statistic, point-height percentiles per day,
-growth between days against the truth, flight figures, forecasts) and plots/perception/.
+Clouds in map coordinates are placed by `perceive.plot` (origin and rotation, or a GeoJSON
+outline) in their CRS (read from the LAS file, or `perceive.plot.crs`); each flight passes the
+quality gates of `perceive.quality` or is refused (`on_bad_flight: flag` keeps it, marked).
+
+Writes data/perception/ (heightmaps.npy in mm for the best statistic, index.parquet, a GeoTIFF
+per flight on the plot's spot, georeference.json), metrics/perception.json (heightmap errors per
+statistic, the quality figures per flight, point-height percentiles per day, growth between
+days against the truth, flight figures, forecasts) and plots/perception/.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from dataclasses import asdict
 from functools import partial
 from pathlib import Path
 
@@ -23,6 +29,7 @@ import pandas as pd
 
 from adapters import catalog
 from adapters.figures import percentile_tables_figure, perception_figures
+from adapters.georeference import GEOREFERENCE_FILE, Georeference, resolve, write_geotiff
 from adapters.model_store import load_trained
 from adapters.params import Params
 from adapters.pointclouds import SUFFIXES, read_cloud
@@ -34,12 +41,15 @@ from pasture.errors import InputError
 from pasture.evaluation.forecasts import score_forecasts_from_inputs
 from pasture.perception.processing import (
     PointCloudError,
+    check_points,
     growth_errors,
     growth_percentile_table,
     heightmap,
     heightmap_errors,
     plot_heights,
 )
+from pasture.perception.placement import miss_message
+from pasture.perception.quality import flight_quality
 from pasture.prediction.sequences import calendar_days
 
 
@@ -56,14 +66,27 @@ def main(params: Params) -> None:
     grid = maps.grid
     statistics = [s if s == "max" else float(s) for s in settings.statistics]
     names = [s if s == "max" else f"p{s:g}" for s in statistics]
+    gates = settings.quality.build()
     processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
     middle = len(files) // 2
     truths, rows, percentile_rows, tilts, seconds = [], [], [], [], []
+    quality: dict[str, dict[str, object]] = {}
+    placed: Georeference | None = None
     progress = Progress(len(files), "perceive (clouds)")
     for position, path in enumerate(files):
         started = time.perf_counter()
-        points = read_cloud(path, settings.max_las_scale_m)
+        cloud = read_cloud(path, settings.max_las_scale_m, settings.max_points)
+        georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path))
+        if placed is not None and georeference != placed:
+            raise InputError(str(path), "its CRS differs from the first flight's; every flight "
+                             "of a run must share one CRS")
+        placed = georeference
         try:
+            check_points(cloud.points)
+            if (miss := miss_message(cloud.points, georeference.frame, grid,
+                                     settings.crop_margin_m)) is not None:
+                raise PointCloudError(miss)
+            points = georeference.frame.to_plot(cloud.points)
             with native_stdout_silenced():
                 plot = plot_heights(points, grid, fit=settings.fit,
                                     crop_margin_m=settings.crop_margin_m,
@@ -72,6 +95,12 @@ def main(params: Params) -> None:
                        for name, statistic in zip(names, statistics, strict=True)}
         except PointCloudError as exc:
             raise InputError(str(path), str(exc)) from None
+        figures = flight_quality(plot, grid)
+        failed = gates.failures(figures)
+        if failed and settings.on_bad_flight == "refuse":
+            raise InputError(str(path), f"flight refused by the quality gates: {'; '.join(failed)}"
+                             " (perceive.quality; perceive.on_bad_flight: flag keeps it)")
+        quality[path.name] = asdict(figures) | {"passed": not failed, "failed": failed}
         seconds.append(time.perf_counter() - started)
         tilts.append(plot.ground.tilt_deg)
         for name, result in results.items():
@@ -86,7 +115,7 @@ def main(params: Params) -> None:
         truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
         rows.append({"file": path.name, "frame": frame,
                      "date": flights.loc[path.name, "date"] if known else pd.NaT,
-                     "points": len(points)})
+                     "points": len(points), "quality_passed": not failed})
         progress.advance()
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]
@@ -98,7 +127,9 @@ def main(params: Params) -> None:
     percentile_table = pd.DataFrame(percentile_rows, index=[
         r["file"] if pd.isna(r["date"]) else str(pd.Timestamp(r["date"]).date()) for r in rows])
     metrics: dict[str, object] = {
-        "clouds": len(files), "statistic": best,
+        "clouds": len(files), "statistic": best, "quality": quality,
+        "flagged": sorted(name for name, q in quality.items() if not q["passed"]),
+        "crs": None if placed.crs_wkt is None else _crs_name(placed.crs_wkt),
         "heightmap": by_statistic.get(best, {}), "by_statistic": by_statistic,
         "percentiles": percentile_table.to_dict(orient="index"),
         "ground_tilt_deg": float(np.mean(tilts)),
@@ -131,6 +162,11 @@ def main(params: Params) -> None:
         stack.flush()
         del stack
         write_parquet(pd.DataFrame(rows).assign(statistic=best), out / "index.parquet")
+        write_json(placed.to_json(), out / GEOREFERENCE_FILE)
+        (out / "geotiff").mkdir()
+        for path, heights in zip(files, processed[best], strict=True):
+            write_geotiff(out / "geotiff" / f"{path.stem}.tif", heights[None], grid, placed,
+                          [f"{path.name}: {best} height above ground"])
         write_json(metrics, outputs.path(catalog.PERCEPTION_METRICS))
         plots = outputs.path(catalog.PERCEPTION_FIGURES)
         plots.mkdir()
@@ -146,6 +182,12 @@ def main(params: Params) -> None:
             flat_metrics(metrics) | {"seconds_per_cloud": float(np.mean(seconds))},
             artifacts=[catalog.PERCEPTION_METRICS,
                        *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
+
+
+def _crs_name(wkt: str) -> str:
+    import pyproj
+
+    return pyproj.CRS.from_wkt(wkt).name
 
 
 def forecast_from_flights(params: Params, index: pd.DataFrame, heights: np.ndarray,

@@ -196,6 +196,9 @@ def test_the_oracle_hands_out_robots_in_order_and_refuses_broken_plans():
         ({"variance": "nan"}, "variance maps: 1 values are NaN or infinite"),
         ({"variance": "negative"}, "variance maps: 1 values are negative"),
         ({"variance": "shape"}, "differ in shape"),
+        ({"mean": "nan"}, r"mean maps: 1 values are NaN or infinite \(first at day, row, col "
+                          r"\(2, 0, 1\)\)"),
+        ({"mean": "inf"}, "mean maps: 1 values are NaN or infinite"),
         ({"robots": 1}, "need at least as many robots"),
     ],
 )
@@ -211,6 +214,8 @@ def test_bad_instances_are_clear_errors(change, message):
         variance[0, 2, 1] = -1.0
     if change.get("variance") == "shape":
         mean = mean[:, :2]
+    if "mean" in change:
+        mean[2, 0, 1] = float(change["mean"])
     with pytest.raises(PlanningError, match=message):
         Instance(mean, variance, Robots(np.ones(robots), np.ones(robots)),
                  Budget(per_day, days), 0.1)

@@ -291,6 +291,8 @@ class PlotHeights:
     cells: np.ndarray               # flat map cell of each kept point
     heights_m: np.ndarray           # heights above the ground of the plot's kept points
     ground_noise_m: float           # std of perimeter heights about the ground
+    perimeter_xy: np.ndarray        # (n, 2) the perimeter points the ground was fitted on
+    plot_points: int                # points in the plot before the ground cut
 
 
 @dataclass(frozen=True)
@@ -327,10 +329,19 @@ def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m
     ground_noise = float(np.std(ground.height(perimeter)))
     plot_points = cropped[in_plot]
     heights = ground.height(plot_points)
+    if len(plot_points) == 0:
+        raise PointCloudError("no points inside the plot, only on its perimeter")
+    total = len(plot_points)
     if ground_sigmas is not None:
         keep = heights >= ground_sigmas * ground_noise
+        if not keep.any():
+            raise PointCloudError(
+                f"every one of the {total} plot points lies within {ground_sigmas:g} x "
+                f"{1000 * ground_noise:.1f} mm of the ground and was removed as ground: the "
+                "plot is bare, or perceive.ground_sigmas is too high")
         plot_points, heights = plot_points[keep], heights[keep]
-    return PlotHeights(ground, grid.cells(plot_points), heights, ground_noise)
+    return PlotHeights(ground, grid.cells(plot_points), heights, ground_noise,
+                       perimeter[:, :2].copy(), total)
 
 
 def heightmap(plot: PlotHeights, grid: FieldGrid, statistic: str | float) -> Heightmap:

@@ -71,6 +71,11 @@ class Instance:
         bad = ~np.isfinite(variance)
         if bad.any():
             raise PlanningError(f"variance maps: {int(bad.sum())} values are NaN or infinite")
+        bad_mean = ~np.isfinite(np.asarray(self.mean_mm))
+        if bad_mean.any():
+            raise PlanningError(f"mean maps: {int(bad_mean.sum())} values are NaN or infinite "
+                                f"(first at day, row, col "
+                                f"{tuple(int(i) for i in np.argwhere(bad_mean)[0])})")
         if (variance < 0).any():
             raise PlanningError(f"variance maps: {int((variance < 0).sum())} values are "
                                 f"negative (min {variance.min():g})")

@@ -1,0 +1,156 @@
+"""Putting the field on the map: the plot's placement in the clouds' CRS (from params or a
+GeoJSON outline), the CRS checks, GeoTIFF heightmaps and WGS 84 coordinates for plans.
+
+The placement found by `perceive` is written beside its heightmaps (`georeference.json`), so
+`pasture plan` puts plans on the same spot; with no CRS anywhere, everything stays in local
+metres and files say so in their names.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from adapters.params import PlotParams
+from pasture.errors import InputError
+from pasture.grid import FieldGrid
+from pasture.perception.placement import PlacementError, PlotFrame, raster_view
+
+GEOREFERENCE_FILE = "georeference.json"
+
+
+@dataclass(frozen=True)
+class Georeference:
+    """The plot frame in CRS coordinates and the CRS (WKT; None: local metres)."""
+
+    frame: PlotFrame
+    crs_wkt: str | None
+
+    def to_json(self) -> dict[str, object]:
+        return {"frame": asdict(self.frame), "crs_wkt": self.crs_wkt}
+
+    @classmethod
+    def from_json(cls, data: dict) -> Georeference:
+        return cls(PlotFrame(**data["frame"]), data["crs_wkt"])
+
+
+def _crs(text: str, source: str):
+    import pyproj
+
+    try:
+        return pyproj.CRS.from_user_input(text)
+    except pyproj.exceptions.CRSError as exc:
+        raise InputError(source, f"not a CRS pyproj knows ({' '.join(str(exc).split())})") \
+            from None
+
+
+def check_metric_crs(crs_wkt: str, source: str) -> None:
+    """Heights and cells are metres: refuse geographic CRSs and axes in other units (feet),
+    which would scale every height silently."""
+    crs = _crs(crs_wkt, source)
+    if crs.is_geographic:
+        raise InputError(source, f"the cloud's CRS {crs.name!r} is geographic (degrees); "
+                         "reproject the cloud to a projected CRS in metres (e.g. UTM)")
+    units = {axis.unit_name for sub in (crs.sub_crs_list or [crs]) for axis in sub.axis_info}
+    other = sorted(unit for unit in units if unit not in ("metre", "meter"))
+    if other:
+        raise InputError(source, f"the cloud's CRS {crs.name!r} has axes in {', '.join(other)}; "
+                         "heights and the grid are metres: reproject the cloud to metres")
+
+
+def resolve(plot: PlotParams, grid: FieldGrid, cloud_crs: str | None,
+            source: str) -> Georeference:
+    """The plot's placement for a cloud with CRS `cloud_crs` (None: the file carries none)."""
+    crs_wkt = cloud_crs
+    if plot.crs is not None:
+        stated = _crs(plot.crs, "params.yaml perceive.plot.crs")
+        if cloud_crs is not None and not stated.equals(_crs(cloud_crs, source),
+                                                       ignore_axis_order=True):
+            raise InputError(source, f"the cloud's CRS {_crs(cloud_crs, source).name!r} is not "
+                             f"perceive.plot.crs {stated.name!r}")
+        crs_wkt = crs_wkt or stated.to_wkt()
+    if crs_wkt is not None:
+        check_metric_crs(crs_wkt, source)
+    if plot.outline is None:
+        return Georeference(PlotFrame(plot.origin_m[0], plot.origin_m[1], plot.rotation_deg),
+                            crs_wkt)
+    corners = read_outline(Path(plot.outline), crs_wkt)
+    try:
+        return Georeference(PlotFrame.from_outline(corners, grid), crs_wkt)
+    except PlacementError as exc:
+        raise InputError(plot.outline, str(exc)) from None
+
+
+def read_outline(path: Path, target_crs: str | None) -> np.ndarray:
+    """The exterior ring of the one Polygon in a GeoJSON file, in `target_crs`. RFC 7946 files
+    are WGS 84 longitude/latitude; a legacy `crs` member names another CRS."""
+    import pyproj
+
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(str(path), "no such plot outline (perceive.plot.outline)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(str(path), f"not JSON ({exc})") from None
+    features = data.get("features", [data]) if isinstance(data, dict) else []
+    geometries = [f.get("geometry", f) for f in features if isinstance(f, dict)]
+    polygons = [g for g in geometries if isinstance(g, dict) and g.get("type") == "Polygon"]
+    if len(polygons) != 1:
+        raise InputError(str(path), f"expected one Polygon (the plot), found {len(polygons)}")
+    ring = np.asarray(polygons[0]["coordinates"][0], np.float64)[:, :2]
+    named = data.get("crs", {}).get("properties", {}).get("name") if isinstance(data, dict) \
+        else None
+    source_crs = _crs(named, str(path)) if named else pyproj.CRS.from_epsg(4326)
+    if target_crs is None:
+        if named is None:
+            raise InputError(str(path), "the outline is WGS 84 (RFC 7946) but the clouds carry "
+                             "no CRS; set perceive.plot.crs to the clouds' CRS")
+        return ring
+    transformer = pyproj.Transformer.from_crs(source_crs, _crs(target_crs, str(path)),
+                                              always_xy=True)
+    x, y = transformer.transform(ring[:, 0], ring[:, 1])
+    return np.column_stack([x, y])
+
+
+def to_wgs84(xy: np.ndarray, georeference: Georeference) -> np.ndarray:
+    """Plot-frame metres to WGS 84 longitude, latitude (RFC 7946 order)."""
+    import pyproj
+
+    if georeference.crs_wkt is None:
+        raise ValueError("no CRS: the plot is in local metres")
+    mapped = georeference.frame.to_cloud(xy)
+    transformer = pyproj.Transformer.from_crs(pyproj.CRS.from_wkt(georeference.crs_wkt),
+                                              pyproj.CRS.from_epsg(4326), always_xy=True)
+    lon, lat = transformer.transform(mapped[:, 0], mapped[:, 1])
+    return np.column_stack([lon, lat])
+
+
+def write_geotiff(path: Path, bands: np.ndarray, grid: FieldGrid, georeference: Georeference,
+                  descriptions: list[str]) -> None:
+    """(k, rows, cols) maps in mm as a k-band float32 GeoTIFF on the plot's spot: the CRS and
+    the affine transform of the plot frame (north-up when the rotation is 0)."""
+    import rasterio
+    from affine import Affine
+
+    bands = np.asarray(bands, np.float32)
+    raster = raster_view(bands)
+    profile = {"driver": "GTiff", "width": raster.shape[2], "height": raster.shape[1],
+               "count": raster.shape[0], "dtype": "float32", "nodata": np.nan,
+               "transform": Affine(*georeference.frame.raster_transform(grid)),
+               "crs": georeference.crs_wkt, "compress": "deflate"}
+    with rasterio.Env(GTIFF_SRS_SOURCE="EPSG"), rasterio.open(path, "w", **profile) as out:
+        out.write(raster)
+        for band, text in enumerate(descriptions, start=1):
+            out.set_band_description(band, text)
+        out.update_tags(units="mm")
+
+
+def field_georeference(plot: PlotParams, grid: FieldGrid, perceived: Path) -> Georeference:
+    """Where the field is: the placement the last `perceive` run found (`perceived`, its
+    georeference.json), else `perceive.plot` as params give it."""
+    if perceived.exists():
+        return Georeference.from_json(json.loads(perceived.read_text()))
+    return resolve(plot, grid, None, "params.yaml perceive.plot")
