@@ -210,6 +210,7 @@ stages:
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/figures.py
+      - adapters/georeference.py
       - adapters/model_store.py
       - adapters/params.py
       - adapters/pointclouds.py
