@@ -6,7 +6,7 @@
     pasture env                      shell exports of the hermetic environment
     pasture profile paper            `dvc exp run -S` arguments of profiles/paper.yaml
     pasture plan --origin 2020-07-01 --days 6 --per-day 16 --out plans/0701
-                                     a deployment plan for the forecast from a day (CSV, GeoJSON)
+                                     a deployment plan and its forecast maps for a day
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
                       help="waiting penalty (default: the first plan.paper.w1)")
     plan.add_argument("--team", type=Path, default=None,
                       help="CSV of robots (noise_mm, cost); default: a random team per params")
-    plan.add_argument("--out", type=Path, required=True, help="folder for plan.csv, plan.geojson")
+    plan.add_argument("--out", type=Path, required=True, help="folder for the plan files")
     args = parser.parse_args(argv)
 
     if args.command == "env":

@@ -152,3 +152,191 @@ def test_generated_bad_flights_are_refused(field_project, capsys, name):
     code, err = run_stage(perceive, capsys)
     assert code == 2 and fragment in err, err
     assert err.count("\n") == 1 and not (field_project / catalog.PERCEPTION).exists()
+
+
+# every real cloud of the corpus through `perceive` on the default 10 m plot at (0, 0)
+REAL_CLOUD_OUTCOMES = {
+    "las/1_4_w_evlr.laz": "has axes in US survey foot; heights and the grid are metres",
+    "las/autzen.las": "LAS scale 0.01 m is coarser than the 0.001 m allowed",
+    "las/file_with_both_wkt_and_geotiff_vlrs.las": "'NAD83_2011_Nebraska_ft' has axes in US",
+    "las/simple1_3.las": "no points within the plot and its 1 m margin: the cloud spans x "
+                         "-235434.52..-234935.84, y 5800843.14..5800946.25; the plot spans x "
+                         "-1.00..11.00",
+    "las/simple1_4.las": "'Geographic Coordinate System' is geographic (degrees)",
+    "las/test1_4.las": "'NAD83(HARN) / New Mexico Central (ftUS)' has axes in US survey foot",
+    "las/vegetation_1_3.las": "no points within the plot and its 1 m margin: the cloud spans x "
+                              "-98451.21..-98447.45",
+    "ply/open3d_test_sample_ascii.ply": "no perimeter points",
+    "ply/pdal_simple_text.ply": "perimeter points: 1 points, a plane needs at least 3",
+    "ply/pdal_text_extradim.ply": "no points within the plot",
+    "ply/trimesh_metadata.ply": "no perimeter points",
+}
+SCALE_REFUSED = ["extrabytes.las", "plane.laz", "simple.copc.laz", "simple.las", "simple.laz",
+                 "simple1_1.las", "unregistered_extra_bytes.las"]
+REAL_CLOUD_OUTCOMES |= {f"las/{name}": "LAS scale 0.01 m is coarser" for name in SCALE_REFUSED}
+
+
+def run_one_cloud(root: Path, relative: str, capsys, **perceive_params) -> tuple[int, str]:
+    folder = root / ("in-" + relative.replace("/", "-").replace(".", "-"))
+    folder.mkdir()
+    shutil.copy(DATA / relative, folder / Path(relative).name)
+    set_params(root, perceive={"input_dir": folder.name, **perceive_params})
+    return run_stage(perceive, capsys)
+
+
+def test_every_real_cloud_is_read_or_refused_with_its_reason(field_project, capsys):
+    assert sorted(REAL_CLOUD_OUTCOMES) == sorted(
+        f"{p.parent.name}/{p.name}" for p in [*DATA.glob("las/*"), *DATA.glob("ply/*")])
+    for relative, fragment in sorted(REAL_CLOUD_OUTCOMES.items()):
+        code, err = run_one_cloud(field_project, relative, capsys)
+        assert code == 2 and fragment in err, (relative, err)
+        assert err.startswith("error: ") and err.count("\n") == 1
+    assert not (field_project / catalog.PERCEPTION).exists()
+
+
+def test_real_clouds_placed_on_a_plot_inside_them(field_project, capsys):
+    """Placed where they have points, at their 1 cm scale: a flat plane is all ground; a
+    vegetation cloud has no bare perimeter, so its ground fit is refused by the gates."""
+    from pasture.grid import FieldGrid
+    from tests.field_project import write_heightmaps
+
+    write_heightmaps(field_project, FieldGrid(10, 10, 1.0, 1.0))
+    plot = {"origin_m": [1423215.14, 4189097.1], "rotation_deg": 0.0, "outline": None,
+            "crs": None}
+    code, err = run_one_cloud(field_project, "las/plane.laz", capsys, max_las_scale_m=0.01,
+                              crop_margin_m=0.5, plot=plot)
+    assert code == 2 and "every one of the 6948 plot points lies within 4 x 8.2 mm" in err
+    write_heightmaps(field_project, FieldGrid(20, 40, 2.0, 4.0))
+    plot["origin_m"] = [-98450.3, -55974.4]
+    code, err = run_one_cloud(field_project, "las/vegetation_1_3.las", capsys,
+                              max_las_scale_m=0.01, crop_margin_m=0.5, plot=plot,
+                              ground_sigmas=None)
+    assert code == 2 and "refused by the quality gates: " in err and "ground residual" in err
+
+
+def test_a_cloud_crs_that_contradicts_params_is_refused(field_project, capsys):
+    import pyproj
+
+    write_flights(field_project / "utm", {"day0.laz": to_map(
+        flight_points(true_fields()[0], 0), UTM_ORIGIN, 0.0)},
+        crs_wkt=pyproj.CRS.from_user_input(UTM_15N).to_wkt())
+    set_params(field_project, perceive={"input_dir": "utm", "plot": {
+        "origin_m": list(UTM_ORIGIN), "rotation_deg": 0.0, "outline": None,
+        "crs": "EPSG:32614"}})
+    code, err = run_stage(perceive, capsys)
+    assert code == 2 and "the cloud's CRS 'WGS 84 / UTM zone 15N' is not perceive.plot.crs " \
+                         "'WGS 84 / UTM zone 14N'" in err
+
+
+# --- weather: the real .met corpus and bad files through the `weather` stage --------------------
+REAL_MET = {  # file: (first date, latitude, estimated columns, ignored columns)
+    "daymet_ames_test.met": ("2000-01-01", 42.03534, [], []),
+    "hamilton.met": ("2020-01-01", -37.6486, [], ["code"]),
+    "iem_ia0200.met": ("1989-01-01", 42.0, ["vp"], []),
+    "merredin_ppd.met": ("1975-01-01", -31.4769, ["vp"], []),
+    "roma.met": ("2020-01-01", -26.5477, [], ["code"]),
+    "weaana_demo3.met": ("2020-03-03", -33.05, ["vp"], []),
+}
+
+
+def test_every_real_weather_file_goes_through_the_weather_stage(field_project, capsys):
+    import pandas as pd
+
+    folder = field_project / "weather"
+    shutil.copytree(DATA / "weather", folder)
+    (folder / "roma.met").rename(folder / "roma.MET")           # the extension in any case
+    set_params(field_project, weather={"input_dir": "weather"})
+    code, err = run_stage(weather, capsys)
+    assert code == 0, err
+    metrics = json.loads((field_project / catalog.WEATHER_METRICS).read_text())
+    assert metrics["sites"] == sorted(Path(name).stem for name in REAL_MET)
+    table = pd.read_parquet(field_project / catalog.WEATHER)
+    for name, (first, latitude, estimated, ignored) in REAL_MET.items():
+        site = metrics["per_site"][Path(name).stem]
+        assert (site["latitude"], site["estimated"], site["ignored_columns"]) == (
+            latitude, estimated, ignored), name
+        days = table[table["site"] == Path(name).stem]
+        assert len(days) == 100 and str(days["date"].iloc[0].date()) == first
+        assert days[["radn", "maxt", "mint", "rain", "vp"]].notna().all().all()
+    assert metrics["per_site"]["iem_ia0200"]["longitude"] is None     # absent: null, not NaN
+
+
+def bad_met(name: str) -> str:
+    """A real file made bad in one way: its text with one change."""
+    hamilton = (DATA / "weather" / "hamilton.met").read_text().splitlines()
+    first_row = next(i for i, line in enumerate(hamilton) if line.startswith("2020   1 "))
+    changes = {
+        "fahrenheit.met": lambda lines: [line.replace("(oC)  (oC)", "(oF)  (oF)")
+                                         for line in lines],
+        "inverted.met": lambda lines: lines[:first_row] + [
+            "2020   1   29.9   4.9  26.5   0.0   7.1  10.7 400020"] + lines[first_row + 1:],
+        "repeated.met": lambda lines: lines[:first_row + 1] + lines[first_row:],
+        "short-row.met": lambda lines: lines[:first_row] + ["2020 1 29.9"]
+                                        + lines[first_row + 1:],
+        "no-rain.met": lambda lines: [line.replace(" rain", " rian") for line in lines],
+    }
+    return "\n".join(changes[name](hamilton)) + "\n"
+
+
+BAD_MET = {
+    "fahrenheit.met": "column 'maxt': unit (oF) is not degC or one of its spellings",
+    "inverted.met": "1 day-level defects: line 24 (2020-01-01): mint 26.5 > maxt 4.9",
+    "repeated.met": "1 day-level defects: line 25 (2020-01-01): date 2020-01-01 repeats",
+    "short-row.met": "expected 9 values (year day radn maxt mint rain evap vp code), got 3",
+    "no-rain.met": "missing required columns ['rain']",
+    "binary.met": "not a UTF-8 text file",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_MET))
+def test_bad_weather_files_end_the_stage_with_one_line(field_project, capsys, name):
+    folder = field_project / "bad-weather"
+    folder.mkdir()
+    if name == "binary.met":
+        (folder / name).write_bytes(bytes(range(256)))
+    else:
+        (folder / name).write_text(bad_met(name))
+    set_params(field_project, weather={"input_dir": "bad-weather"})
+    code, err = run_stage(weather, capsys)
+    assert code == 2 and BAD_MET[name] in err, err
+    assert err.count("\n") == 1 and not (field_project / catalog.WEATHER).exists()
+
+
+def test_repair_lets_a_defective_file_through_and_lists_the_days(field_project, capsys):
+    folder = field_project / "repairable"
+    folder.mkdir()
+    (folder / "inverted.met").write_text(bad_met("inverted.met"))
+    set_params(field_project, weather={"input_dir": "repairable", "repair": "swap"})
+    assert run_stage(weather, capsys)[0] == 0
+    metrics = json.loads((field_project / catalog.WEATHER_METRICS).read_text())
+    assert metrics["repaired_days"] == 1
+    assert metrics["per_site"]["inverted"]["repaired"] == [
+        {"action": "swapped", "date": "2020-01-01", "line": 24,
+         "problem": "mint 26.5 > maxt 4.9"}]
+
+
+# --- APSIM outputs through the `growth` stage ---------------------------------------------------
+BAD_APSIM = {
+    "apsimngpy-maize-harvest.db": "a median 3",
+    "corrupt.db": "not a readable APSIM DataStore (sqlite: file is not a database)",
+    "garbage.csv": "not a readable CSV export",
+    "missing.db": "APSIM output not found",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_APSIM))
+def test_bad_apsim_outputs_end_the_growth_stage_with_one_line(field_project, capsys, name):
+    path = field_project / name
+    if name == "apsimngpy-maize-harvest.db":
+        shutil.copy(DATA / "apsim" / name, path)
+    elif name == "corrupt.db":
+        path.write_bytes(b"\x00" * 4096)
+    elif name == "garbage.csv":
+        path.write_bytes(bytes(range(256)) * 3)
+    columns = {"date": "Clock.Today", "green_dm_kg_ha": "Maize.AboveGround.Wt",
+               "harvested_kg_ha": None, "lai": None, "site": "SimulationName"}
+    set_params(field_project, growth={"backend": "apsim", "apsim": {
+        "path": name, "table": "Report", "checkpoint": "Current", "columns": columns}})
+    code, err = run_stage(growth, capsys)
+    assert code == 2 and BAD_APSIM[name] in err, err
+    assert err.count("\n") == 1 and not (field_project / catalog.YIELDS).exists()

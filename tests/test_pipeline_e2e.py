@@ -428,7 +428,7 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
         assert (project / "plots/plan" / plot).read_bytes()[:4] == b"\x89PNG"
 
 
-def test_pasture_plan_writes_a_deployment_plan_as_csv_and_geojson(project):
+def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     project, env, home = project
     command = [sys.executable, "-m", "flows.cli", "plan", "--origin", "2020-06-10", "--days",
                "2", "--per-day", "4", "--out", "plans/0610"]
@@ -440,9 +440,16 @@ def test_pasture_plan_writes_a_deployment_plan_as_csv_and_geojson(project):
     assert ((table["x_m"] > 0) & (table["x_m"] < 12) & (table["y_m"] > 0)
             & (table["y_m"] < 10)).all()
     assert (pd.to_datetime(table["date"]) > pd.Timestamp("2020-06-10")).all()
-    features = json.loads((project / "plans/0610/plan.geojson").read_text())["features"]
+    # the simulated field has no CRS: local metres, in a file no GIS takes for GeoJSON
+    assert not (project / "plans/0610/plan.geojson").exists()
+    features = json.loads((project / "plans/0610/plan.local.json").read_text())["features"]
     np.testing.assert_allclose([f["geometry"]["coordinates"] for f in features],
                                table[["x_m", "y_m"]].to_numpy(), atol=1e-4)
+    import rasterio
+
+    with rasterio.open(project / "plans/0610/forecast_std.tif") as tif:
+        assert tif.count == 3 and tif.shape == (20, 24) and tif.crs is None
+        assert tif.descriptions[0] > "2020-06-10" and (tif.read() > 0).all()
     team = project / "team.csv"
     team.write_text("noise_mm,speed\n1.0,2.0\n")
     bad = subprocess.run([*command[:-1], "plans/bad", "--team", str(team)], cwd=project,
