@@ -152,7 +152,8 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
     min_perimeter_spread: 0.5     # perimeter's smallest principal spread / the plot's
     min_kept_share: 0.05          # plot points kept after the ground cut
     min_occupied_share: 0.3       # map cells with points before filling
-    max_ground_residual_mm: 25.0  # RMS of perimeter heights about the ground fit
+    max_ground_residual_mm: 50.0  # RMS of perimeter heights about the ground fit (a mowed
+                                  # ring of 3 cm grass: about 28)
   on_bad_flight: refuse           # refuse (exit 2 naming the flight) | flag (keep, marked)
   statistics: [max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights; the best is kept
   fit: least_squares              # least_squares (paper) | orthogonal | ransac | cloth (CSF)

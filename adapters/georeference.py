@@ -36,6 +36,13 @@ class Georeference:
     def from_json(cls, data: dict) -> Georeference:
         return cls(PlotFrame(**data["frame"]), data["crs_wkt"])
 
+    def same_place(self, other: Georeference) -> bool:
+        """The same frame in the same CRS, however each file spells its CRS."""
+        if self.frame != other.frame or (self.crs_wkt is None) != (other.crs_wkt is None):
+            return False
+        return self.crs_wkt is None or _crs(self.crs_wkt, "").equals(
+            _crs(other.crs_wkt, ""), ignore_axis_order=True)
+
 
 def _crs(text: str, source: str):
     import pyproj

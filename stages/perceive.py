@@ -39,17 +39,13 @@ from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_j
 from adapters.tracking import flat_metrics, log_run
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import score_forecasts_from_inputs
+from pasture.perception.flight import process_flight
 from pasture.perception.processing import (
     PointCloudError,
-    check_points,
     growth_errors,
     growth_percentile_table,
-    heightmap,
     heightmap_errors,
-    plot_heights,
 )
-from pasture.perception.placement import miss_message
-from pasture.perception.quality import flight_quality
 from pasture.prediction.sequences import calendar_days
 
 
@@ -64,8 +60,9 @@ def main(params: Params) -> None:
                else pd.DataFrame())
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     grid = maps.grid
-    statistics = [s if s == "max" else float(s) for s in settings.statistics]
-    names = [s if s == "max" else f"p{s:g}" for s in statistics]
+    statistics = {s if s == "max" else f"p{float(s):g}": s if s == "max" else float(s)
+                  for s in settings.statistics}
+    names = list(statistics)
     gates = settings.quality.build()
     processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
     middle = len(files) // 2
@@ -77,45 +74,40 @@ def main(params: Params) -> None:
         started = time.perf_counter()
         cloud = read_cloud(path, settings.max_las_scale_m, settings.max_points)
         georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path))
-        if placed is not None and georeference != placed:
+        if placed is not None and not georeference.same_place(placed):
             raise InputError(str(path), "its CRS differs from the first flight's; every flight "
                              "of a run must share one CRS")
         placed = georeference
         try:
-            check_points(cloud.points)
-            if (miss := miss_message(cloud.points, georeference.frame, grid,
-                                     settings.crop_margin_m)) is not None:
-                raise PointCloudError(miss)
-            points = georeference.frame.to_plot(cloud.points)
             with native_stdout_silenced():
-                plot = plot_heights(points, grid, fit=settings.fit,
-                                    crop_margin_m=settings.crop_margin_m,
-                                    ground_sigmas=settings.ground_sigmas)
-            results = {name: heightmap(plot, grid, statistic)
-                       for name, statistic in zip(names, statistics, strict=True)}
+                flight = process_flight(cloud.points, georeference.frame, grid, statistics,
+                                        gates, fit=settings.fit,
+                                        crop_margin_m=settings.crop_margin_m,
+                                        ground_sigmas=settings.ground_sigmas)
         except PointCloudError as exc:
             raise InputError(str(path), str(exc)) from None
-        figures = flight_quality(plot, grid)
-        failed = gates.failures(figures)
-        if failed and settings.on_bad_flight == "refuse":
-            raise InputError(str(path), f"flight refused by the quality gates: {'; '.join(failed)}"
-                             " (perceive.quality; perceive.on_bad_flight: flag keeps it)")
-        quality[path.name] = asdict(figures) | {"passed": not failed, "failed": failed}
+        if flight.failures and settings.on_bad_flight == "refuse":
+            raise InputError(str(path), "flight refused by the quality gates: "
+                             f"{'; '.join(flight.failures)} (perceive.quality; "
+                             "perceive.on_bad_flight: flag keeps it)")
+        quality[path.name] = asdict(flight.quality) | {"passed": not flight.failures,
+                                                       "failed": flight.failures}
         seconds.append(time.perf_counter() - started)
-        tilts.append(plot.ground.tilt_deg)
-        for name, result in results.items():
+        tilts.append(flight.quality.tilt_deg)
+        for name, result in flight.maps.items():
             processed[name].append(result.processed_m * 1000)
-        heights_mm = plot.heights_m * 1000
+        heights_mm = flight.plot.heights_m * 1000
         percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
                                 for p in settings.percentiles})
         if position == middle:
-            figure_cloud = (points, heights_mm, {n: r.raw_m * 1000 for n, r in results.items()})
+            figure_cloud = (flight.points, heights_mm,
+                            {n: r.raw_m * 1000 for n, r in flight.maps.items()})
         known = path.name in flights.index
         frame = int(flights.loc[path.name, "frame"]) if known else -1
         truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
         rows.append({"file": path.name, "frame": frame,
                      "date": flights.loc[path.name, "date"] if known else pd.NaT,
-                     "points": len(points), "quality_passed": not failed})
+                     "points": len(flight.points), "quality_passed": not flight.failures})
         progress.advance()
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]

@@ -340,3 +340,18 @@ def test_bad_apsim_outputs_end_the_growth_stage_with_one_line(field_project, cap
     code, err = run_stage(growth, capsys)
     assert code == 2 and BAD_APSIM[name] in err, err
     assert err.count("\n") == 1 and not (field_project / catalog.YIELDS).exists()
+
+
+def test_flights_of_one_run_share_one_crs(field_project, capsys):
+    import pyproj
+
+    folder = field_project / "mixed"
+    points = to_map(flight_points(true_fields()[0], 0), UTM_ORIGIN, 0.0)
+    write_flights(folder, {"day0.laz": points}, crs_wkt=pyproj.CRS.from_epsg(32615).to_wkt())
+    write_flights(field_project / "other", {"day1.laz": points},
+                  crs_wkt=pyproj.CRS.from_epsg(32614).to_wkt())
+    shutil.copy(field_project / "other" / "day1.laz", folder / "day1.laz")
+    set_params(field_project, perceive={"input_dir": "mixed", "plot": {
+        "origin_m": list(UTM_ORIGIN), "rotation_deg": 0.0, "outline": None, "crs": None}})
+    code, err = run_stage(perceive, capsys)
+    assert code == 2 and "day1.laz: its CRS differs from the first flight's" in err
