@@ -21,6 +21,7 @@ def site_facts(path: Path, item: MetData) -> dict[str, object]:
         "tav": round(climate.tav, 3), "amp": round(climate.amp, 3),
         "tav_header": climate.header.get("tav"), "amp_header": climate.header.get("amp"),
         "filled_days": climate.filled_days, "estimated": list(climate.estimated),
+        "absent": [name for name in UNITS if name not in item.table.columns],
         "ignored_columns": list(climate.ignored_columns),
         "repaired_days": len(climate.repaired),
         "repaired": [asdict(day) for day in climate.repaired],

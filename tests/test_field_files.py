@@ -259,6 +259,7 @@ def test_every_real_weather_file_goes_through_the_weather_stage(field_project, c
         assert len(days) == 100 and str(days["date"].iloc[0].date()) == first
         assert days[["radn", "maxt", "mint", "rain", "vp"]].notna().all().all()
     assert metrics["per_site"]["iem_ia0200"]["longitude"] is None     # absent: null, not NaN
+    assert metrics["per_site"]["hamilton"]["absent"] == ["wind", "swe"]
 
 
 def bad_met(name: str) -> str:
