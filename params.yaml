@@ -147,6 +147,8 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
                                   # clockwise from the origin (replaces origin_m, rotation_deg)
     crs: null                     # the clouds' CRS where their files carry none (EPSG:32615)
   max_points: 50000000            # refuse larger clouds (thin or tile them)
+  read_timeout_s: 300.0           # a file that takes longer to read is refused (a worker
+                                  # process reads each file, so a crash in it is an error too)
   quality:                        # per-flight gates, reported in metrics/perception.json
     max_tilt_deg: 10.0            # ground plane tilt
     min_perimeter_spread: 0.5     # perimeter's smallest principal spread / the plot's

@@ -432,6 +432,7 @@ class PerceiveParams(Section):
     ground_sigmas: float | None = Field(ge=0)
     max_las_scale_m: float = Field(gt=0)
     max_points: int = Field(ge=1)
+    read_timeout_s: float = Field(gt=0)
     quality: QualityParams
     on_bad_flight: Literal["refuse", "flag"]
     percentiles: list[float]

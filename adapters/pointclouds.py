@@ -4,14 +4,17 @@ real flights, and read so that a broken file is a clear error naming it, never a
 Before a library sees a file its header is checked against the file's size (a header claiming a
 billion VLRs or points is refused at once); every failure of laspy or lazrs, Rust panics
 included, becomes an `InputError`. PLY is read here (ascii and binary), and must have float
-x, y, z. Coordinates are metres; LAS stores them as integers at a scale, so the scale must be
+x, y, z. `BoundedReader` adds a time bound and survives a crash of native code. Coordinates are metres; LAS stores them as integers at a scale, so the scale must be
 fine next to the range noise. A LAS file's CRS (WKT or GeoTIFF keys) is read with it.
 """
 
 from __future__ import annotations
 
 import datetime
+import multiprocessing
 import struct
+from concurrent.futures import ProcessPoolExecutor, TimeoutError
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,6 +79,60 @@ def read_cloud(path: Path, max_scale_m: float, max_points: int) -> Cloud:
     if suffix == ".ply":
         return Cloud(_read_ply(path, max_points), None)
     raise InputError(str(path), f"unknown point-cloud format; expected {', '.join(SUFFIXES)}")
+
+
+def _read_in_worker(path: Path, max_scale_m: float, max_points: int) -> Cloud | str:
+    try:
+        return read_cloud(path, max_scale_m, max_points)
+    except InputError as exc:       # sent back as text: the parent raises it, naming the file
+        return exc.problem
+
+
+class BoundedReader:
+    """`read_cloud` in a worker process that is killed when a file takes more than
+    `timeout_s`: libraries offer no time bound, and a crash in native code (a segfault) ends
+    the worker, not the stage. One worker serves every file (spawned, so it starts clean)."""
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+        self._pool: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> BoundedReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the worker (it is started again by the next `read`)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def read(self, path: Path, max_scale_m: float, max_points: int) -> Cloud:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        future = self._pool.submit(_read_in_worker, path, max_scale_m, max_points)
+        try:
+            result = future.result(timeout=self.timeout_s)
+        except TimeoutError:
+            self._kill()
+            raise InputError(str(path), f"reading took more than {self.timeout_s:g} s "
+                             "(perceive.read_timeout_s): a damaged file, or a cloud to tile") \
+                from None
+        except BrokenProcessPool:
+            self._pool = None
+            raise InputError(str(path), "the point-cloud reader crashed on this file (a fault "
+                             "in laspy, lazrs or the file)") from None
+        if isinstance(result, str):
+            raise InputError(str(path), result)
+        return result
+
+    def _kill(self) -> None:
+        for process in list(getattr(self._pool, "_processes", {}).values()):
+            process.kill()
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = None
 
 
 def check_las_header(path: Path, max_points: int) -> int:

@@ -32,7 +32,7 @@ from adapters.figures import percentile_tables_figure, perception_figures
 from adapters.georeference import GEOREFERENCE_FILE, Georeference, resolve, write_geotiff
 from adapters.model_store import load_trained
 from adapters.params import Params
-from adapters.pointclouds import SUFFIXES, read_cloud
+from adapters.pointclouds import SUFFIXES, BoundedReader
 from adapters.quiet import native_stdout_silenced
 from adapters.stage import Progress, run
 from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
@@ -70,45 +70,46 @@ def main(params: Params) -> None:
     quality: dict[str, dict[str, object]] = {}
     placed: Georeference | None = None
     progress = Progress(len(files), "perceive (clouds)")
-    for position, path in enumerate(files):
-        started = time.perf_counter()
-        cloud = read_cloud(path, settings.max_las_scale_m, settings.max_points)
-        georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path))
-        if placed is not None and not georeference.same_place(placed):
-            raise InputError(str(path), "its CRS differs from the first flight's; every flight "
-                             "of a run must share one CRS")
-        placed = georeference
-        try:
-            with native_stdout_silenced():
-                flight = process_flight(cloud.points, georeference.frame, grid, statistics,
-                                        gates, fit=settings.fit,
-                                        crop_margin_m=settings.crop_margin_m,
-                                        ground_sigmas=settings.ground_sigmas)
-        except PointCloudError as exc:
-            raise InputError(str(path), str(exc)) from None
-        if flight.failures and settings.on_bad_flight == "refuse":
-            raise InputError(str(path), "flight refused by the quality gates: "
-                             f"{'; '.join(flight.failures)} (perceive.quality; "
-                             "perceive.on_bad_flight: flag keeps it)")
-        quality[path.name] = asdict(flight.quality) | {"passed": not flight.failures,
-                                                       "failed": flight.failures}
-        seconds.append(time.perf_counter() - started)
-        tilts.append(flight.quality.tilt_deg)
-        for name, result in flight.maps.items():
-            processed[name].append(result.processed_m * 1000)
-        heights_mm = flight.plot.heights_m * 1000
-        percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
-                                for p in settings.percentiles})
-        if position == middle:
-            figure_cloud = (flight.points, heights_mm,
-                            {n: r.raw_m * 1000 for n, r in flight.maps.items()})
-        known = path.name in flights.index
-        frame = int(flights.loc[path.name, "frame"]) if known else -1
-        truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
-        rows.append({"file": path.name, "frame": frame,
-                     "date": flights.loc[path.name, "date"] if known else pd.NaT,
-                     "points": len(flight.points), "quality_passed": not flight.failures})
-        progress.advance()
+    with BoundedReader(settings.read_timeout_s) as reader:
+        for position, path in enumerate(files):
+            started = time.perf_counter()
+            cloud = reader.read(path, settings.max_las_scale_m, settings.max_points)
+            georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path))
+            if placed is not None and not georeference.same_place(placed):
+                raise InputError(str(path), "its CRS differs from the first flight's; every flight "
+                                 "of a run must share one CRS")
+            placed = georeference
+            try:
+                with native_stdout_silenced():
+                    flight = process_flight(cloud.points, georeference.frame, grid, statistics,
+                                            gates, fit=settings.fit,
+                                            crop_margin_m=settings.crop_margin_m,
+                                            ground_sigmas=settings.ground_sigmas)
+            except PointCloudError as exc:
+                raise InputError(str(path), str(exc)) from None
+            if flight.failures and settings.on_bad_flight == "refuse":
+                raise InputError(str(path), "flight refused by the quality gates: "
+                                 f"{'; '.join(flight.failures)} (perceive.quality; "
+                                 "perceive.on_bad_flight: flag keeps it)")
+            quality[path.name] = asdict(flight.quality) | {"passed": not flight.failures,
+                                                           "failed": flight.failures}
+            seconds.append(time.perf_counter() - started)
+            tilts.append(flight.quality.tilt_deg)
+            for name, result in flight.maps.items():
+                processed[name].append(result.processed_m * 1000)
+            heights_mm = flight.plot.heights_m * 1000
+            percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
+                                    for p in settings.percentiles})
+            if position == middle:
+                figure_cloud = (flight.points, heights_mm,
+                                {n: r.raw_m * 1000 for n, r in flight.maps.items()})
+            known = path.name in flights.index
+            frame = int(flights.loc[path.name, "frame"]) if known else -1
+            truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
+            rows.append({"file": path.name, "frame": frame,
+                         "date": flights.loc[path.name, "date"] if known else pd.NaT,
+                         "points": len(flight.points), "quality_passed": not flight.failures})
+            progress.advance()
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]
     by_statistic = {name: heightmap_errors([processed[name][i] for i in scored],

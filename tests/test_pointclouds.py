@@ -192,3 +192,18 @@ def test_the_same_cloud_and_day_give_the_same_bytes(tmp_path):
     import laspy
 
     assert laspy.read(str(tmp_path / "a.laz")).header.date == day  # not the writing day
+
+
+def test_the_bounded_reader_reads_like_read_cloud_and_stops_a_slow_file(tmp_path):
+    from adapters.pointclouds import BoundedReader
+
+    path = DATA / "las" / "plane.laz"
+    with BoundedReader(timeout_s=120) as reader:
+        cloud = reader.read(path, 0.01, BIG)
+        np.testing.assert_array_equal(cloud.points, read(path, 0.01).points)
+        with pytest.raises(InputError, match="plane.laz: LAS scale 0.01 m is coarser"):
+            reader.read(path, 0.001, BIG)          # an error in the worker, named the same
+    with BoundedReader(timeout_s=1e-3) as reader:
+        with pytest.raises(InputError, match=r"plane.laz: reading took more than 0.001 s "
+                                             r"\(perceive.read_timeout_s\)"):
+            reader.read(path, 0.01, BIG)

@@ -165,6 +165,11 @@ def test_a_date_column_replaces_year_and_day():
         parse(header + "\n".join(rows[:1] + ["2000-13-01 10 20 5 0"]))
 
 
+def test_a_date_column_with_a_year_but_no_day():
+    text = "latitude = 1\nyear date radn maxt mint rain\n2000 2000-01-05 1 2 1 0\n"
+    assert str(parse(text).table["date"].iloc[0].date()) == "2000-01-05"
+
+
 def test_no_units_line_takes_the_line_before_the_data():
     text = "latitude = 1\nsome words here\nyear day radn maxt mint rain\n2001 1 1 2 1 0\n"
     assert parse(text).table["radn"].tolist() == [1.0]

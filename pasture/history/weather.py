@@ -186,8 +186,10 @@ def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_d
     columns = layout.columns
     _check_columns(layout, source)
     used = [n for n in columns if n in UNITS or n in ("year", "day")]
+    by_date = "date" in columns and not {"year", "day"} <= set(columns)
+    used = [n for n in used if not (by_date and n in ("year", "day"))]
     positions = [columns.index(n) for n in used]
-    date_position = columns.index("date") if "date" in columns and "year" not in columns else None
+    date_position = columns.index("date") if by_date else None
     rows: list[list[float]] = []
     dates_text: list[str] = []
     row_lines: list[int] = []
