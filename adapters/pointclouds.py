@@ -4,8 +4,9 @@ real flights, and read so that a broken file is a clear error naming it, never a
 Before a library sees a file its header is checked against the file's size (a header claiming a
 billion VLRs or points is refused at once); every failure of laspy or lazrs, Rust panics
 included, becomes an `InputError`. PLY is read here (ascii and binary), and must have float
-x, y, z. `BoundedReader` adds a time bound and survives a crash of native code. Coordinates are metres; LAS stores them as integers at a scale, so the scale must be
-fine next to the range noise. A LAS file's CRS (WKT or GeoTIFF keys) is read with it.
+x, y, z. `BoundedReader` adds a time bound and survives a crash of native code. Coordinates are
+metres; LAS stores them as integers at a scale, so the scale must be fine next to the range
+noise. A LAS file's CRS (WKT or GeoTIFF keys) is read with it.
 """
 
 from __future__ import annotations

@@ -116,7 +116,8 @@ def test_hostile_las_headers_are_refused_before_laspy_reads(tmp_path):
     simple = DATA / "las" / "simple.las"
     with pytest.raises(InputError, match="claims 1000000000 VLRs; the 0 bytes before the points"):
         read(patched(simple, tmp_path / "vlrs.las", 100, "<I", BIG), 0.01)
-    with pytest.raises(InputError, match="claims 1000000000 points of 34 bytes; the file holds 36210"):
+    with pytest.raises(InputError, match="claims 1000000000 points of 34 bytes; the file "
+                                         "holds 36210"):
         read(patched(simple, tmp_path / "points.las", 107, "<I", BIG), 0.01)
     with pytest.raises(InputError, match="1065 points, more than the 1000 allowed"):
         read(simple, 0.01, max_points=1000)
