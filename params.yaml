@@ -152,10 +152,10 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
   quality:                        # per-flight gates, reported in metrics/perception.json
     max_tilt_deg: 10.0            # ground plane tilt
     min_perimeter_spread: 0.5     # perimeter's smallest principal spread / the plot's
-    min_kept_share: 0.05          # plot points kept after the ground cut
+    min_kept_share: 0.02          # plot points kept after the ground cut (0.12 to 0.65 on
+                                  # the default flights: the cut grows with the overhang)
     min_occupied_share: 0.3       # map cells with points before filling
-    max_ground_residual_mm: 50.0  # RMS of perimeter heights about the ground fit (a mowed
-                                  # ring of 3 cm grass: about 28)
+    max_ground_residual_mm: 25.0  # robust std (MAD) of perimeter heights about the ground
   on_bad_flight: refuse           # refuse (exit 2 naming the flight) | flag (keep, marked)
   statistics: [max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights; the best is kept
   fit: least_squares              # least_squares (paper) | orthogonal | ransac | cloth (CSF)

@@ -292,6 +292,7 @@ class PlotHeights:
     heights_m: np.ndarray           # heights above the ground of the plot's kept points
     ground_noise_m: float           # std of perimeter heights about the ground
     perimeter_xy: np.ndarray        # (n, 2) the perimeter points the ground was fitted on
+    perimeter_heights_m: np.ndarray  # their heights above the ground
     plot_points: int                # points in the plot before the ground cut
 
 
@@ -326,7 +327,8 @@ def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m
         raise PointCloudError(f"no perimeter points: nothing within {crop_margin_m} m outside "
                               "the plot to fit the ground plane on")
     ground = get_ground_fit(fit)(cropped, perimeter)
-    ground_noise = float(np.std(ground.height(perimeter)))
+    perimeter_heights = ground.height(perimeter)
+    ground_noise = float(np.std(perimeter_heights))
     plot_points = cropped[in_plot]
     heights = ground.height(plot_points)
     if len(plot_points) == 0:
@@ -341,7 +343,7 @@ def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m
                 "plot is bare, or perceive.ground_sigmas is too high")
         plot_points, heights = plot_points[keep], heights[keep]
     return PlotHeights(ground, grid.cells(plot_points), heights, ground_noise,
-                       perimeter[:, :2].copy(), total)
+                       perimeter[:, :2].copy(), perimeter_heights, total)
 
 
 def heightmap(plot: PlotHeights, grid: FieldGrid, statistic: str | float) -> Heightmap:

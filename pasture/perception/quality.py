@@ -18,7 +18,7 @@ class FlightQuality:
     perimeter_spread: float         # smallest principal std of the perimeter xy / the plot's
     kept_share: float               # plot points kept after the ground cut
     occupied_share: float           # map cells with at least one kept point, before filling
-    ground_residual_mm: float       # RMS of perimeter heights about the ground
+    ground_residual_mm: float       # robust spread of perimeter heights about the ground
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,13 @@ class QualityGates:
         return [message for failed, message in checks if failed]
 
 
+def robust_std(values: np.ndarray) -> float:
+    """1.4826 x the median absolute deviation: the std of the bulk of the values (exact for a
+    normal sample), blind to the canopy that overhangs the perimeter as the grass grows (which
+    inflates the plain std several-fold) but not to a ground the fit misses."""
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
 def flight_quality(plot: PlotHeights, grid: FieldGrid) -> FlightQuality:
     """The gates' figures for one flight's plot heights."""
     centred = plot.perimeter_xy - plot.perimeter_xy.mean(axis=0)
@@ -58,5 +65,5 @@ def flight_quality(plot: PlotHeights, grid: FieldGrid) -> FlightQuality:
         perimeter_spread=smallest / plot_std,
         kept_share=len(plot.heights_m) / plot.plot_points,
         occupied_share=np.unique(plot.cells).size / (grid.rows * grid.cols),
-        ground_residual_mm=1000 * plot.ground_noise_m,
+        ground_residual_mm=1000 * robust_std(plot.perimeter_heights_m),
     )
