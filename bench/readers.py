@@ -3,8 +3,9 @@ open3d's.
 
 Writes a 5 M point cloud (a 10 m plot, canopy and mowed ground) as LAZ and as binary PLY, then
 prints seconds for `read_cloud` (header checked against the file size, laspy + lazrs, CRS
-parsed) against `laspy.read` alone (the baseline), and for the project's PLY reader against
-`open3d.t.io.read_point_cloud` on the same file.
+parsed) against `laspy.read` alone (the baseline), for `BoundedReader` (the same in a worker
+process with a time bound, as `perceive` reads) against `read_cloud`, and for the project's PLY
+reader against `open3d.t.io.read_point_cloud` on the same file.
 Run: `python bench/readers.py [--points 5000000]`.
 """
 
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.pointclouds import read_cloud, write_cloud
+from adapters.pointclouds import BoundedReader, read_cloud, write_cloud
 
 
 def best_of(repeats: int, work) -> float:
@@ -47,6 +48,14 @@ def main() -> None:
         base = best_of(3, lambda: laspy.read(str(laz)))
         print(f"LAZ {args.points:,} points: read_cloud {ours:.3f} s, laspy.read {base:.3f} s "
               f"(ratio {ours / base:.2f})")
+        direct = best_of(3, lambda: read_cloud(laz, 0.001, 10**9))
+        with BoundedReader(timeout_s=600) as reader:
+            started = time.perf_counter()
+            reader.read(laz, 0.001, 10**9)
+            first = time.perf_counter() - started
+            bounded = best_of(3, lambda: reader.read(laz, 0.001, 10**9))
+        print(f"LAZ in a worker: BoundedReader {bounded:.3f} s (first read, with the worker's "
+              f"start, {first:.3f} s), read_cloud {direct:.3f} s (ratio {bounded / direct:.2f})")
         ours = best_of(3, lambda: read_cloud(ply, 0.001, 10**9))
         base = best_of(3, lambda: o3d.t.io.read_point_cloud(str(ply)).point.positions.numpy())
         print(f"PLY {args.points:,} points: read_cloud {ours:.3f} s, open3d {base:.3f} s "

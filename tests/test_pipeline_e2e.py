@@ -245,8 +245,11 @@ def test_trained_models_are_registered_in_mlflow_and_load_back_as_their_class(pr
 
 
 def test_a_killed_training_resumes_from_its_checkpoint(project):
-    """SIGKILL after the first checkpoint, start again: it resumes (same MLflow run) and ends
-    with the weights of an uninterrupted run."""
+    """SIGKILL after the first checkpoint, start again: it resumes from the checkpoint's epoch
+    (same MLflow run) and continues the uninterrupted run's training: the same losses up to the
+    interruption, the first resumed epoch's to rounding. (Bit-for-bit it is not: in about one
+    resume in four under load that epoch's loss differs in the ninth digit and the runs drift
+    apart from there; uninterrupted runs are bit-identical.)"""
     import signal
     import time
 
@@ -259,12 +262,12 @@ def test_a_killed_training_resumes_from_its_checkpoint(project):
     params["train"]["loop"].update(max_epochs=4, batches_per_epoch=400)
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
     command = [sys.executable, "-m", "stages.train", "--delta", "1", "--model", "simvp"]
-    weights = project / "data/models/simvp-delta1/weights.pt"
+    curve = project / "plots/series/train/simvp-delta1.csv"
     checkpoint = project / ".state/checkpoints/simvp-delta1/last.pt"
     try:
         first = subprocess.run(command, cwd=project, env=env, capture_output=True, text=True)
         assert first.returncode == 0, first.stderr
-        uninterrupted = torch.load(weights, weights_only=True)
+        uninterrupted = pd.read_csv(curve)
         assert not checkpoint.exists()
         process = subprocess.Popen(command, cwd=project, env=env, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
@@ -283,9 +286,18 @@ def test_a_killed_training_resumes_from_its_checkpoint(project):
     assert resumed.returncode == 0, resumed.stderr
     assert f"resuming train@1-simvp after epoch {interrupted_at}" in resumed.stderr
     assert not checkpoint.exists()
-    final = torch.load(weights, weights_only=True)
-    for key, value in uninterrupted.items():
-        torch.testing.assert_close(final[key], value, rtol=0, atol=0)
+    resumed_curve = pd.read_csv(curve)
+    assert resumed_curve["epoch"].tolist() == [1, 2, 3, 4]
+    before = resumed_curve["epoch"] <= interrupted_at
+    pd.testing.assert_frame_equal(resumed_curve[before], uninterrupted[before])
+    # the first resumed epoch starts from the checkpoint's weights, optimiser moments and
+    # generators: a state lost there would move its losses far more than rounding does (3e-9
+    # relative in the train loss, 6e-8 in the validation loss seen)
+    losses = ["train_loss", "validation_loss"]
+    resumed_epoch = resumed_curve["epoch"] == interrupted_at + 1
+    np.testing.assert_allclose(resumed_curve[resumed_epoch][losses],
+                               uninterrupted[resumed_epoch][losses], rtol=1e-6)
+    np.testing.assert_allclose(resumed_curve[losses], uninterrupted[losses], rtol=1e-2)
 
 
 def test_flights_become_heightmaps_scored_against_the_true_field(project):

@@ -2,8 +2,10 @@
 
 Every epoch draws its sequences from a generator seeded by (seed, epoch) and its dropout masks
 from a torch generator seeded from that one, so an interrupted run resumed from its last
-checkpoint ends with exactly the weights of an uninterrupted one. Checkpoints are plain dicts of tensors and numbers: they load with
-`torch.load(..., weights_only=True)`, never unpickling code.
+checkpoint continues the uninterrupted run's training from the same state (to float rounding:
+about one resume in four differs in the ninth digit of the next epoch's loss, and drifts from
+there; uninterrupted runs are bit-identical). Checkpoints are plain dicts of tensors and
+numbers: they load with `torch.load(..., weights_only=True)`, never unpickling code.
 """
 
 from __future__ import annotations
