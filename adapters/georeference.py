@@ -36,6 +36,10 @@ class Georeference:
     def from_json(cls, data: dict) -> Georeference:
         return cls(PlotFrame(**data["frame"]), data["crs_wkt"])
 
+    @property
+    def crs_name(self) -> str | None:
+        return None if self.crs_wkt is None else _crs(self.crs_wkt, "").name
+
     def same_place(self, other: Georeference) -> bool:
         """The same frame in the same CRS, however each file spells its CRS."""
         if self.frame != other.frame or (self.crs_wkt is None) != (other.crs_wkt is None):

@@ -122,7 +122,7 @@ def main(params: Params) -> None:
     metrics: dict[str, object] = {
         "clouds": len(files), "statistic": best, "quality": quality,
         "flagged": sorted(name for name, q in quality.items() if not q["passed"]),
-        "crs": None if placed.crs_wkt is None else _crs_name(placed.crs_wkt),
+        "crs": placed.crs_name,
         "heightmap": by_statistic.get(best, {}), "by_statistic": by_statistic,
         "percentiles": percentile_table.to_dict(orient="index"),
         "ground_tilt_deg": float(np.mean(tilts)),
@@ -175,12 +175,6 @@ def main(params: Params) -> None:
             flat_metrics(metrics) | {"seconds_per_cloud": float(np.mean(seconds))},
             artifacts=[catalog.PERCEPTION_METRICS,
                        *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
-
-
-def _crs_name(wkt: str) -> str:
-    import pyproj
-
-    return pyproj.CRS.from_wkt(wkt).name
 
 
 def forecast_from_flights(params: Params, index: pd.DataFrame, heights: np.ndarray,

@@ -290,10 +290,14 @@ class PlotHeights:
     ground: Ground
     cells: np.ndarray               # flat map cell of each kept point
     heights_m: np.ndarray           # heights above the ground of the plot's kept points
-    ground_noise_m: float           # std of perimeter heights about the ground
     perimeter_xy: np.ndarray        # (n, 2) the perimeter points the ground was fitted on
     perimeter_heights_m: np.ndarray  # their heights above the ground
     plot_points: int                # points in the plot before the ground cut
+
+    @property
+    def ground_noise_m(self) -> float:
+        """Std of the perimeter heights about the ground (what the ground cut scales by)."""
+        return float(np.std(self.perimeter_heights_m))
 
 
 @dataclass(frozen=True)
@@ -342,8 +346,8 @@ def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m
                 f"{1000 * ground_noise:.1f} mm of the ground and was removed as ground: the "
                 "plot is bare, or perceive.ground_sigmas is too high")
         plot_points, heights = plot_points[keep], heights[keep]
-    return PlotHeights(ground, grid.cells(plot_points), heights, ground_noise,
-                       perimeter[:, :2].copy(), perimeter_heights, total)
+    return PlotHeights(ground, grid.cells(plot_points), heights, perimeter[:, :2].copy(),
+                       perimeter_heights, total)
 
 
 def heightmap(plot: PlotHeights, grid: FieldGrid, statistic: str | float) -> Heightmap:
