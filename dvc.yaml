@@ -142,11 +142,42 @@ stages:
           y: validation_loss
           title: Validation loss (normalised MSE) per epoch
 
+  gp_fit:
+    cmd: python -m stages.gp_fit
+    deps:
+      - data/processed/heightmaps
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
+      - stages/gp_fit.py
+    params:
+      - sequences.alpha
+      - sequences.deltas
+      - train.loop.threads
+      - gp.kernels
+      - gp.prior
+      - gp.points
+      - gp.fit
+      - tracking
+    outs:
+      - data/gp/fits
+    metrics:
+      - metrics/gp_fit.json:
+          cache: false
+
   evaluate:
     cmd: python -m stages.evaluate
     deps:
       - data/processed/heightmaps
       - data/models
+      - data/gp/fits
       - pasture
       - adapters/__init__.py
       - adapters/catalog.py
@@ -162,6 +193,7 @@ stages:
     params:
       - sequences
       - train.models
+      - gp.kernels
       - evaluate
       - tracking
     outs:
@@ -270,6 +302,48 @@ stages:
           y: post_error_mm
           title: Error after deployment against deployment days (mm), per policy
 
+  gp:
+    cmd: python -m stages.gp
+    deps:
+      - data/processed/heightmaps
+      - data/models
+      - data/gp/fits
+      - metrics/evaluate.json
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/fanout.py
+      - adapters/figures.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
+      - stages/gp.py
+    params:
+      - gp
+      - plan
+      - sequences.alpha
+      - train.models
+      - tracking
+    outs:
+      - data/gp/comparison
+      - plots/gp:
+          cache: false
+      - metrics/gp_tables.md:
+          cache: false
+    metrics:
+      - metrics/gp.json:
+          cache: false
+    plots:
+      - plots/series/gp/pipeline:
+          cache: false
+          x: trial
+          y: post_error_mm
+          title: Error after deployment per trial (mm), per forecaster + placement
+
 # Figures, declared by folder: every image a stage writes there is shown by `dvc plots show`.
 plots:
   - plots/height
@@ -277,3 +351,4 @@ plots:
   - plots/evaluate
   - plots/perception
   - plots/plan
+  - plots/gp

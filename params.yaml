@@ -199,5 +199,30 @@ plan:                             # Monte Carlo trials of deployment policies (t
   budget_curve: {per_day: 16, days: [2, 4, 6, 8, 10, 12], instances: 5}
   workers: 2                      # trial processes (a plain process pool; 1: in the stage)
 
+gp:                               # the paper's second comparison: a Gaussian process forecaster
+                                  # and mutual-information placement, exact on the full grid
+  kernels:                        # each fitted per delta (gp_fit), scored as gp_<name> (evaluate)
+    paper: {}                     # SE(x, y) + linear(t) + noise, as the paper
+    product: {spatial: squared_exponential, temporal: matern32}   # separable space x time
+  prior: climatology              # climatology: the historical day-of-year mean (paper) |
+                                  # shifted_climatology: the last map moved by its change
+  points: 1000                    # training pixels drawn across the alpha input maps (paper 1,000)
+  fit:                            # hyperparameters maximise the summed exact marginal likelihood
+    forecasts: 4                  # of this many validation-year windows (one pixel draw each)
+    max_iterations: 200           # L-BFGS-B; not converging is reported in metrics/gp_fit.json
+    seed: 3
+  comparison:                     # forecaster {dl, gp} x placement, each updated by its own
+    kernel: product               # forecaster's rule, on the plan stage's trial instances
+    trials: 8                     # the first n of plan's trials (same budgets, teams, truth;
+                                  # the paper profile: all 50)
+    placements: [intermittent, intermittent_submodular, mutual_information, heuristic]
+    example_trial: 0              # its plans and maps are drawn
+    workers: 2                    # trial processes
+    dense_check:                  # the paper's 10 x 10 reduction: structured MI gains against
+      side: 10                    # the dense covariance's (metrics/gp.json mi), before the
+      per_day: 8                  # first pick and after a plan of per_day x days picks, at
+      days: 8                     # this many random cells
+      locations: 50
+
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

@@ -17,11 +17,21 @@ Result = TypeVar("Result")
 
 
 def map_items(function: Callable[[Item], Result], items: Iterable[Item], workers: int = 1,
-              executor: Executor | None = None) -> list[Result]:
-    """`function(item)` for every item, in the items' order."""
+              executor: Executor | None = None,
+              done: Callable[[], None] | None = None) -> list[Result]:
+    """`function(item)` for every item, in the items' order; `done()` after each result
+    (in order), e.g. a progress line."""
+    def reported(results: Iterable[Result]) -> list[Result]:
+        collected = []
+        for result in results:
+            collected.append(result)
+            if done is not None:
+                done()
+        return collected
+
     if executor is not None:
-        return list(executor.map(function, items))
+        return reported(executor.map(function, items))
     if workers <= 1:
-        return [function(item) for item in items]
+        return reported(function(item) for item in items)
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(function, items))
+        return reported(pool.map(function, items))

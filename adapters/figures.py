@@ -278,7 +278,7 @@ def deployment_maps_figure(variance: np.ndarray, plans: dict, path: Path) -> Non
     days = np.unique(np.round(np.linspace(0, len(variance) - 1, 9)).astype(int))
     figure, axes = plt.subplots(3, 3, figsize=(11, 10), squeeze=False)
     markers = {"intermittent": ("x", "white"), "intermittent_submodular": ("o", "cyan"),
-               "heuristic": ("+", "red")}
+               "heuristic": ("+", "red"), "mutual_information": ("^", "lime")}
     for axis, day in zip(axes.ravel(), days, strict=False):
         shown = axis.imshow(variance[day].T, origin="lower", cmap="magma")
         figure.colorbar(shown, ax=axis, fraction=0.046, label="variance (mm$^2$)")
@@ -380,3 +380,53 @@ def synthesis_figures(
         example_maps_figure([np.asarray(noisy[0])], [str(index["date"].iloc[0].date())],
                             (grid.extent_x_m, grid.extent_y_m), folder / "example_maps.png")
     mean_against_history_figure(index, folder / "mean_vs_history.png")
+
+
+def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: list[int],
+               error_maps: dict[str, np.ndarray], pair: tuple[str, str], folder: Path,
+               series: Path) -> None:
+    """The `gp` stage's figures in `folder`: the paper's truth / DL / GP maps at the given
+    forecast steps, the error after deployment per forecaster+placement over trials (box
+    plots), the mean per-pixel error of the paper's two pipelines (`pair`), and the example
+    trial's plans; one error-per-trial series per combination in `series`."""
+    folder.mkdir()
+    series.mkdir()
+    maps = {"truth": horizon_truth, "DL": example.horizon["dl"][0], "GP": example.horizon["gp"][0]}
+    figure, axes = plt.subplots(len(steps), 3, figsize=(11, 3.6 * len(steps)), squeeze=False)
+    for row, step in enumerate(steps):
+        low = min(float(np.min(m[step - 1])) for m in maps.values())
+        high = max(float(np.max(m[step - 1])) for m in maps.values())
+        for axis, (name, frames) in zip(axes[row], maps.items(), strict=True):
+            shown = axis.imshow(frames[step - 1].T, origin="lower", cmap="viridis", vmin=low,
+                                vmax=high)
+            figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
+            axis.set(title=f"step {step}: {name} (mean {np.mean(frames[step - 1]):.1f} mm)",
+                     xticks=[], yticks=[])
+    _save(figure, folder / "prediction_maps.png")
+
+    combinations = list(dict.fromkeys(table["combination"]))
+    figure, axis = plt.subplots(figsize=(max(6.0, 0.9 * len(combinations)), 4.5))
+    groups = [table.loc[table["combination"] == c, "post_error_mm"].to_numpy()
+              for c in combinations]
+    axis.boxplot(groups, tick_labels=combinations)
+    axis.tick_params(axis="x", rotation=45)
+    axis.set(ylabel="error after deployment (mm)",
+             title=f"forecaster + placement, {table['trial'].nunique()} trials")
+    _save(figure, folder / "pipeline_errors.png")
+
+    panels = [name for name in pair if name in error_maps]
+    figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.8), squeeze=False)
+    top = max(float(np.max(error_maps[name])) for name in panels)
+    for axis, name in zip(axes[0], panels, strict=True):
+        shown = axis.imshow(error_maps[name].T, origin="lower", cmap="viridis", vmin=0, vmax=top)
+        figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
+        axis.set(title=f"{name}: mean error per location", xticks=[], yticks=[])
+    _save(figure, folder / "error_maps.png")
+
+    gp_variance = example.horizon["gp"][1] ** 2
+    shown = {name.split("+", 1)[1]: plan for name, plan in example.plans.items()
+             if name.startswith("gp+") and name != "gp+no_deployment"}
+    deployment_maps_figure(gp_variance, shown, folder / "deployments_gp.png")
+    for combination in combinations:
+        rows = table[table["combination"] == combination]
+        rows[["trial", "post_error_mm"]].to_csv(series / f"{combination}.csv", index=False)

@@ -1,5 +1,6 @@
 """The trained-model store (`catalog.TRAINED_MODEL` folders): weights and what rebuilds them,
-training checkpoints, and the spread calibration `evaluate` recorded for each model.
+training checkpoints, the spread calibration `evaluate` recorded for each model, and the fitted
+Gaussian-process forecasters (`catalog.GP_FIT` files: kernel, hyperparameters, fit report).
 
 `weights.pt` holds only tensors and loads with `torch.load(..., weights_only=True)`; the
 architecture, its hyperparameters and the feature encoder are plain JSON beside it.
@@ -17,6 +18,9 @@ from torch import nn
 
 from adapters.tables import Heightmaps
 from pasture.errors import InputError
+from pasture.gp.forecast import GPForecaster
+from pasture.gp.kernels import get_kernel
+from pasture.gp.regression import FitReport
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.planning.trials import World
 from pasture.prediction.sequences import FeatureEncoder, calendar_days
@@ -95,3 +99,24 @@ def spread_scale(evaluation: Path, model: str, delta: int) -> tuple[float, ...]:
     except (FileNotFoundError, KeyError) as exc:
         raise InputError(str(evaluation), f"no spread_scale for {model} at delta {delta} "
                          f"({exc}); `dvc repro evaluate` writes it") from None
+
+
+def save_gp(path: Path, forecaster: GPForecaster, options: dict[str, str],
+            report: FitReport) -> None:
+    description = {"kernel": forecaster.kernel.name, "options": options,
+                   "theta": forecaster.theta, "prior": forecaster.prior,
+                   "points": forecaster.points, "delta": forecaster.delta,
+                   "cell_m": forecaster.cell_m, "fit": report.to_json()}
+    path.write_text(json.dumps(description, indent=2, sort_keys=True) + "\n")
+
+
+def load_gp(path: Path) -> GPForecaster:
+    """The fitted GP forecaster of one `gp_fit` output file."""
+    try:
+        d = json.loads(path.read_text())
+        return GPForecaster(get_kernel(d["kernel"], **d["options"]), d["theta"], d["prior"],
+                            int(d["points"]), int(d["delta"]), float(d["cell_m"]))
+    except FileNotFoundError:
+        raise InputError(str(path), "no fitted GP here; `dvc repro gp_fit` fits it") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(str(path), f"not a fitted GP description ({exc})") from None

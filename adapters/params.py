@@ -24,13 +24,18 @@ from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
 from pasture.history.weather import Repair
 from pasture.perception.processing import GROUND_FITS
 from pasture.perception.quality import QualityGates
+from pasture.gp.forecast import PRIORS
+from pasture.gp.kernels import KERNELS, get_kernel
+from pasture.gp.regression import MIN_POINTS
 from pasture.planning.objectives import Objective, get_objective
-from pasture.planning.policies import POLICIES
+from pasture.planning.policies import POLICIES, get_policy
 from pasture.planning.trials import Assimilation, TrialSettings
 from pasture.prediction.registry import MODELS
 
 ModelName = Literal[MODELS.names()]
 PolicyName = Literal[POLICIES.names()]
+KernelName = Literal[KERNELS.names()]
+PriorName = Literal[PRIORS.names()]
 GroundFitName = Literal[GROUND_FITS.names()]
 HeightRelationName = Literal[HEIGHT_RELATIONS.names()]
 ProductionLevel = Literal[tuple(MODEL_CLASSES)]
@@ -496,6 +501,9 @@ class BudgetCurveParams(Section):
     instances: int = Field(ge=1)
 
 
+PLAN_OBJECTIVES = ("paper", "variance_reduction")   # objectives the plan section configures
+
+
 class PlanParams(Section):
     model: ModelName
     delta: int = Field(ge=1, description="the trained stride forecasting the horizon")
@@ -511,8 +519,18 @@ class PlanParams(Section):
     budget_curve: BudgetCurveParams
     workers: int = Field(ge=1, description="trial processes (1: in the stage's own)")
 
+    @field_validator("policies")
+    @classmethod
+    def _objectives_configured(cls, policies: list[str]) -> list[str]:
+        for name in policies:
+            if get_policy(name).objective not in PLAN_OBJECTIVES:
+                raise ValueError(f"policy {name!r} plans on {get_policy(name).objective!r}, "
+                                 "which needs a fitted GP: the `gp` stage runs it "
+                                 "(gp.comparison.placements)")
+        return policies
+
     def build_objectives(self, w1: float) -> dict[str, Objective]:
-        """Every registered objective, configured by its section, with waiting weight `w1`."""
+        """The objectives configured by this section, with waiting weight `w1`."""
         sections = {"paper": self.paper.model_dump(exclude={"w1"}) | {"w1": w1},
                     "variance_reduction": self.variance_reduction.model_dump()}
         return {name: get_objective(name)(**values) for name, values in sections.items()}
@@ -528,6 +546,54 @@ class PlanParams(Section):
             assimilation=Assimilation(self.update.footprint_cells, self.update.length_m,
                                       self.update.tau_days),
             leads=self.update.leads)
+
+
+# --- Gaussian process + mutual information ------------------------------------------------------
+class GPFitParams(Section):
+    forecasts: int = Field(ge=1, description="validation windows the fit sums over")
+    max_iterations: int = Field(ge=1)
+    seed: int = Field(ge=0)
+
+
+class DenseCheckParams(Section):
+    side: int = Field(ge=2, description="lattice side of the dense reference grid")
+    per_day: int = Field(ge=1)
+    days: int = Field(ge=1)
+    locations: int = Field(ge=1, description="cells whose gains are checked densely")
+
+
+class GPComparisonParams(Section):
+    kernel: KernelName
+    trials: int = Field(ge=1, description="the first n of the plan stage's trials")
+    placements: list[PolicyName] = Field(min_length=1)
+    example_trial: int = Field(ge=0)
+    workers: int = Field(ge=1)
+    dense_check: DenseCheckParams
+
+
+class GPParams(Section):
+    kernels: dict[KernelName, dict[str, str]] = Field(min_length=1)
+    prior: PriorName
+    points: int = Field(ge=MIN_POINTS, description="training pixels per forecast")
+    fit: GPFitParams
+    comparison: GPComparisonParams
+
+    @field_validator("kernels")
+    @classmethod
+    def _buildable(cls, kernels: dict[str, dict[str, str]]) -> dict[str, dict[str, str]]:
+        for name, options in kernels.items():
+            try:
+                get_kernel(name, **options)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"kernel {name!r} with options {options}: {exc}") from None
+        return kernels
+
+    @model_validator(mode="after")
+    def _comparison_kernel_fitted(self) -> GPParams:
+        if self.comparison.kernel not in self.kernels:
+            raise ValueError(f"comparison.kernel {self.comparison.kernel!r} is not among the "
+                             f"fitted kernels {list(self.kernels)}")
+        return self
 
 
 # --- mlflow -------------------------------------------------------------------------------------
@@ -546,6 +612,7 @@ class Params(Section):
     lidar: LidarParams
     perceive: PerceiveParams
     plan: PlanParams
+    gp: GPParams
     tracking: TrackingParams
 
     @model_validator(mode="after")
@@ -563,6 +630,16 @@ class Params(Section):
             raise ValueError(f"plan.model {self.plan.model!r} at plan.delta {self.plan.delta} is "
                              f"not trained (train.models {self.train.models}, sequences.deltas "
                              f"{self.sequences.deltas})")
+        return self
+
+
+    @model_validator(mode="after")
+    def _comparison_within_the_plan_trials(self) -> Params:
+        if self.gp.comparison.trials > self.plan.trials:
+            raise ValueError(f"gp.comparison.trials ({self.gp.comparison.trials}) exceeds "
+                             f"plan.trials ({self.plan.trials}): it reuses the plan's instances")
+        if self.gp.comparison.example_trial >= self.gp.comparison.trials:
+            raise ValueError("gp.comparison.example_trial must be one of its trials")
         return self
 
 

@@ -8,6 +8,7 @@ seconds and most stages never track.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -73,6 +74,12 @@ def configure_tracking(experiment: str) -> str:
     return experiment_id
 
 
+def metric_name(key: str) -> str:
+    """`key` with the characters MLflow refuses in a name replaced by `-` (a forecaster and
+    placement pair, `dl+intermittent`, is logged as `dl-intermittent`)."""
+    return re.sub(r"[^\w\-. :/]", "-", key)
+
+
 def log_run(
     experiment: str,
     run_name: str,
@@ -88,7 +95,7 @@ def log_run(
     with mlflow.start_run(run_name=run_name) as active:
         mlflow.set_tags({"stage": run_name, "git_commit": git_commit(), **(tags or {})})
         mlflow.log_params(flatten(params))
-        mlflow.log_metrics({key: float(value) for key, value in metrics.items()})
+        mlflow.log_metrics({metric_name(key): float(value) for key, value in metrics.items()})
         for path in artifacts:
             if Path(path).exists():
                 mlflow.log_artifact(str(path))

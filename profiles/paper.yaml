@@ -34,3 +34,6 @@ perceive:
 plan:
   model: convlstm_unet            # the paper's network plans
   mc_samples: 500
+gp:
+  comparison:
+    trials: 50                    # all of the plan stage's trials, as the paper

@@ -1,5 +1,6 @@
 """Stage `evaluate`: every trained model (with MC dropout uncertainty, raw and calibrated, and
-without) and every baseline on the test years, per delta and lead time.
+without), every baseline and every fitted GP forecaster (`gp_<kernel>`, with its own posterior
+spread) on the test years, per delta and lead time.
 
 Spread calibration is fitted on validation-year forecasts only. Writes metrics/evaluate.json,
 the paper's figures, RMSE-by-lead series for `dvc plots`, and logs one MLflow run.
@@ -18,13 +19,18 @@ from adapters.figures import (
     lead_maps_figure,
     predicted_against_true_figure,
 )
-from adapters.model_store import load_trained
+from adapters.model_store import load_gp, load_trained
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_csv, write_json
 from adapters.tracking import flat_metrics, log_run
 from pasture.errors import InputError
-from pasture.evaluation.forecasts import baseline_forecasts, model_forecasts, spread_calibration
+from pasture.evaluation.forecasts import (
+    baseline_forecasts,
+    gp_forecasts,
+    model_forecasts,
+    spread_calibration,
+)
 from pasture.evaluation.metrics import MetricAccumulator
 from pasture.prediction.baselines import BASELINES, get_baseline
 from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
@@ -81,6 +87,19 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
                                            days_of_year, test_starts, alpha, delta):
             accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None])
             samples_for[name].add(forecast, None, per_forecast)
+        scores[name] = accumulator.summary()
+    for kernel in params.gp.kernels:
+        forecaster = load_gp(catalog.GP_FIT(kernel=kernel, delta=delta))
+        name = f"gp_{kernel}"
+        accumulator = MetricAccumulator(alpha, with_uncertainty=True)
+        # its own sample stream, so the models' calibration and figures draw as before
+        samples_for[name] = FigureSamples(map_start, per_forecast,
+                                          np.random.default_rng((settings.seed, delta)))
+        for forecast in gp_forecasts(forecaster, climatology, maps.heights, days_of_year,
+                                     test_starts, alpha, delta, settings.seed):
+            accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
+                               forecast.std_mm[None])
+            samples_for[name].add(forecast, forecast.std_mm, per_forecast)
         scores[name] = accumulator.summary()
     progress.advance()
     return scores | {"forecasts": int(len(test_starts))}, samples_for

@@ -64,9 +64,21 @@ def broken(defaults: dict, path: str, value) -> dict:
          "highest_deg must not be below lowest_deg"),
         ("lidar.ring", "grass", "lidar.ring: Input should be 'bare' or 'mowed'"),
         ("perceive.fit", "csf", "'ransac' or 'cloth'"),
+        ("plan.policies", ["intermittent", "mutual_information"],
+         "policy 'mutual_information' plans on 'mutual_information', which needs a fitted GP"),
+        ("gp.kernels", {"product": {"temporal": "squared_exponential"}},
+         "kernel 'product' with options {'temporal': 'squared_exponential'}: product kernel: "
+         "temporal must be a Matern"),
+        ("gp.kernels", {"rbf": {}}, "gp.kernels.rbf.[key]: Input should be 'paper' or 'product'"),
+        ("gp.comparison.trials", 51, "gp.comparison.trials (51) exceeds plan.trials (50)"),
+        ("gp.comparison.kernel", "paper", None),
+        ("gp.points", 5, "gp.points: Input should be greater than or equal to 10"),
     ],
 )
 def test_bad_values_are_named(defaults, path, value, expected):
+    if expected is None:    # a valid change
+        parse_params(broken(defaults, path, value), "params.yaml")
+        return
     with pytest.raises(ParamsError) as caught:
         parse_params(broken(defaults, path, value), "params.yaml")
     assert expected in str(caught.value)

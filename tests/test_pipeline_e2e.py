@@ -52,6 +52,10 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params["plan"].update(trials=4, mc_samples=3, budget={"days": [2, 3], "per_day": [4, 9]},
                           budget_curve={"per_day": 4, "days": [1, 3], "instances": 2})
     params["lidar"]["sensor"].update(horizontal_beams=64, vertical_beams=4, grid_spacing_m=0.5)
+    params["gp"].update(points=60)
+    params["gp"]["fit"].update(forecasts=2)
+    params["gp"]["comparison"].update(trials=3, workers=1, dense_check={
+        "side": 4, "per_day": 2, "days": 2, "locations": 5})
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     env = project_environment(project, home)
     return project, env, home
@@ -64,7 +68,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     assert result.returncode == 0, result.stdout + result.stderr
     for stage in ("weather", "growth", "height", "synthesize", "train@1-convlstm_unet",
                   "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate",
-                  "lidar", "perceive", "plan"):
+                  "lidar", "perceive", "plan", "gp_fit", "gp"):
         assert f"Running stage '{stage}'" in result.stdout
     height = json.loads((project / "metrics/height.json").read_text())
     assert height["sites"] == ["central-iowa"] and height["years"] == [2017, 2020]
@@ -77,10 +81,11 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     tracked = [*(project / "metrics").glob("*.json"),
                *(project / "metrics/train").glob("*-delta[12].json"),
                *(project / "data/models").rglob("model.json")]
-    assert len(tracked) == 7 + 4 + 4
+    assert len(tracked) == 9 + 4 + 4
     for path in tracked:
         assert "second" not in path.read_text(), path
-    for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet"):
+    for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet",
+                  "data/gp/comparison/trials.parquet"):
         assert not any("second" in c for c in pd.read_parquet(project / table).columns), table
     for plot in ("plots/height/history.png", "plots/synthesize/example_maps.png",
                  "plots/synthesize/mean_vs_history.png", "plots/evaluate/maps_delta1.png",
@@ -190,20 +195,22 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
         names = {name for name, value in delta_scores.items() if isinstance(value, dict)}
         assert names == {"convlstm_unet", "convlstm_unet_uncalibrated", "convlstm_unet_no_ue",
                          "simvp", "simvp_uncalibrated", "simvp_no_ue",
-                         "persistence", "climatology", "linear_trend"}
-        for name in ("convlstm_unet", "simvp"):
+                         "persistence", "climatology", "linear_trend", "gp_paper",
+                         "gp_product"}
+        for name in ("convlstm_unet", "simvp", "gp_paper", "gp_product"):
             entry = delta_scores[name]
             for key in ("rmse", "mae", "mape", "astd", "crps", "coverage_50", "coverage_90",
                         "spread_skill"):
                 assert np.isfinite(entry[key]), (name, key)
                 assert len(entry["by_lead"][key]) == 3
             assert 0 <= entry["coverage_50"] <= entry["coverage_90"] <= 1
-            assert len(entry["spread_scale"]) == 3
+        for name in ("convlstm_unet", "simvp"):
+            assert len(delta_scores[name]["spread_scale"]) == 3
         assert "astd" not in delta_scores["persistence"]
         assert "crps" not in delta_scores["simvp_no_ue"]
         assert delta_scores["persistence"]["rmse"] > 0
     series = project / "plots/series/evaluate/rmse_by_lead"
-    assert len(list(series.glob("*.csv"))) == 2 * 9
+    assert len(list(series.glob("*.csv"))) == 2 * 11
     table = (series / "delta1-simvp.csv").read_text().splitlines()
     assert table[0] == "lead,rmse_mm" and len(table) == 4
     assert float(table[1].split(",")[1]) == pytest.approx(
@@ -438,6 +445,42 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
     for plot in ("policies_w1_5.png", "policies_w1_10.png", "deployments.png",
                  "error_raster.png", "budget_curve.png"):
         assert (project / "plots/plan" / plot).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_gp_comparison_crosses_forecasters_and_placements_on_the_plan_trials(project):
+    project, env, home = project
+    fits = json.loads((project / "metrics/gp_fit.json").read_text())
+    assert set(fits) == {f"{k}-delta{d}" for k in ("paper", "product") for d in (1, 2)}
+    for report in fits.values():
+        assert np.isfinite(report["log_marginal_likelihood"]) and report["theta"]["noise_var"] > 0
+    metrics = json.loads((project / "metrics/gp.json").read_text())
+    assert {"prediction", "pipeline", "paired_tests", "mi"} <= set(metrics)
+    assert set(metrics["prediction"]) == {"alpha_3"}          # steps 5 and 15 beyond alpha 3
+    assert set(metrics["prediction"]["alpha_3"]) == {"convlstm_unet", "simvp", "gp_paper",
+                                                     "gp_product"}
+    placements = ("no_deployment", "intermittent", "intermittent_submodular",
+                  "mutual_information", "heuristic")
+    assert set(metrics["pipeline"]) == {f"{f}+{p}" for f in ("dl", "gp") for p in placements}
+    for row in metrics["pipeline"].values():
+        assert row["post_error_mm_mean"] > 0 and "second" not in json.dumps(row)
+    assert metrics["paired_tests"]["dl+intermittent_vs_gp+mutual_information"]["trials"] == 3
+    assert metrics["mi"]["grid"] == [24, 20, 3] and metrics["mi"]["dense_grid"] == [4, 4, 3]
+    assert metrics["mi"]["dense_max_rel_error"] <= 1e-8
+    # the DL rows are the plan stage's trials: same instances, same noise, same numbers
+    ours = pd.read_parquet(project / "data/gp/comparison/trials.parquet")
+    plan = pd.read_parquet(project / "data/plan/trials.parquet")
+    plan = plan[(plan["w1"] == 5.0) | plan["w1"].isna()]
+    for placement in ("no_deployment", "intermittent", "intermittent_submodular", "heuristic"):
+        mine = ours[ours["combination"] == f"dl+{placement}"].set_index("trial")["post_error_mm"]
+        theirs = plan[plan["policy"] == placement].set_index("trial")["post_error_mm"]
+        np.testing.assert_allclose(mine, theirs.loc[mine.index], rtol=1e-12)
+    tables = (project / "metrics/gp_tables.md").read_text()
+    assert "| dl+intermittent |" in tables and "36.09" in tables   # ours beside the paper's
+    for plot in ("prediction_maps.png", "pipeline_errors.png", "error_maps.png",
+                 "deployments_gp.png"):
+        assert (project / "plots/gp" / plot).read_bytes()[:4] == b"\x89PNG"
+    series = sorted(p.name for p in (project / "plots/series/gp/pipeline").glob("*.csv"))
+    assert len(series) == 10
 
 
 def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):

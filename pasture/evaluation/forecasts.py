@@ -13,6 +13,7 @@ import pandas as pd
 import torch
 from torch import nn
 
+from pasture.gp.forecast import GPForecaster
 from pasture.prediction.baselines import Baseline
 from pasture.prediction.calibration import spread_scales, standardised_errors
 from pasture.prediction.mc_dropout import forecast_field
@@ -73,6 +74,18 @@ def baseline_forecasts(baseline: Baseline, climatology_mm: np.ndarray, heights: 
         frames, days = sequence_frames(heights, days_of_year, int(start), alpha, delta)
         mean = baseline(frames[None, :alpha], days[None], climatology_mm)[0]
         yield Forecast(int(start), frames[alpha:], np.maximum(mean, 0.0), None)
+
+
+def gp_forecasts(forecaster: GPForecaster, climatology_mm: np.ndarray, heights: np.ndarray,
+                 days_of_year: np.ndarray, starts: np.ndarray, alpha: int, delta: int,
+                 seed: int) -> Iterator[Forecast]:
+    """The GP's forecast from every start, its training pixels drawn per start (seeded by
+    `seed` and the start, so a forecast does not depend on which others ran)."""
+    for start in starts:
+        frames, days = sequence_frames(heights, days_of_year, int(start), alpha, delta)
+        mean, std = forecaster.forecast(frames[:alpha], days, climatology_mm,
+                                        np.random.default_rng((seed, int(start))))
+        yield Forecast(int(start), frames[alpha:], mean, std)
 
 
 def spread_calibration(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,

@@ -3,7 +3,9 @@
 All are means over every pixel of every forecast at each lead time (the paper's sums over the
 horizon divided by the number of forecasts, normalised per pixel and lead so figures compare
 across field sizes and horizons). MAPE skips pixels whose true height is 0 (clipped bare
-ground). ASTD is the root mean predicted variance; spread/skill is ASTD / RMSE (1 when the
+ground). `truth_mean` and `prediction_mean` are the mean true and predicted heights (the paper's
+"Truth" and "Prediction" columns; their difference is its "Error"). ASTD is the root mean
+predicted variance; spread/skill is ASTD / RMSE (1 when the
 spread matches the error). CRPS is the closed form for a Gaussian predictive distribution.
 """
 
@@ -33,7 +35,8 @@ class MetricAccumulator:
 
     def __init__(self, leads: int, with_uncertainty: bool) -> None:
         self.with_uncertainty = with_uncertainty
-        names = ["squared", "absolute", "percentage", "count", "percentage_count"]
+        names = ["squared", "absolute", "percentage", "count", "percentage_count", "truth",
+                 "prediction"]
         if with_uncertainty:
             names += ["variance", "crps"] + [f"hit_{int(level * 100)}" for level in INTERVALS]
         self.sums = {name: np.zeros(leads) for name in names}
@@ -50,6 +53,8 @@ class MetricAccumulator:
         self.sums["percentage"] += 100.0 * ratio.sum(axis=axes)
         self.sums["percentage_count"] += positive.sum(axis=axes)
         self.sums["count"] += np.ones_like(error).sum(axis=axes)
+        self.sums["truth"] += np.asarray(truth, np.float64).sum(axis=axes)
+        self.sums["prediction"] += np.asarray(mean, np.float64).sum(axis=axes)
         if self.with_uncertainty:
             std = np.asarray(std, np.float64)
             self.sums["variance"] += np.square(std).sum(axis=axes)
@@ -65,6 +70,8 @@ class MetricAccumulator:
             "rmse": rmse,
             "mae": sums["absolute"] / count,
             "mape": sums["percentage"] / np.maximum(sums["percentage_count"], 1),
+            "truth_mean": sums["truth"] / count,
+            "prediction_mean": sums["prediction"] / count,
         }
         if self.with_uncertainty:
             astd = np.sqrt(sums["variance"] / count)

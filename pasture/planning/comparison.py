@@ -30,20 +30,44 @@ def policy_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
     return summary
 
 
+def paired_difference(ours: pd.Series, other: pd.Series) -> dict[str, float]:
+    """Paired by trial: mean difference (negative: `ours` better), trials won, Wilcoxon p."""
+    difference = ours - other
+    p = float(wilcoxon(difference).pvalue) if np.any(difference != 0) else 1.0
+    return {"mean_difference_mm": float(difference.mean()), "wins": int((difference < 0).sum()),
+            "trials": int(len(difference)), "p_value": p}
+
+
 def paired_tests(table: pd.DataFrame, policies: list[str]) -> dict[str, dict[str, float]]:
     """Post-deployment error of each intermittent policy against each baseline, paired by
-    trial: mean difference (negative: intermittent better), trials won, Wilcoxon p."""
+    trial."""
     errors = table.pivot_table(index="trial", columns="policy", values="post_error_mm")
-    tests = {}
-    for ours in INTERMITTENT:
-        for other in BASELINE_POLICIES:
-            if ours in policies and other in policies:
-                difference = errors[ours] - errors[other]
-                p = float(wilcoxon(difference).pvalue) if np.any(difference != 0) else 1.0
-                tests[f"{ours}_vs_{other}"] = {"mean_difference_mm": float(difference.mean()),
-                                               "wins": int((difference < 0).sum()),
-                                               "trials": int(len(difference)), "p_value": p}
-    return tests
+    return {f"{ours}_vs_{other}": paired_difference(errors[ours], errors[other])
+            for ours in INTERMITTENT for other in BASELINE_POLICIES
+            if ours in policies and other in policies}
+
+
+def pipeline_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Per forecaster+placement: the post-deployment error's mean and spread over trials."""
+    return {str(key): {"post_error_mm_mean": float(rows["post_error_mm"].mean()),
+                       "post_error_mm_std": float(rows["post_error_mm"].std(ddof=0)),
+                       "horizon_error_mm_mean": float(rows["horizon_error_mm"].mean()),
+                       "picks_mean": float(rows["picks"].mean())}
+            for key, rows in table.groupby("combination", sort=False)}
+
+
+def pipeline_tests(table: pd.DataFrame, placements: list[str],
+                   paper_pair: tuple[str, str]) -> dict[str, dict[str, float]]:
+    """Paired tests of the factorial: the paper's pipelines (`paper_pair`), each placement's
+    forecasters against each other, and each placement against the heuristic per
+    forecaster."""
+    errors = table.pivot_table(index="trial", columns="combination", values="post_error_mm")
+    pairs = [paper_pair]
+    pairs += [(f"dl+{p}", f"gp+{p}") for p in placements]
+    pairs += [(f"{f}+{p}", f"{f}+heuristic") for f in ("dl", "gp") for p in placements
+              if p != "heuristic" and "heuristic" in placements]
+    return {f"{a}_vs_{b}": paired_difference(errors[a], errors[b]) for a, b in pairs
+            if a in errors and b in errors}
 
 
 def days_saved(curve: pd.DataFrame, ours: str) -> float | None:

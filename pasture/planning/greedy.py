@@ -3,7 +3,6 @@ submodular, and a brute force that gives the optimum of tiny instances."""
 
 from __future__ import annotations
 
-import heapq
 import itertools
 from dataclasses import dataclass
 
@@ -57,37 +56,50 @@ def greedy(instance: Instance, objective: Objective, lazy: bool = False,
     return GreedyResult(Plan.of(picks), np.array(gains))
 
 
+LAZY_BATCH = 2048
+
+
 def _lazy_picks(instance: Instance, objective: Objective, state, feasibility: Feasibility, picks: list,
                 gains: list, fill_budget: bool) -> None:
     """Lazy greedy: a stale gain bounds the current one from above (submodularity, and a
-    day's next robot is never better than the one the bound was computed with). A candidate
-    is a cell and day with its day's next robot, so a picked one goes back on the heap for
-    the next robot."""
+    day's next robot is never better than the one the bound was computed with). The
+    `LAZY_BATCH` best stale bounds are refreshed at once (`state.gains_of`, vectorised); the
+    best refreshed gain is the exact argmax when no other stale bound beats it, otherwise the
+    refreshed gains stay as tighter bounds. A candidate is a cell and day with its day's next
+    robot, so a picked one keeps its refreshed gain as the bound for the next robot. Bounds
+    are one array, so each round is a few vectorised passes over the candidates."""
     initial, _ = state.gains(feasibility)
     shape = initial.shape
+    bounds = initial.ravel().astype(np.float64)
+    day_of = np.repeat(np.arange(shape[0]), shape[1] * shape[2])
     noise = instance.robots.noise_mm
-    heap = [(-g, i) for i, g in enumerate(initial.ravel())]
-    heapq.heapify(heap)
-    while heap:
+    while True:
         open_days = feasibility.open_days()
         if not open_days.any():
             break
-        bound, flat = heapq.heappop(heap)
-        day, row, col = (int(v) for v in np.unravel_index(flat, shape))
-        if not open_days[day]:
-            continue  # closed days never reopen
-        robot = feasibility.next_robot(day)
-        gain = state.gain(day, row, col, float(noise[robot]))
-        if heap and gain < -heap[0][0] - 1e-12 * max(1.0, abs(gain)):
-            heapq.heappush(heap, (-gain, flat))
+        bounds[~open_days[day_of]] = -np.inf     # closed days never reopen
+        size = min(LAZY_BATCH, int(np.count_nonzero(bounds > -np.inf)))
+        if size == 0:
+            break
+        batch = np.argpartition(-bounds, size - 1)[:size]
+        days, rows, cols = np.unravel_index(batch, shape)
+        next_robot = np.array([feasibility.next_robot(t) for t in range(shape[0])], np.int64)
+        robots = next_robot[days]
+        fresh = np.asarray(state.gains_of(days, rows, cols, noise[robots]), np.float64)
+        best = int(np.argmax(fresh))
+        gain = float(fresh[best])
+        stale = bounds.copy()
+        stale[batch] = -np.inf
+        bounds[batch] = fresh
+        if gain < float(np.max(stale)) - 1e-12 * max(1.0, abs(gain)):
             continue
         if not fill_budget and gain <= 0:
             break
+        day, row, col, robot = int(days[best]), int(rows[best]), int(cols[best]), int(robots[best])
         feasibility.add(day, robot)
         state.add(day, row, col, robot)
         picks.append((day, row, col, robot))
         gains.append(gain)
-        heapq.heappush(heap, (-gain, flat))  # the same cell and day by another robot
 
 
 def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:

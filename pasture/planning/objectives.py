@@ -18,6 +18,9 @@ submodular, so the greedy keeps at least 1 / (1 + p) of the optimum under a p-sy
 budget here is one with p = per_day (the day limit is not a matroid: with 1 day, two picks on
 day 1 and one on day 2 are both maximal), so 1 / (1 + per_day) is what it guarantees, and lazy
 evaluation is exact.
+
+`mutual_information` (`pasture.planning.mutual_information`): Krause, Singh and Guestrin's
+I(A; V \\ A) under a fitted GP kernel's prior, submodular, planned by the lazy greedy.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from typing import Protocol
 import numpy as np
 from scipy import ndimage
 
+from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.problem import Feasibility, Instance, Plan
 from pasture.registry import Registry
 
@@ -39,6 +43,11 @@ class GainState(Protocol):
     def gains(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
         """(days, rows, cols) gains of every candidate with the best free robot of its day,
         and where that robot is taken from the back of the day's robot order."""
+
+    def gains_of(self, days: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                 noise_mm: np.ndarray) -> np.ndarray:
+        """Exact current gains of the listed candidates, each with the given robot noise
+        (what the lazy greedy refreshes; only submodular objectives need it)."""
 
     def add(self, day: int, row: int, col: int, robot: int) -> None:
         """Add the pick; afterwards `gains` and `value` include it."""
@@ -263,6 +272,11 @@ class VarianceGains:
                              window[1].start - col + h:window[1].stop - col + h]
         return window, quality * self.time_kernel[day][:, None, None] * kernel[None]
 
+    def gains_of(self, days: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                 noise_mm: np.ndarray) -> np.ndarray:
+        return np.array([self.gain(*(int(v) for v in pick[:3]), float(pick[3]))
+                         for pick in zip(days, rows, cols, noise_mm, strict=True)])
+
     def gain(self, day: int, row: int, col: int, noise_mm: float) -> float:
         window, rho = self._rho(day, row, col, float(self.objective.quality(noise_mm)))
         region = (slice(None), *window)
@@ -292,7 +306,8 @@ class VarianceGains:
 
 
 OBJECTIVES: Registry[type] = Registry("deployment objective", {
-    "paper": PaperObjective, "variance_reduction": VarianceReduction})
+    "paper": PaperObjective, "variance_reduction": VarianceReduction,
+    "mutual_information": MutualInformation})
 
 
 def get_objective(name: str) -> type:

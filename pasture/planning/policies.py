@@ -2,7 +2,8 @@
 objective (for its preferred robot order, and for the intermittent ones the set function they
 maximise) and a random generator to a feasible plan. Robots are handed out through the same
 oracle for all. A registered policy names the objective it plans with, so
-`intermittent_submodular` is the same greedy as `intermittent` on `variance_reduction`."""
+`intermittent_submodular` is the same greedy as `intermittent` on `variance_reduction`, and
+`mutual_information` the lazy greedy on the GP prior's mutual information."""
 
 from __future__ import annotations
 
@@ -40,6 +41,13 @@ def _assign(instance: Instance, objective: Objective, picks: list[tuple[int, int
 
 def intermittent(instance: Instance, objective: Objective, rng: np.random.Generator) -> Plan:
     return greedy(instance, objective).plan
+
+
+def lazy_intermittent(instance: Instance, objective: Objective,
+                      rng: np.random.Generator) -> Plan:
+    """The same greedy with lazy evaluation: exact for a submodular objective, and the only
+    way an objective whose gains are costly to refresh everywhere (MI) plans a full grid."""
+    return greedy(instance, objective, lazy=True).plan
 
 
 def heuristic(instance: Instance, objective: Objective, rng: np.random.Generator) -> Plan:
@@ -97,6 +105,7 @@ class Policy:
 POLICIES: Registry[Policy] = Registry("deployment policy", {
     "intermittent": Policy(intermittent, "paper", maximises=True),
     "intermittent_submodular": Policy(intermittent, "variance_reduction", maximises=True),
+    "mutual_information": Policy(lazy_intermittent, "mutual_information", maximises=True),
     "heuristic": Policy(heuristic, "paper"),
     "random": Policy(random_policy, "paper"),
     "lawnmower": Policy(lawnmower, "paper"),

@@ -1,0 +1,144 @@
+"""The forecaster x placement factorial on a small world: the DL rows are the plan stage's
+trial, the GP update is the exact posterior, MI's plan is shared, and the tests are paired."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from pasture.gp.forecast import GPForecaster
+from pasture.gp.kernels import get_kernel
+from pasture.planning.comparison import pipeline_summary, pipeline_tests
+from pasture.planning.mutual_information import MutualInformation
+from pasture.planning.objectives import PaperObjective, VarianceReduction
+from pasture.planning.pipelines import PipelineSettings, pipeline_trial
+from pasture.planning.problem import Plan, Robots
+from pasture.planning.trials import (
+    Assimilation,
+    TrialDraw,
+    TrialSettings,
+    World,
+    monte_carlo_trial,
+)
+from pasture.planning.update import simulate_measurements
+from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.sequences import FeatureEncoder
+
+ALPHA, SIDE, LEADS = 3, 8, 2
+PLACEMENTS = ("intermittent", "intermittent_submodular", "mutual_information", "heuristic")
+THETA = {"signal_var": 100.0, "length_m": 0.3, "time_scale_days": 5.0, "noise_var": 4.0}
+
+
+def small_world() -> World:
+    torch.manual_seed(0)
+    climatology = tuple(float(v) for v in 100 + 20 * np.sin(np.arange(365) / 58.0))
+    encoder = FeatureEncoder(ALPHA, 1, 100.0, 20.0, climatology, "climatology")
+    shape = SequenceShape(encoder.input_channels, encoder.future_channels, ALPHA, ALPHA)
+    module = build_model("simvp", shape, {"patch": 2, "hidden": 8, "blocks": 1, "kernel": 3,
+                                          "dropout": 0.1, "climatology_anchor": True,
+                                          "level_branch": 0})
+    rng = np.random.default_rng(0)
+    frames = 3 * ALPHA + 2
+    field = rng.normal(0, 8, (SIDE, SIDE))
+    heights = (100 + np.arange(frames)[:, None, None] * 2.0 + field[None]
+               + rng.normal(0, 2, (frames, SIDE, SIDE)))
+    return World(module.eval(), encoder, heights, np.arange(100, 100 + frames), 0.25)
+
+
+def settings(world: World) -> PipelineSettings:
+    paper = PaperObjective(w1=5.0, w2=0.1, w3=1.0, distance_floor_m=0.1, variance_scale_mm=10.0)
+    reduction = VarianceReduction(footprint_m=0.5, tau_days=3.0, reference_mm=10.0,
+                                  emphasis_days=None)
+    gp = GPForecaster(get_kernel("product"), THETA, "climatology", 60, 1, world.cell_m)
+    trial = TrialSettings(delta=1, mc_samples=4, spread_scale=(1.0,) * ALPHA,
+                          noise_mm=(2.0, 4.0), cost=(0.5, 1.5),
+                          policies=("intermittent", "intermittent_submodular", "heuristic"),
+                          objectives={5.0: {"paper": paper, "variance_reduction": reduction}},
+                          assimilation=Assimilation(0, 1.0, 3.0), leads=LEADS)
+    objectives = {"paper": paper, "variance_reduction": reduction,
+                  "mutual_information": MutualInformation(gp.kernel, gp.theta, 1.0, 1.0)}
+    return PipelineSettings(trial, PLACEMENTS, objectives, gp,
+                            np.asarray(world.encoder.climatology_mm))
+
+
+@pytest.fixture(scope="module")
+def outcome():
+    world = small_world()
+    draw = TrialDraw(index=0, start=1, days=2, per_day=4, seed=5)
+    return world, draw, pipeline_trial(draw, world, settings(world), keep_maps=True)
+
+
+def test_every_forecaster_meets_every_placement_and_no_deployment(outcome):
+    _, _, result = outcome
+    combinations = [row["combination"] for row in result.rows]
+    assert combinations == [f"{f}+{p}" for f in ("dl", "gp")
+                            for p in ("no_deployment", *PLACEMENTS)]
+    for row in result.rows:
+        expected = 0 if row["placement"] == "no_deployment" else 8
+        assert row["picks"] == expected and row["days_used"] <= 2
+
+
+def test_dl_rows_are_the_plan_stages_trial(outcome):
+    """Same draw, same streams: the DL pipeline's errors equal monte_carlo_trial's."""
+    world, draw, result = outcome
+    plan_rows = monte_carlo_trial(draw, world, settings(world).trial).rows
+    plan_errors = {row["policy"]: row["post_error_mm"] for row in plan_rows}
+    for row in result.rows:
+        if row["forecaster"] == "dl" and row["placement"] in plan_errors:
+            assert row["post_error_mm"] == plan_errors[row["placement"]], row["placement"]
+
+
+def test_the_mi_plan_depends_on_the_kernel_only_and_is_flown_by_both(outcome):
+    _, _, result = outcome
+    dl, gp = result.plans["dl+mutual_information"], result.plans["gp+mutual_information"]
+    assert list(zip(dl.day, dl.row, dl.col)) == list(zip(gp.day, gp.row, gp.col))
+
+
+def test_the_gp_update_uses_the_measurements():
+    """Measuring every cell on every horizon day with a precise robot (1 mm) brings the GP's
+    horizon error from several mm down to about the world's 2 mm pixel noise."""
+    world = small_world()
+    gp = settings(world).gp
+    frames = 1 + np.arange(3 * ALPHA)
+    inputs = world.heights_mm[frames[:ALPHA]]
+    truth = world.heights_mm[frames[ALPHA:2 * ALPHA]]
+    prior = np.broadcast_to(gp.prior_mean(inputs, world.days_of_year[frames],
+                                          settings(world).climatology_mm),
+                            (len(frames), SIDE, SIDE))
+    training = gp.training_points(inputs, prior, np.random.default_rng(0))
+    horizon = np.arange(ALPHA, 2 * ALPHA)
+    before = gp.predict(gp.posterior(training), horizon, ALPHA, (SIDE, SIDE), prior, False)[0]
+    plan = Plan.of([(d, r, c, 0) for d in range(ALPHA) for r in range(SIDE)
+                    for c in range(SIDE)])
+    measured = simulate_measurements(plan, truth, Robots(np.ones(1), np.ones(1)), 0,
+                                     np.random.default_rng(1))
+    points = gp.measurement_points(ALPHA + measured.day, measured.row, measured.col,
+                                   measured.value_mm, measured.noise_mm, prior, ALPHA,
+                                   (SIDE, SIDE))
+    after = gp.predict(gp.posterior(training, points), horizon, ALPHA, (SIDE, SIDE), prior,
+                       False)[0]
+    assert np.sqrt(np.mean((before - truth) ** 2)) > 5.0
+    assert np.sqrt(np.mean((after - truth) ** 2)) < 2.0
+
+
+def test_summary_and_paired_tests_of_the_factorial():
+    rows = []
+    for trial in range(6):
+        for forecaster, offset in (("dl", 0.0), ("gp", 10.0)):
+            for placement, extra in (("mutual_information", 1.0), ("heuristic", 2.0)):
+                rows.append({"trial": trial, "combination": f"{forecaster}+{placement}",
+                             "post_error_mm": offset + extra + 0.1 * trial,
+                             "horizon_error_mm": 1.0, "picks": 4})
+    table = pd.DataFrame(rows)
+    summary = pipeline_summary(table)
+    assert summary["gp+heuristic"]["post_error_mm_mean"] == pytest.approx(12.25)
+    tests = pipeline_tests(table, ["mutual_information", "heuristic"],
+                           ("dl+mutual_information", "gp+heuristic"))
+    paper = tests["dl+mutual_information_vs_gp+heuristic"]
+    assert paper["mean_difference_mm"] == pytest.approx(-11.0) and paper["wins"] == 6
+    assert paper["p_value"] == pytest.approx(2 / 2**6)       # exact Wilcoxon, all of one sign
+    assert tests["gp+mutual_information_vs_gp+heuristic"]["mean_difference_mm"] == \
+        pytest.approx(-1.0)
+    assert "dl+heuristic_vs_dl+heuristic" not in tests
