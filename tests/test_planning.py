@@ -147,7 +147,9 @@ def test_variance_reduction_is_monotone_and_submodular_on_random_sets():
 
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), per_day=st.integers(1, 9), days=st.integers(1, 5),
-       horizon=st.integers(5, 8), policy=st.sampled_from(sorted(POLICIES)),
+       horizon=st.integers(5, 8),
+       policy=st.sampled_from(sorted(p for p in POLICIES       # MI: test_mutual_information
+                                     if get_policy(p).objective != "mutual_information")),
        objective=st.sampled_from(["paper", "variance_reduction"]))
 def test_no_policy_ever_breaks_a_constraint(seed, per_day, days, horizon, policy, objective):
     problem = instance(days=horizon, rows=7, cols=6, per_day=per_day, deployment_days=days,

@@ -83,8 +83,9 @@ def test_policies_name_the_objective_they_plan_with():
     assert get_policy("intermittent").objective == "paper"
     assert get_policy("intermittent_submodular").objective == "variance_reduction"
     assert get_policy("intermittent").plan is get_policy("intermittent_submodular").plan
+    assert get_policy("mutual_information").objective == "mutual_information"
     assert [name for name in POLICIES if get_policy(name).maximises] == [
-        "intermittent", "intermittent_submodular"]
+        "intermittent", "intermittent_submodular", "mutual_information"]
 
 
 def test_trial_draws_are_reproducible_and_within_their_ranges():
