@@ -89,7 +89,7 @@ def pipeline_trial(draw: TrialDraw, world: World, settings: PipelineSettings,
                                           settings.climatology_mm), (len(frames), *shape))
     training = gp.training_points(inputs, prior, np.random.default_rng(draw.seed + 3))
     horizon_frames = np.arange(alpha, 2 * alpha)
-    after_frames = np.arange(2 * alpha, 2 * alpha + leads)
+    after_frames = np.arange(2 * alpha, 2 * alpha + len(after_truth))   # leads <= alpha
     gp_mean, gp_std = gp.predict(gp.posterior(training), horizon_frames, alpha, shape, prior)
     instances = {"dl": dl_trial.instance,
                  "gp": Instance(gp_mean, gp_std**2, robots, budget, world.cell_m)}
