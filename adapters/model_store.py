@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from adapters.tables import Heightmaps
+from adapters.tables import Heightmaps, open_heightmaps
 from pasture.errors import InputError
 from pasture.gp.forecast import GPForecaster
 from pasture.gp.kernels import get_kernel
@@ -61,6 +62,14 @@ def load_trained(folder: Path) -> TrainedModel:
     module.load_state_dict(weights)
     return TrainedModel(description["model"], module,
                         FeatureEncoder.from_dict(description["encoder"]), description)
+
+
+@lru_cache(maxsize=1)
+def worker_world(folder: Path, heightmaps: Path) -> World:
+    """`load_world` once per trial worker process (one torch thread each: the workers are
+    the parallelism)."""
+    torch.set_num_threads(1)
+    return load_world(folder, open_heightmaps(heightmaps))
 
 
 def load_world(folder: Path, maps: Heightmaps) -> World:

@@ -16,16 +16,14 @@ import json
 import sys
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import pandas as pd
-import torch
 
 from adapters import catalog
 from adapters.fanout import map_items
 from adapters.figures import gp_figures
-from adapters.model_store import load_gp, load_world, spread_scale
+from adapters.model_store import load_gp, spread_scale, worker_world
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
@@ -35,7 +33,7 @@ from pasture.planning.comparison import pipeline_summary, pipeline_tests
 from pasture.planning.mutual_information import MutualInformation, dense_check
 from pasture.planning.pipelines import PipelineResult, PipelineSettings, pipeline_trial
 from pasture.planning.problem import Budget, Instance
-from pasture.planning.trials import TrialDraw, World, draw_trials, random_team
+from pasture.planning.trials import TrialDraw, draw_trials, random_team
 from pasture.prediction.sequences import climatology_table, window_starts
 
 PAPER_PAIR = ("dl+intermittent", "gp+mutual_information")   # the paper's two pipelines
@@ -50,13 +48,6 @@ PAPER = {   # the paper's Tables (mm): prediction at steps 5 and 15; pipelines o
 }
 
 
-@lru_cache(maxsize=1)
-def _world(model: str, delta: int) -> World:
-    torch.set_num_threads(1)
-    return load_world(catalog.TRAINED_MODEL(model=model, delta=delta),
-                      open_heightmaps(catalog.HEIGHTMAPS))
-
-
 @dataclass(frozen=True)
 class PipelineJob:
     draw: TrialDraw
@@ -66,8 +57,9 @@ class PipelineJob:
 
 
 def run_job(job: PipelineJob) -> PipelineResult:
-    return pipeline_trial(job.draw, _world(job.model, job.settings.trial.delta), job.settings,
-                          job.keep_maps)
+    world = worker_world(catalog.TRAINED_MODEL(model=job.model, delta=job.settings.trial.delta),
+                         catalog.HEIGHTMAPS)
+    return pipeline_trial(job.draw, world, job.settings, job.keep_maps)
 
 
 def steps(alpha: int) -> list[int]:

@@ -17,16 +17,14 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import pandas as pd
-import torch
 
 from adapters import catalog
 from adapters.fanout import map_items
 from adapters.figures import plan_figures
-from adapters.model_store import load_world, spread_scale
+from adapters.model_store import spread_scale, worker_world
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
@@ -39,20 +37,11 @@ from pasture.planning.trials import (
     TrialDraw,
     TrialResult,
     TrialSettings,
-    World,
     draw_trials,
     monte_carlo_trial,
     random_team,
 )
 from pasture.prediction.sequences import window_starts
-
-
-@lru_cache(maxsize=1)
-def _world(model: str, delta: int) -> World:
-    """The trained model and the maps, loaded once per worker process."""
-    torch.set_num_threads(1)
-    return load_world(catalog.TRAINED_MODEL(model=model, delta=delta),
-                      open_heightmaps(catalog.HEIGHTMAPS))
 
 
 @dataclass(frozen=True)
@@ -64,8 +53,9 @@ class TrialJob:
 
 
 def run_job(job: TrialJob) -> TrialResult:
-    return monte_carlo_trial(job.draw, _world(job.model, job.settings.delta), job.settings,
-                             job.keep_maps)
+    world = worker_world(catalog.TRAINED_MODEL(model=job.model, delta=job.settings.delta),
+                         catalog.HEIGHTMAPS)
+    return monte_carlo_trial(job.draw, world, job.settings, job.keep_maps)
 
 
 def largest_plan_seconds(params: Params, mean: np.ndarray, std: np.ndarray,

@@ -55,6 +55,11 @@ class Hyperparameter:
     log: bool = True
 
 
+def as_tensors(theta: Theta) -> dict[str, torch.Tensor]:
+    """Hyperparameters as float64 scalar tensors (what the kernels compute with)."""
+    return {k: torch.tensor(float(v), dtype=torch.float64) for k, v in theta.items()}
+
+
 class Factor:
     """A covariance on one coordinate (x, y or t)."""
 
@@ -67,9 +72,8 @@ class Factor:
         return None
 
     def numpy(self, a: np.ndarray, b: np.ndarray, theta: Theta) -> np.ndarray:
-        tensors = {k: torch.tensor(float(v), dtype=torch.float64) for k, v in theta.items()}
         return self.matrix(torch.as_tensor(a, dtype=torch.float64),
-                           torch.as_tensor(b, dtype=torch.float64), tensors).numpy()
+                           torch.as_tensor(b, dtype=torch.float64), as_tensors(theta)).numpy()
 
 
 @dataclass(frozen=True)
@@ -155,9 +159,8 @@ class SpaceTimeKernel:
         return total
 
     def covariance_numpy(self, a: np.ndarray, b: np.ndarray, theta: Theta) -> np.ndarray:
-        tensors = {k: torch.tensor(float(v), dtype=torch.float64) for k, v in theta.items()}
         return self.covariance(torch.as_tensor(a, dtype=torch.float64),
-                               torch.as_tensor(b, dtype=torch.float64), tensors).numpy()
+                               torch.as_tensor(b, dtype=torch.float64), as_tensors(theta)).numpy()
 
     def prior_variance(self, t: np.ndarray, theta: Theta) -> np.ndarray:
         """Noise-free variance k(p, p) at times t (stationary in space, so the same at every

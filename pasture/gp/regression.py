@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from scipy.optimize import minimize
 
-from pasture.gp.kernels import Constant, DataScale, SpaceTimeKernel, Theta
+from pasture.gp.kernels import Constant, DataScale, SpaceTimeKernel, Theta, as_tensors
 
 MIN_POINTS = 10
 JITTERS = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6)   # relative to the mean diagonal
@@ -114,8 +114,7 @@ def data_scale(datasets: Sequence[Points]) -> DataScale:
 
 def log_marginal_likelihood(kernel: SpaceTimeKernel, theta: Theta, points: Points) -> float:
     """log p(y | theta) of one dataset, exactly."""
-    tensors = {k: torch.tensor(float(v), dtype=torch.float64) for k, v in theta.items()}
-    return float(_lml(kernel, tensors, points)[0])
+    return float(_lml(kernel, as_tensors(theta), points)[0])
 
 
 def _lml(kernel: SpaceTimeKernel, theta: dict[str, torch.Tensor], points: Points,
@@ -196,8 +195,7 @@ class Posterior:
         p = self.points
         noise = p.noise(self.theta, self.kernel)[order]
         self.points = Points(p.x_m[order], p.y_m[order], p.t_days[order], p.value_mm[order])
-        self._theta_t = {k: torch.tensor(float(v), dtype=torch.float64)
-                         for k, v in self.theta.items()}
+        self._theta_t = as_tensors(self.theta)
         x = torch.as_tensor(self.points.inputs)
         covariance = (self.kernel.covariance(x, x, self._theta_t)
                       + torch.diag(torch.as_tensor(noise)))

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from pasture.gp.kernels import SpaceTimeKernel, Term
-from pasture.planning.problem import Feasibility, Instance, Plan
+from pasture.planning.problem import Feasibility, Instance, Plan, replay
 
 LOW_RANK_LIMIT = 64
 
@@ -290,8 +290,7 @@ class MutualInformation:
 
     def value(self, instance: Instance, plan: Plan) -> float:
         state = self.state(instance)
-        for pick in zip(plan.day, plan.row, plan.col, plan.robot, strict=True):
-            state.add(*(int(v) for v in pick))
+        replay(state, plan)
         return state.value()
 
     def robot_order(self, instance: Instance) -> np.ndarray:
@@ -339,11 +338,8 @@ def dense_check(objective: MutualInformation, instance: Instance, locations: int
     state = objective.state(instance)
     result = greedy(instance, objective, lazy=True)
     errors = []
-    for picks in (0, len(result.plan)):
-        plan = result.plan
-        for pick in list(zip(plan.day, plan.row, plan.col, plan.robot, strict=True))[
-                len(state.selected):picks]:
-            state.add(*(int(v) for v in pick))
+    for plan in (Plan.of([]), result.plan):
+        replay(state, plan)
         free = np.flatnonzero(~state.chosen)
         where = rng.choice(free, size=min(locations, len(free)), replace=False)
         reference = dense_gains(dense, state.selected, where)

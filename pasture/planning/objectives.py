@@ -32,7 +32,7 @@ import numpy as np
 from scipy import ndimage
 
 from pasture.planning.mutual_information import MutualInformation
-from pasture.planning.problem import Feasibility, Instance, Plan
+from pasture.planning.problem import Feasibility, Instance, Plan, replay
 from pasture.registry import Registry
 
 
@@ -219,8 +219,7 @@ class VarianceReduction:
 
     def value(self, instance: Instance, plan: Plan) -> float:
         state = self.state(instance)
-        for pick in zip(plan.day, plan.row, plan.col, plan.robot, strict=True):
-            state.add(*(int(v) for v in pick))
+        replay(state, plan)
         return state.value()
 
     def robot_order(self, instance: Instance) -> np.ndarray:

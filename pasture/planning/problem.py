@@ -171,6 +171,12 @@ class Feasibility:
         return robot
 
 
+def replay(state, plan: Plan) -> None:
+    """Add every pick of `plan`, in order, to an objective's gain state (`add`)."""
+    for pick in zip(plan.day, plan.row, plan.col, plan.robot, strict=True):
+        state.add(*(int(v) for v in pick))
+
+
 def check_plan(plan: Plan, instance: Instance) -> None:
     """Raise `PlanningError` unless every pick is inside the instance and the plan keeps every
     constraint (per-day budget, deployment days, robot once a day)."""
