@@ -16,6 +16,7 @@ stages:
       - adapters/params.py
       - adapters/stage.py
       - adapters/tables.py
+      - adapters/tracking.py
       - stages/__init__.py
       - stages/weather.py
     params:
@@ -40,6 +41,7 @@ stages:
       - adapters/pcse.py
       - adapters/stage.py
       - adapters/tables.py
+      - adapters/tracking.py
       - stages/__init__.py
       - stages/growth.py
     params:
@@ -62,6 +64,7 @@ stages:
       - adapters/params.py
       - adapters/stage.py
       - adapters/tables.py
+      - adapters/tracking.py
       - stages/__init__.py
       - stages/height.py
     params:
@@ -118,7 +121,9 @@ stages:
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
+      - adapters/forecaster_pyfunc.py
       - adapters/model_store.py
+      - adapters/model_registry.py
       - adapters/params.py
       - adapters/stage.py
       - adapters/tables.py
@@ -184,6 +189,7 @@ stages:
       - adapters/environment.py
       - adapters/figures.py
       - adapters/model_store.py
+      - adapters/model_registry.py
       - adapters/params.py
       - adapters/stage.py
       - adapters/tables.py

@@ -1,4 +1,4 @@
-"""What every stage shares: params, clean errors and progress."""
+"""What every stage shares: params, clean errors, tracking and progress."""
 
 from __future__ import annotations
 
@@ -6,15 +6,28 @@ import sys
 import time
 from collections.abc import Callable
 
+from adapters import catalog
+from adapters.params import ParamsError, load_params
+from adapters.tracking import declared_lineage, stage_run
 from pasture.errors import InputError
-from adapters.params import Params, ParamsError, load_params
 
 
-def run(main: Callable[[Params], None]) -> None:
+def run(main: Callable[..., None], tracked: str | None = None) -> None:
     """Entry point of `python -m stages.<name>`: a bad input or params file ends the stage with
-    a one-paragraph message and exit code 2 instead of a traceback; nothing is written then."""
+    a one-paragraph message and exit code 2 instead of a traceback; nothing is written then.
+
+    With `tracked` (the stage's name in dvc.yaml) the stage runs inside its MLflow run, opened
+    before the work with the inputs and params sections dvc.yaml declares for it, and `main`
+    gets `(params, run)`."""
     try:
-        main(load_params())
+        params = load_params()
+        if tracked is None:
+            main(params)
+            return
+        inputs, sections = declared_lineage(tracked, params.model_dump(mode="json"))
+        with stage_run(params.tracking.experiment, tracked, sections, inputs,
+                       catalog.LOCK_FILE) as active:
+            main(params, active)
     except (InputError, ParamsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         raise SystemExit(2) from None

@@ -8,6 +8,8 @@ the paper's figures, RMSE-by-lead series for `dvc plots`, and logs one MLflow ru
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import torch
 
@@ -23,7 +25,8 @@ from adapters.model_store import load_gp, load_trained
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_csv, write_json
-from adapters.tracking import flat_metrics, log_run
+from adapters.model_registry import publish_evaluation
+from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import (
     baseline_forecasts,
@@ -105,7 +108,7 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
     return scores | {"forecasts": int(len(test_starts))}, samples_for
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     torch.set_num_threads(params.train.loop.threads)
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     rng = np.random.default_rng(params.evaluate.seed)
@@ -132,11 +135,16 @@ def main(params: Params) -> None:
                     write_csv(series / f"delta{delta}-{name}.csv",
                               {"lead": range(1, len(rmse) + 1),
                                "rmse_mm": [f"{value:.4f}" for value in rmse]})
-    log_run(params.tracking.experiment, "evaluate",
-            {"evaluate": params.evaluate.model_dump(), "sequences": params.sequences.model_dump(),
-             "models": params.train.models}, flat_metrics(results),
-            artifacts=[catalog.EVALUATE_METRICS, *sorted(catalog.EVALUATE_FIGURES.glob("*"))])
+    tracked.log_metrics(flat_metrics(results))
+    tracked.log_artifacts([catalog.EVALUATE_METRICS, *sorted(catalog.EVALUATE_FIGURES.glob("*"))])
+    champions = publish_evaluation(
+        {delta: results[f"delta_{delta}"] for delta in params.sequences.deltas},
+        params.train.models, [*BASELINES.names(), *(f"gp_{k}" for k in params.gp.kernels)],
+        lambda model, delta: catalog.TRAINED_MODEL(model=model, delta=delta), tracked.run_id)
+    for delta, winner in champions.items():
+        verdict = winner or "none (no model beats every baseline)"
+        print(f"evaluate: delta {delta}: champion {verdict}", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="evaluate")

@@ -27,7 +27,7 @@ from adapters.model_store import load_gp, spread_scale, worker_world
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
-from adapters.tracking import flat_metrics, log_run
+from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.planning.comparison import pipeline_summary, pipeline_tests
 from pasture.planning.mutual_information import MutualInformation, dense_check
@@ -135,7 +135,7 @@ def mi_exactness(params: Params, objective: MutualInformation, cell_m: float,
             "dense_picks": picks, "dense_max_rel_error": error}
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     settings, plan, alpha = params.gp, params.plan, params.sequences.alpha
     comparison = settings.comparison
     maps = open_heightmaps(catalog.HEIGHTMAPS)
@@ -186,12 +186,11 @@ def main(params: Params) -> None:
         gp_figures(table, example, np.asarray(maps.heights[frames], np.float64), steps(alpha),
                    error_maps, PAPER_PAIR, figures, outputs.path(catalog.GP_SERIES))
         outputs.path(catalog.GP_TABLES).write_text(markdown_tables(metrics, params))
-    log_run(params.tracking.experiment, "gp", {"gp": settings.model_dump(),
-                                               "plan": plan.model_dump()},
-            flat_metrics({k: v for k, v in metrics.items() if k != "paper_reference"}) | timings,
-            artifacts=[catalog.GP_METRICS, catalog.GP_TABLES,
-                       *sorted(catalog.GP_FIGURES.glob("*.png"))])
+    tracked.log_metrics(flat_metrics({k: v for k, v in metrics.items()
+                                      if k != "paper_reference"}) | timings)
+    tracked.log_artifacts([catalog.GP_METRICS, catalog.GP_TABLES,
+                           *sorted(catalog.GP_FIGURES.glob("*.png"))])
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="gp")

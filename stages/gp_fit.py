@@ -20,7 +20,7 @@ from adapters.model_store import save_gp
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json
-from adapters.tracking import flat_metrics, log_run
+from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import sequence_frames
 from pasture.gp.forecast import GPForecaster, fit_forecaster
@@ -29,7 +29,7 @@ from pasture.gp.regression import GPError
 from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     torch.set_num_threads(params.train.loop.threads)
     settings, alpha = params.gp, params.sequences.alpha
     maps = open_heightmaps(catalog.HEIGHTMAPS)
@@ -73,12 +73,11 @@ def main(params: Params) -> None:
             save_gp(folder / catalog.GP_FIT(kernel=fitted.kernel.name,
                                             delta=fitted.delta).name, fitted, options, report)
         write_json(reports, outputs.path(catalog.GP_FIT_METRICS))
-    log_run(params.tracking.experiment, "gp_fit", {"gp": settings.model_dump()},
-            flat_metrics({k: {"log_marginal_likelihood": r["log_marginal_likelihood"],
+    tracked.log_metrics(flat_metrics({k: {"log_marginal_likelihood": r["log_marginal_likelihood"],
                               "converged": float(r["converged"]), **r["theta"]}
-                          for k, r in reports.items()}) | timings,
-            artifacts=[catalog.GP_FIT_METRICS])
+                          for k, r in reports.items()}) | timings)
+    tracked.log_artifacts([catalog.GP_FIT_METRICS])
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="gp_fit")

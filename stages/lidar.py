@@ -22,7 +22,7 @@ from adapters.params import Params
 from adapters.pointclouds import write_cloud
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_parquet
-from adapters.tracking import log_run
+from adapters.tracking import StageRun
 from pasture.errors import InputError
 from pasture.perception.lidar import (
     RayCaster,
@@ -54,7 +54,7 @@ def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int)
     return rows.sort_values("date")
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     settings = params.lidar
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     extent_x, extent_y = maps.grid.extent_x_m, maps.grid.extent_y_m
@@ -102,10 +102,9 @@ def main(params: Params) -> None:
             progress.advance()
         write_parquet(pd.DataFrame(rows), folder / catalog.FLIGHTS_TABLE)
     print(f"lidar: {len(rows)} flights, {np.mean(seconds):.2f} s each", file=sys.stderr)
-    log_run(params.tracking.experiment, "lidar", {"lidar": settings.model_dump()},
-            {"flights": len(rows), "seconds_per_flight": float(np.mean(seconds)),
-             "points_per_flight": float(np.mean([r["points"] for r in rows]))})
+    tracked.log_metrics({"flights": len(rows), "seconds_per_flight": float(np.mean(seconds)),
+                         "points_per_flight": float(np.mean([r["points"] for r in rows]))})
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="lidar")

@@ -36,7 +36,7 @@ from adapters.pointclouds import SUFFIXES, BoundedReader
 from adapters.quiet import native_stdout_silenced
 from adapters.stage import Progress, run
 from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
-from adapters.tracking import flat_metrics, log_run
+from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import score_forecasts_from_inputs
 from pasture.perception.flight import process_flight
@@ -49,7 +49,7 @@ from pasture.perception.processing import (
 from pasture.prediction.sequences import calendar_days
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     settings = params.perceive
     folder = Path(settings.input_dir)
     files = sorted(p for p in folder.glob("*") if p.suffix.lower() in SUFFIXES)
@@ -171,10 +171,9 @@ def main(params: Params) -> None:
             percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
                                      plots / "percentile_tables.png")
     print(f"perceive: {np.mean(seconds):.2f} s per cloud", file=sys.stderr)
-    log_run(params.tracking.experiment, "perceive", {"perceive": settings.model_dump()},
-            flat_metrics(metrics) | {"seconds_per_cloud": float(np.mean(seconds))},
-            artifacts=[catalog.PERCEPTION_METRICS,
-                       *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
+    tracked.log_metrics(flat_metrics(metrics) | {"seconds_per_cloud": float(np.mean(seconds))})
+    tracked.log_artifacts([catalog.PERCEPTION_METRICS,
+                           *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
 
 
 def forecast_from_flights(params: Params, index: pd.DataFrame, heights: np.ndarray,
@@ -194,4 +193,4 @@ def _load(name: str, delta: int) -> tuple[object, object]:
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="perceive")

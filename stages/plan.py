@@ -28,7 +28,7 @@ from adapters.model_store import spread_scale, worker_world
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
-from adapters.tracking import flat_metrics, log_run
+from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.planning.comparison import days_saved, paired_tests, policy_summary
 from pasture.planning.greedy import greedy
@@ -74,7 +74,7 @@ def largest_plan_seconds(params: Params, mean: np.ndarray, std: np.ndarray,
     return seconds
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     settings, alpha = params.plan, params.sequences.alpha
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     starts = window_starts(maps.index, "test", 3 * alpha, settings.delta)
@@ -121,10 +121,9 @@ def main(params: Params) -> None:
         write_json(metrics, outputs.path(catalog.PLAN_METRICS))
         plan_figures(table, curve, trials, settings.paper.w1, settings.budget_curve.per_day,
                      outputs.path(catalog.PLAN_FIGURES), outputs.path(catalog.PLAN_SERIES))
-    log_run(params.tracking.experiment, "plan", {"plan": settings.model_dump()},
-            flat_metrics(metrics) | timings,
-            artifacts=[catalog.PLAN_METRICS, *sorted(catalog.PLAN_FIGURES.glob("*.png"))])
+    tracked.log_metrics(flat_metrics(metrics) | timings)
+    tracked.log_artifacts([catalog.PLAN_METRICS, *sorted(catalog.PLAN_FIGURES.glob("*.png"))])
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="plan")

@@ -22,7 +22,7 @@ from adapters.figures import synthesis_figures
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import create_npy, grid_metadata, staged_outputs, write_json, write_parquet
-from adapters.tracking import log_run
+from adapters.tracking import StageRun
 from pasture.grid import FieldGrid
 from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, relief_p95, synthesize_into
 
@@ -32,7 +32,7 @@ def site_generator(seed: int, site: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(site.encode())]))
 
 
-def main(params: Params) -> None:
+def main(params: Params, tracked: StageRun) -> None:
     config = params.synthesize
     history = pd.read_parquet(catalog.HEIGHT_HISTORY).sort_values(["site", "date"])
     history = history.reset_index(drop=True)
@@ -102,15 +102,11 @@ def main(params: Params) -> None:
         figures = out.path(catalog.SYNTHESIZE_FIGURES)
         figures.mkdir()
         synthesis_figures(index, noisy, config.example_days, grid, figures)
-    log_run(
-        params.tracking.experiment,
-        "synthesize",
-        params=config.model_dump(),
-        metrics={key: value for key, value in metrics.items() if key != "shape"}
-        | {"seconds": seconds},
-        artifacts=[catalog.SYNTHESIZE_METRICS, *sorted(catalog.SYNTHESIZE_FIGURES.glob("*"))],
-    )
+    tracked.log_metrics({key: value for key, value in metrics.items() if key != "shape"}
+                        | {"seconds": seconds})
+    tracked.log_artifacts([catalog.SYNTHESIZE_METRICS,
+                           *sorted(catalog.SYNTHESIZE_FIGURES.glob("*"))])
 
 
 if __name__ == "__main__":
-    run(main)
+    run(main, tracked="synthesize")

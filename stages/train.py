@@ -13,25 +13,22 @@ import hashlib
 import json
 import sys
 
+import numpy as np
 import torch
 
 from adapters import catalog
-from adapters.model_store import CheckpointFile, run_label, save_trained
+from adapters.model_registry import register_forecaster
+from adapters.model_store import CheckpointFile, load_trained, run_label, save_trained
 from adapters.params import Params, ParamsError
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_csv, write_json
-from adapters.tracking import (
-    configure_tracking,
-    dataset_hash,
-    flatten,
-    git_commit,
-    log_trained_model,
-)
+from adapters.tracking import dataset_hash, declared_lineage, stage_run
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import (
     FeatureEncoder,
     SequenceSampler,
     calendar_days,
+    frame_offsets,
     sequence_starts,
 )
 from pasture.prediction.training import TrainConfig, TrainState, train
@@ -86,24 +83,21 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     label = run_label(name, delta)
     parameters = sum(p.numel() for p in model.parameters())
 
-    configure_tracking(params.tracking.experiment)
-    import mlflow
-
+    inputs, sections = declared_lineage("train", params.model_dump(mode="json"),
+                                        item={"delta": delta, "model": name})
     run_id = resume["extra"]["mlflow_run_id"] if resume is not None else None
-    with mlflow.start_run(run_id=run_id, run_name=None if run_id else label) as active:
-        if resume is None:
-            mlflow.set_tags({"stage": label, "git_commit": git_commit(),
-                             "dataset_dvc_md5": data_hash, "model": name})
-            mlflow.log_params(flatten(logged))
-            mlflow.log_params({"parameters": parameters})
-        else:
+    with stage_run(params.tracking.experiment, label,
+                   sections | {"model": name, "delta": delta, "parameters": parameters},
+                   inputs, catalog.LOCK_FILE, tags={"model": name, "dataset_dvc_md5": data_hash},
+                   resume_run_id=run_id) as active:
+        if resume is not None:
             print(f"resuming {label} after epoch {resume['state']['epoch']}", file=sys.stderr)
         progress = Progress(config.max_epochs, f"{label} (epochs)")
         if resume is not None:
             progress.advance(resume["state"]["epoch"])
 
         def log_epoch(state: TrainState) -> None:
-            mlflow.log_metrics({"train_loss": state.train_loss[-1],
+            active.log_metrics({"train_loss": state.train_loss[-1],
                                 "validation_loss": state.validation_loss[-1]},
                                step=state.epoch)
             progress.advance()
@@ -111,7 +105,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
         state, best = train(
             model, samplers["train"], samplers["validation"], config,
             save=checkpoints.save, resume=resume, on_epoch=log_epoch,
-            extra={"fingerprint": fingerprint, "mlflow_run_id": active.info.run_id},
+            extra={"fingerprint": fingerprint, "mlflow_run_id": active.run_id},
         )
         model.load_state_dict(best)
         summary = {
@@ -128,12 +122,18 @@ def main(params: Params, argv: list[str] | None = None) -> None:
             write_csv(outputs.path(curve_path), {"epoch": range(1, state.epoch + 1),
                                                  "train_loss": state.train_loss,
                                                  "validation_loss": state.validation_loss})
-        mlflow.log_metrics({"best_validation_loss": state.best_validation,
+        active.log_metrics({"best_validation_loss": state.best_validation,
                             "epochs": state.epoch, "best_epoch": state.best_epoch + 1,
                             "seconds": state.seconds,
                             "sequences_per_second": state.sequences_seen
                             / max(state.seconds, 1e-9)})
-        log_trained_model(model, folder, f"pasture-{name}-delta{delta}")
+        for artifact in ("weights.pt", "model.json"):
+            active.log_artifacts([folder / artifact], "best_checkpoint")
+        example = sequence_starts(index, "validation", sequences.alpha, delta)[0]
+        frames = example + frame_offsets(sequences.alpha, delta)
+        register_forecaster(load_trained(folder), folder,
+                            np.asarray(maps.heights[frames[:sequences.alpha]])[None],
+                            days_of_year[frames][None])
     checkpoints.remove()
 
 

@@ -15,6 +15,7 @@ from adapters import catalog
 from adapters.params import PARAMS_FILE
 from adapters.stage import run
 from adapters.tables import grid_metadata, write_parquet
+from adapters.environment import REPO_ROOT
 from pasture.grid import FieldGrid
 
 GRID = FieldGrid(20, 20, 10.0, 10.0)
@@ -94,8 +95,12 @@ def set_params(root: Path, **sections: dict) -> None:
 
 def run_stage(module, capsys) -> tuple[int, str]:
     """Run a stage's entry point in this process: (exit code, stderr)."""
+    import inspect
+
+    stage = module.__name__.rpartition(".")[2]
+    tracked = stage if len(inspect.signature(module.main).parameters) == 2 else None
     try:
-        run(module.main)
+        run(module.main, tracked=tracked)
     except SystemExit as exc:
         return int(exc.code), capsys.readouterr().err
     return 0, capsys.readouterr().err
@@ -106,6 +111,7 @@ def field_project(tmp_path, monkeypatch) -> Path:
     """An empty project at tmp_path (the working directory) with heightmaps, its own MLflow
     store and the default params."""
     (tmp_path / PARAMS_FILE).write_text(PARAMS_FILE.read_text())
+    (tmp_path / "dvc.yaml").write_text((REPO_ROOT / "dvc.yaml").read_text())   # lineage
     write_heightmaps(tmp_path)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlflow.db")
     monkeypatch.setenv("PASTURE_MLFLOW_ARTIFACT_ROOT", str(tmp_path / "mlruns"))
