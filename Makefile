@@ -41,4 +41,4 @@ bench: $(INSTALLED)
 	for script in bench/*.py; do python "$$script"; done
 
 clean:
-	rm -rf .state mlflow.db mlruns/* data/interim data/processed data/models data/gp metrics/*.json metrics/*.md metrics/train plots/*
+	rm -rf .state mlflow.db mlruns/* data/interim data/processed data/models data/gp metrics/*.json metrics/*.md metrics/train metrics/headline plots/*

@@ -22,9 +22,11 @@ stages:
     params:
       - weather
     outs:
+      - metrics/weather.json:
+          cache: false
       - data/interim/weather.parquet
     metrics:
-      - metrics/weather.json:
+      - metrics/headline/weather.json:
           cache: false
 
   growth:
@@ -47,9 +49,11 @@ stages:
     params:
       - growth
     outs:
+      - metrics/growth.json:
+          cache: false
       - data/interim/yield.parquet
     metrics:
-      - metrics/growth.json:
+      - metrics/headline/growth.json:
           cache: false
 
   height:
@@ -70,12 +74,14 @@ stages:
     params:
       - height
     outs:
+      - metrics/height.json:
+          cache: false
       - data/processed/height.parquet
       - data/processed/height_doy.parquet
       - plots/height:
           cache: false
     metrics:
-      - metrics/height.json:
+      - metrics/headline/height.json:
           cache: false
     plots:
       - plots/series/height/doy_mean.csv:
@@ -103,11 +109,13 @@ stages:
       - synthesize
       - tracking
     outs:
+      - metrics/synthesize.json:
+          cache: false
       - data/processed/heightmaps
       - plots/synthesize:
           cache: false
     metrics:
-      - metrics/synthesize.json:
+      - metrics/headline/synthesize.json:
           cache: false
 
   train:
@@ -136,9 +144,11 @@ stages:
       - train.${item.model}
       - tracking
     outs:
+      - metrics/train/${item.model}-delta${item.delta}.json:
+          cache: false
       - data/models/${item.model}-delta${item.delta}
     metrics:
-      - metrics/train/${item.model}-delta${item.delta}.json:
+      - metrics/headline/${item.model}-delta${item.delta}.json:
           cache: false
     plots:
       - plots/series/train/${item.model}-delta${item.delta}.csv:
@@ -172,9 +182,11 @@ stages:
       - gp.fit
       - tracking
     outs:
+      - metrics/gp_fit.json:
+          cache: false
       - data/gp/fits
     metrics:
-      - metrics/gp_fit.json:
+      - metrics/headline/gp_fit.json:
           cache: false
 
   evaluate:
@@ -203,10 +215,12 @@ stages:
       - evaluate
       - tracking
     outs:
+      - metrics/evaluate.json:
+          cache: false
       - plots/evaluate:
           cache: false
     metrics:
-      - metrics/evaluate.json:
+      - metrics/headline/evaluate.json:
           cache: false
     plots:
       - plots/series/evaluate/rmse_by_lead:
@@ -264,11 +278,13 @@ stages:
       - train.models
       - tracking
     outs:
+      - metrics/perception.json:
+          cache: false
       - data/perception
       - plots/perception:
           cache: false
     metrics:
-      - metrics/perception.json:
+      - metrics/headline/perception.json:
           cache: false
 
   plan:
@@ -295,11 +311,13 @@ stages:
       - sequences.alpha
       - tracking
     outs:
+      - metrics/plan.json:
+          cache: false
       - data/plan
       - plots/plan:
           cache: false
     metrics:
-      - metrics/plan.json:
+      - metrics/headline/plan.json:
           cache: false
     plots:
       - plots/series/plan/budget_curve:
@@ -335,13 +353,15 @@ stages:
       - train.models
       - tracking
     outs:
+      - metrics/gp.json:
+          cache: false
       - data/gp/comparison
       - plots/gp:
           cache: false
       - metrics/gp_tables.md:
           cache: false
     metrics:
-      - metrics/gp.json:
+      - metrics/headline/gp.json:
           cache: false
     plots:
       - plots/series/gp/pipeline:

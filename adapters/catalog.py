@@ -24,31 +24,41 @@ class PathTemplate:
 
 
 PARAMS_FILE = Path("params.yaml")
+
+# Each stage writes its detailed metrics (metrics/<stage>.json, read by later stages and
+# tools) and a headline of the few numbers a user compares (metrics/headline/, what dvc.yaml
+# declares as `metrics`, so `dvc metrics show` and `diff` stay a screen wide).
 LOCK_FILE = Path("dvc.lock")
 
 WEATHER = Path("data/interim/weather.parquet")
 WEATHER_METRICS = Path("metrics/weather.json")
+WEATHER_HEADLINE = Path("metrics/headline/weather.json")
 
 YIELDS = Path("data/interim/yield.parquet")
 GROWTH_METRICS = Path("metrics/growth.json")
+GROWTH_HEADLINE = Path("metrics/headline/growth.json")
 
 HEIGHT_HISTORY = Path("data/processed/height.parquet")
 HEIGHT_BY_DAY_OF_YEAR = Path("data/processed/height_doy.parquet")
 HEIGHT_METRICS = Path("metrics/height.json")
+HEIGHT_HEADLINE = Path("metrics/headline/height.json")
 HEIGHT_FIGURES = Path("plots/height")
 HEIGHT_SERIES = Path("plots/series/height/doy_mean.csv")
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
 SYNTHESIZE_METRICS = Path("metrics/synthesize.json")
+SYNTHESIZE_HEADLINE = Path("metrics/headline/synthesize.json")
 SYNTHESIZE_FIGURES = Path("plots/synthesize")
 
 MODELS = Path("data/models")
 TRAINED_MODEL = PathTemplate("data/models/{model}-delta{delta}")
 TRAIN_METRICS = PathTemplate("metrics/train/{model}-delta{delta}.json")
+TRAIN_HEADLINE = PathTemplate("metrics/headline/{model}-delta{delta}.json")
 TRAIN_SERIES = PathTemplate("plots/series/train/{model}-delta{delta}.csv")
 CHECKPOINT = PathTemplate(".state/checkpoints/{model}-delta{delta}/last.pt")
 
 EVALUATE_METRICS = Path("metrics/evaluate.json")
+EVALUATE_HEADLINE = Path("metrics/headline/evaluate.json")
 EVALUATE_FIGURES = Path("plots/evaluate")
 EVALUATE_SERIES = Path("plots/series/evaluate/rmse_by_lead")
 
@@ -57,18 +67,22 @@ FLIGHTS_TABLE = "flights.parquet"      # beside the clouds of a flight folder
 
 PERCEPTION = Path("data/perception")
 PERCEPTION_METRICS = Path("metrics/perception.json")
+PERCEPTION_HEADLINE = Path("metrics/headline/perception.json")
 PERCEPTION_FIGURES = Path("plots/perception")
 
 PLAN = Path("data/plan")
 PLAN_METRICS = Path("metrics/plan.json")
+PLAN_HEADLINE = Path("metrics/headline/plan.json")
 PLAN_FIGURES = Path("plots/plan")
 PLAN_SERIES = Path("plots/series/plan/budget_curve")
 
 GP_FITS = Path("data/gp/fits")
 GP_FIT = PathTemplate("data/gp/fits/{kernel}-delta{delta}.json")
 GP_FIT_METRICS = Path("metrics/gp_fit.json")
+GP_FIT_HEADLINE = Path("metrics/headline/gp_fit.json")
 GP_COMPARISON = Path("data/gp/comparison")
 GP_METRICS = Path("metrics/gp.json")
+GP_HEADLINE = Path("metrics/headline/gp.json")
 GP_TABLES = Path("metrics/gp_tables.md")
 GP_FIGURES = Path("plots/gp")
 GP_SERIES = Path("plots/series/gp/pipeline")

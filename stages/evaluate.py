@@ -108,6 +108,16 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
     return scores | {"forecasts": int(len(test_starts))}, samples_for
 
 
+def evaluate_headline(scores: dict[str, object], params: Params) -> dict[str, float]:
+    """The best trained model at the first stride: its RMSE, its skill (1 - its RMSE over
+    the best baseline's, GPs included) and its calibrated 90% coverage."""
+    best = min(params.train.models, key=lambda name: scores[name]["rmse"])
+    baseline = min(scores[name]["rmse"]
+                   for name in [*BASELINES.names(), *(f"gp_{k}" for k in params.gp.kernels)])
+    return {"rmse_mm": scores[best]["rmse"], "skill": 1.0 - scores[best]["rmse"] / baseline,
+            "coverage_90": scores[best]["coverage_90"]}
+
+
 def main(params: Params, tracked: StageRun) -> None:
     torch.set_num_threads(params.train.loop.threads)
     maps = open_heightmaps(catalog.HEIGHTMAPS)
@@ -117,6 +127,8 @@ def main(params: Params, tracked: StageRun) -> None:
         results[f"delta_{delta}"], figures[delta] = score_delta(params, maps, delta, rng)
     with staged_outputs() as outputs:
         write_json(results, outputs.path(catalog.EVALUATE_METRICS))
+        write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"], params),
+                   outputs.path(catalog.EVALUATE_HEADLINE))
         plots = outputs.path(catalog.EVALUATE_FIGURES)
         series = outputs.path(catalog.EVALUATE_SERIES)
         plots.mkdir()

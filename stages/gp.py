@@ -182,6 +182,9 @@ def main(params: Params, tracked: StageRun) -> None:
         write_parquet(table, folder / "trials.parquet",
                       units={"post_error_mm": "mm", "horizon_error_mm": "mm"})
         write_json(metrics, outputs.path(catalog.GP_METRICS))
+        write_json({"rmse_mm": metrics["pipeline"]["dl+intermittent"]["post_error_mm_mean"],
+                    "gp_rmse_mm": metrics["pipeline"]["gp+mutual_information"]
+                    ["post_error_mm_mean"]}, outputs.path(catalog.GP_HEADLINE))
         figures = outputs.path(catalog.GP_FIGURES)
         gp_figures(table, example, np.asarray(maps.heights[frames], np.float64), steps(alpha),
                    error_maps, PAPER_PAIR, figures, outputs.path(catalog.GP_SERIES))

@@ -161,6 +161,8 @@ def main(params: Params, tracked: StageRun) -> None:
             write_geotiff(out / "geotiff" / f"{path.stem}.tif", heights[None], grid, placed,
                           [f"{path.name}: {best} height above ground"])
         write_json(metrics, outputs.path(catalog.PERCEPTION_METRICS))
+        write_json({"rmse_mm": metrics["heightmap"].get("rmse_mm")},
+                   outputs.path(catalog.PERCEPTION_HEADLINE))
         plots = outputs.path(catalog.PERCEPTION_FIGURES)
         plots.mkdir()
         points, heights_mm, raw_mm = figure_cloud

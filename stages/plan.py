@@ -119,6 +119,10 @@ def main(params: Params, tracked: StageRun) -> None:
         write_parquet(table, folder / "trials.parquet", units={"post_error_mm": "mm"})
         write_parquet(curve, folder / "budget_curve.parquet", units={"post_error_mm": "mm"})
         write_json(metrics, outputs.path(catalog.PLAN_METRICS))
+        first = metrics[f"w1_{settings.paper.w1[0]:g}"]["intermittent"]
+        write_json({"rmse_mm": first["post_error_mm_mean"],
+                    "days_saved": metrics["days_saved_at_heuristic_error"]},
+                   outputs.path(catalog.PLAN_HEADLINE))
         plan_figures(table, curve, trials, settings.paper.w1, settings.budget_curve.per_day,
                      outputs.path(catalog.PLAN_FIGURES), outputs.path(catalog.PLAN_SERIES))
     tracked.log_metrics(flat_metrics(metrics) | timings)

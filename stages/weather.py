@@ -55,8 +55,10 @@ def main(params: Params) -> None:
     units["date"] = "day"
     metadata = {"sites": sites, "gap_fill": config.gap_fill, "max_gap_days": config.max_gap_days,
                 "repair": config.repair}
+    annual_rain_mm = round(float(table.groupby(["site", "year"])["rain"].sum().mean()), 1)
     with staged_outputs() as out:
         write_parquet(table.reset_index(drop=True), out.path(catalog.WEATHER), units, metadata)
+        write_json({"rain_mm": annual_rain_mm}, out.path(catalog.WEATHER_HEADLINE))
         write_json(
             {
                 "sites": sorted(sites),
@@ -64,9 +66,7 @@ def main(params: Params) -> None:
                 "years": [int(table["year"].min()), int(table["year"].max())],
                 "filled_days": int(table["filled"].sum()),
                 "repaired_days": int(table["repaired"].sum()),
-                "annual_rain_mm": round(
-                    float(table.groupby(["site", "year"])["rain"].sum().mean()), 1
-                ),
+                "annual_rain_mm": annual_rain_mm,
                 "per_site": sites,
             },
             out.path(catalog.WEATHER_METRICS),
