@@ -21,13 +21,31 @@ GEOJSON_DECIMALS = 8    # about 1 mm of longitude or latitude
 
 
 def read_team(path: Path) -> Robots:
+    """A team CSV: one robot per row, columns `noise_mm` and `cost` (numbers)."""
     try:
         table = pd.read_csv(path)
     except FileNotFoundError:
         raise InputError(str(path), "no such team file") from None
+    except IsADirectoryError:
+        raise InputError(str(path), "is a folder; expected a team CSV") from None
+    except pd.errors.EmptyDataError:
+        raise InputError(str(path), "is empty; expected a CSV with a header noise_mm,cost "
+                         "and one robot per row") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        problem = str(exc).strip().splitlines()[0]
+        raise InputError(str(path), f"not a readable CSV ({problem}); expected columns "
+                         "noise_mm, cost") from None
+    if table.empty:
+        raise InputError(str(path), "has a header but no robots; expected one robot per row")
     missing = {"noise_mm", "cost"} - set(table.columns)
     if missing:
         raise InputError(str(path), f"missing columns {sorted(missing)}; expected noise_mm, cost")
+    for column in ("noise_mm", "cost"):
+        values = pd.to_numeric(table[column], errors="coerce")
+        if values.isna().any():
+            row = int(values.isna().to_numpy().argmax())
+            raise InputError(str(path), f"column {column}: {table[column].iloc[row]!r} is not "
+                             "a number", line=row + 2)
     try:
         return Robots(table["noise_mm"].to_numpy(float), table["cost"].to_numpy(float))
     except (PlanningError, ValueError) as exc:

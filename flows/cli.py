@@ -12,19 +12,70 @@
 from __future__ import annotations
 
 import argparse
+import datetime
 import os
+import re
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from adapters import environment
+from pasture.errors import InputError
 from pasture.planning.policies import POLICIES
 
 DEFAULT_API_URL = "http://127.0.0.1:4200/api"
+ISO_DATE = re.compile(r"\d{4}-\d{2}-\d{2}")
+
+
+class UsageError(Exception):
+    """Bad command-line input: shown as one line, exit code 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a bad argument in one line (no usage block, no traceback)."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message} (see `{self.prog} --help`)")
+
+
+def iso_date(text: str) -> str:
+    """`text` if it is a real calendar date written YYYY-MM-DD (01/07/2020 is refused: read
+    day-first or month-first it is two different days)."""
+    try:
+        if not ISO_DATE.fullmatch(text):
+            raise ValueError
+        return datetime.date.fromisoformat(text).isoformat()
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not an ISO date; expected YYYY-MM-DD, e.g. 2020-07-01") from None
+
+
+def require_prefect_server() -> None:
+    """Fail in one line, saying how to start one, when no Prefect server answers."""
+    import httpx
+
+    url = os.environ["PREFECT_API_URL"].rstrip("/")
+    try:
+        httpx.get(f"{url}/health", timeout=5.0).raise_for_status()
+    except httpx.HTTPError as exc:
+        raise UsageError(f"no Prefect server answers at {url} ({type(exc).__name__}); start "
+                         "one with `make ui-prefect` (prefect server start --host 127.0.0.1) "
+                         "or set PREFECT_API_URL") from None
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="pasture", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True)
+    """The command line; bad input of any kind ends with one line on stderr and exit 2."""
+    try:
+        return _main(argv)
+    except (UsageError, InputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = OneLineParser(prog="pasture", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True,
+                                     parser_class=OneLineParser)
     run = commands.add_parser("run", help="run the pipeline flow once")
     run.add_argument("--force", action="store_true", help="rerun stages that are up to date")
     run.add_argument("--root", default=".", help="the DVC project (default: here)")
@@ -40,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     profile = commands.add_parser("profile", help="print `dvc exp run -S` args of a profile")
     profile.add_argument("name", help="a file profiles/<name>.yaml")
     plan = commands.add_parser("plan", help="write a deployment plan for a forecast")
-    plan.add_argument("--origin", required=True, help="last input day of the forecast, YYYY-MM-DD")
+    plan.add_argument("--origin", required=True, type=iso_date,
+                      help="last input day of the forecast, YYYY-MM-DD")
     plan.add_argument("--days", type=int, required=True, help="deployment days at most (l)")
     plan.add_argument("--per-day", type=int, required=True, help="picks a day at most (l_t)")
     plan.add_argument("--policy", default="intermittent",
@@ -61,23 +113,22 @@ def main(argv: list[str] | None = None) -> int:
         print(" ".join(set_arguments(Path("profiles") / f"{args.name}.yaml")))
         return 0
     if args.command == "plan":
-        from pasture.errors import InputError
         from flows.deployment import describe, write_plan
         from adapters.params import ParamsError, load_params
 
         try:
             params = load_params()
-            w1 = args.w1 if args.w1 is not None else params.plan.paper.w1[0]
-            table = write_plan(params, args.origin, args.days, args.per_day, args.policy, w1,
-                               args.team, args.out)
-        except (InputError, ParamsError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        except ParamsError as exc:
+            raise UsageError(str(exc)) from None
+        w1 = args.w1 if args.w1 is not None else params.plan.paper.w1[0]
+        table = write_plan(params, args.origin, args.days, args.per_day, args.policy, w1,
+                           args.team, args.out)
         print(describe(table))
         return 0
     if args.command == "serve":
         # Schedules live in a Prefect server; a temporary per-process API cannot hold them.
         os.environ.setdefault("PREFECT_API_URL", DEFAULT_API_URL)
+        require_prefect_server()
     from flows.pipeline import execution_order, pipeline, stage_dependencies
 
     if args.command == "stages":

@@ -31,12 +31,21 @@ from pasture.planning.trials import horizon_forecast, random_team
 def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str, w1: float,
                team: Path | None, out: Path, seed: int = 0) -> pd.DataFrame:
     settings, alpha = params.plan, params.sequences.alpha
-    maps = open_heightmaps(catalog.HEIGHTMAPS)
+    if days < 1 or per_day < 1:
+        raise InputError("pasture plan", f"--days {days} and --per-day {per_day} must be at "
+                         "least 1")
+    chosen_team = read_team(team) if team else None     # a bad team file fails first
+    try:
+        maps = open_heightmaps(catalog.HEIGHTMAPS)
+    except FileNotFoundError as exc:
+        raise InputError(str(catalog.HEIGHTMAPS), f"no heightmaps ({Path(exc.filename).name} "
+                         "missing); `dvc repro synthesize` makes them") from None
     dates = pd.to_datetime(maps.index["date"])
     matches = np.flatnonzero(dates == pd.Timestamp(origin))
     index_file = str(catalog.HEIGHTMAPS / "index.parquet")
     if len(matches) == 0:
-        raise InputError(index_file, f"no heightmap on {origin}")
+        raise InputError(index_file, f"no heightmap on {origin}; the maps span "
+                         f"{dates.min().date()} to {dates.max().date()}")
     last = int(matches[0])
     start = last - settings.delta * (alpha - 1)
     if start < 0 or last + settings.delta * (2 * alpha) > len(dates):
@@ -48,7 +57,7 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
         spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
         torch.Generator().manual_seed(seed))
     rng = np.random.default_rng(seed)
-    robots = read_team(team) if team else random_team(
+    robots = chosen_team if chosen_team is not None else random_team(
         tuple(settings.robots.noise_mm), tuple(settings.robots.cost), per_day * days, rng)
     try:
         instance = Instance(mean, std**2, robots, Budget(per_day, days), world.cell_m)

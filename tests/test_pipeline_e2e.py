@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import torch
 import pytest
 import yaml
 
@@ -80,8 +81,9 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     # timings go to MLflow and the log, never to tracked outputs (a rerun leaves git clean)
     tracked = [*(project / "metrics").glob("*.json"),
                *(project / "metrics/train").glob("*-delta[12].json"),
+               *(project / "metrics/headline").glob("*.json"),
                *(project / "data/models").rglob("model.json")]
-    assert len(tracked) == 9 + 4 + 4
+    assert len(tracked) == 9 + 4 + (9 + 4) + 4
     for path in tracked:
         assert "second" not in path.read_text(), path
     for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet",
@@ -137,7 +139,7 @@ def test_synthesize_run_is_tracked_in_the_repository_mlflow_store(project):
         "runs = c.search_runs([e.experiment_id], \"attributes.run_name = 'synthesize'\");"
         "print(json.dumps({'location': e.artifact_location, 'names': [r.info.run_name for r in runs],"
         " 'metric': runs[0].data.metrics['max_abs_mean_error_mm'],"
-        " 'rows': runs[0].data.params['grid.rows'],"
+        " 'rows': runs[0].data.params['synthesize.grid.rows'],"
         " 'artifacts': [a.path for a in c.list_artifacts(runs[0].info.run_id)]}))"
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
@@ -217,38 +219,119 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
         scores["delta_1"]["simvp"]["by_lead"]["rmse"][0], abs=1e-4)
 
 
-def test_trained_models_are_registered_in_mlflow_and_load_back_as_their_class(project):
+def test_every_registered_model_forecasts_through_pyfunc_without_the_project(project):
+    """Each registered version loads with `mlflow.pyfunc` in a process that cannot import the
+    project and forecasts a real test sequence as the project does (MC dropout included)."""
+    from pasture.evaluation.forecasts import forecast_from_inputs, sequence_frames
+    from pasture.prediction.sequences import calendar_days, sequence_starts
+    from tests.test_model_registry import FLOAT32, WITHOUT_PROJECT
+
+    project, env, home = project
+    maps = open_heightmaps(project / "data/processed/heightmaps")
+    days_of_year = calendar_days(maps.index["date"])
+    for delta in (1, 2):
+        start = int(sequence_starts(maps.index, "test", 3, delta)[0])
+        frames, days = sequence_frames(maps.heights, days_of_year, start, 3, delta)
+        inputs = project / f"inputs-{delta}.npz"
+        np.savez(inputs, heights_mm=frames[None, :3], days_of_year=days[None])
+        for model in ("convlstm_unet", "simvp"):
+            outputs = project / f"outputs-{model}-{delta}.npz"
+            result = subprocess.run(
+                [sys.executable, "-c", WITHOUT_PROJECT, str(project),
+                 f"models:/pasture-{model}-delta{delta}/latest", str(inputs), str(outputs)],
+                cwd=project / "data", env=env, capture_output=True, text=True, timeout=300)
+            assert result.returncode == 0, result.stderr[-3000:]
+            assert json.loads(result.stdout.strip().splitlines()[-1])["project_modules"] == []
+            from adapters.model_store import load_trained
+
+            trained = load_trained(project / f"data/models/{model}-delta{delta}")
+            mean, _ = forecast_from_inputs(trained.module, trained.encoder, frames[:3], days,
+                                           0, 1, None)
+            mc_mean, mc_std = forecast_from_inputs(trained.module, trained.encoder, frames[:3],
+                                                   days, 6, 4, None,
+                                                   torch.Generator().manual_seed(3))
+            got = np.load(outputs)
+            np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-9)
+            np.testing.assert_allclose(got["mc_mean"][0], mc_mean, rtol=FLOAT32, atol=1e-9)
+            np.testing.assert_allclose(got["mc_std"][0], mc_std, rtol=1e-4, atol=1e-5)
+
+
+def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
     project, env, home = project
     code = (
-        "import json, mlflow, torch;"
-        "from adapters.model_store import load_trained;"
+        "import json, mlflow;"
         "c = mlflow.MlflowClient();"
-        "names = sorted(m.name for m in c.search_registered_models());"
-        "m = mlflow.pytorch.load_model('models:/pasture-simvp-delta2/latest');"
-        "t = load_trained(__import__('pathlib').Path('data/models/simvp-delta2'));"
-        "same = all(torch.equal(a, b) for a, b in zip(m.state_dict().values(),"
-        " t.module.state_dict().values()));"
         "e = c.get_experiment_by_name('pasture');"
         "r = c.search_runs([e.experiment_id], \"attributes.run_name = 'train@2-simvp'\")[0];"
-        "h = c.get_metric_history(r.info.run_id, 'validation_loss');"
-        "print(json.dumps({'names': names, 'cls': type(m).__name__, 'same': same,"
-        " 'tags': r.data.tags, 'steps': [p.step for p in h],"
-        " 'artifacts': [a.path for a in c.list_artifacts(r.info.run_id)]}))"
+        "ev = c.search_runs([e.experiment_id], \"attributes.run_name = 'evaluate'\")[0];"
+        "kids = c.search_runs([e.experiment_id], \"tags.mlflow.parentRunId = '%s'\""
+        " % ev.info.run_id);"
+        "v = {f'{m}{d}': c.get_model_version(f'pasture-{m}-delta{d}', '1')"
+        " for m in ('simvp', 'convlstm_unet') for d in (1, 2)};"
+        "v = {k: {'tags': x.tags, 'aliases': list(x.aliases)} for k, x in v.items()};"
+        "lm = c.get_logged_model(v['simvp1']['tags']['logged_model_id']);"
+        "print(json.dumps({'tags': r.data.tags, 'params': r.data.params,"
+        " 'span_ms': r.info.end_time - r.info.start_time, 'kind': e.tags,"
+        " 'inputs': {i.dataset.name: i.dataset.digest for i in r.inputs.dataset_inputs},"
+        " 'evaluate_inputs': sorted(i.dataset.name for i in ev.inputs.dataset_inputs),"
+        " 'children': {k.info.run_name: sorted(k.data.metrics) for k in kids},"
+        " 'versions': v, 'model_metrics': {m.key: m.value for m in lm.metrics}}))"
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
                             capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr
+    assert result.returncode == 0, result.stderr[-3000:]
     info = json.loads(result.stdout.strip().splitlines()[-1])
-    assert info["names"] == ["pasture-convlstm_unet-delta1", "pasture-convlstm_unet-delta2",
-                             "pasture-simvp-delta1", "pasture-simvp-delta2"]
-    assert info["cls"] == "SimVP" and info["same"]
     lock = yaml.safe_load((project / "dvc.lock").read_text())
     maps_md5 = next(out["md5"] for out in lock["stages"]["synthesize"]["outs"]
                     if out["path"] == "data/processed/heightmaps")
-    assert info["tags"]["dataset_dvc_md5"] == maps_md5
-    assert len(info["tags"]["git_commit"]) >= 40
-    assert info["steps"] == [1, 2]
-    assert "best_checkpoint" in info["artifacts"]  # the model itself: models:/ above
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=project, capture_output=True,
+                            text=True, check=True).stdout.strip()
+    tags = info["tags"]
+    # DVC rewrote dvc.lock and the metrics before the later runs: the code is still the commit
+    assert tags["mlflow.source.git.commit"] == commit and tags["code_changed"] == "false"
+    assert tags["dvc.stage"] == "train@2-simvp"
+    assert info["inputs"] == {"data/processed/heightmaps": maps_md5}
+    assert info["params"]["sequences.alpha"] == "3" and info["params"]["train.simvp.hidden"] == "8"
+    assert info["span_ms"] > 1000                   # opened before the epochs, not after
+    assert info["kind"]["mlflow.experimentKind"] == "custom_model_development"
+    assert info["evaluate_inputs"] == ["data/gp/fits", "data/models", "data/processed/heightmaps"]
+    # the forecasters side by side under the same metric keys
+    scores = json.loads((project / "metrics/evaluate.json").read_text())
+    assert len(info["children"]) == 2 * 11
+    assert info["children"]["simvp · delta 1"] == info["children"]["gp_paper · delta 1"]
+    assert {"rmse", "crps", "coverage_90", "rmse_by_lead"} <= set(
+        info["children"]["simvp · delta 1"])
+    # each version carries its test scores, and the champion follows the documented rule
+    simvp1 = info["versions"]["simvp1"]["tags"]
+    assert float(simvp1["test_rmse"]) == pytest.approx(scores["delta_1"]["simvp"]["rmse"],
+                                                       abs=1e-4)
+    assert info["model_metrics"]["test_rmse"] == pytest.approx(scores["delta_1"]["simvp"]["rmse"])
+    assert json.loads(simvp1["spread_scale"]) == pytest.approx(
+        scores["delta_1"]["simvp"]["spread_scale"], abs=1e-6)
+    from adapters.model_registry import champion
+
+    for delta in (1, 2):
+        winner = champion(scores[f"delta_{delta}"], ["convlstm_unet", "simvp"],
+                          ["persistence", "climatology", "linear_trend", "gp_paper",
+                           "gp_product"])
+        holders = [m for m in ("convlstm_unet", "simvp")
+                   if "champion" in info["versions"][f"{m}{delta}"]["aliases"]]
+        assert holders == ([winner] if winner else [])
+
+
+def test_dvc_metrics_show_is_a_screen_wide_and_plots_render_offline(project):
+    project, env, home = project
+    shown = dvc(project, env, "metrics", "show")
+    assert shown.returncode == 0, shown.stderr
+    lines = shown.stdout.rstrip().splitlines()
+    assert len(lines) == 1 + 9 + 4 and max(map(len, lines)) <= 200, shown.stdout
+    assert "metrics/headline/evaluate.json" in shown.stdout
+    plots = dvc(project, env, "plots", "show", "--out", "offline-plots")
+    assert plots.returncode == 0, plots.stderr
+    page = (project / "offline-plots/index.html").read_text()
+    assert "<script src" not in page and "https://cdn" not in page
+    assert "vegaEmbed('#" in page and "/* vega-embed 6.18.2" in page
+    assert page.count("<img") >= 10 and page.count("vegaEmbed('#") >= 4
 
 
 def test_a_killed_training_resumes_from_its_checkpoint(project):

@@ -1,0 +1,105 @@
+"""Lineage of MLflow runs: DVC hashes, code-only dirtiness, what dvc.yaml declares, and a
+stage run on a real MLflow store."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from adapters.params import load_params
+from adapters.tracking import (
+    declared_lineage,
+    dvc_md5,
+    lineage_tags,
+    source_state,
+    stage_run,
+)
+from tests.conftest import REPO_ROOT
+
+
+def test_dvc_hashes_equal_what_dvc_recorded_for_the_raw_inputs():
+    lock = yaml.safe_load((REPO_ROOT / "dvc.lock").read_text())["stages"]
+    recorded = {dep["path"]: dep["md5"] for stage in ("weather", "growth")
+                for dep in lock[stage]["deps"] if dep["path"].startswith("data/raw")}
+    assert set(recorded) == {"data/raw/weather", "data/raw/apsim"}
+    for path, md5 in recorded.items():
+        assert dvc_md5(REPO_ROOT / path) == md5 and md5.endswith(".dir")
+    met = next((REPO_ROOT / "data/raw/weather").glob("*.met"))
+    assert len(dvc_md5(met)) == 32
+
+
+def git(root: Path, *args: str) -> None:
+    subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@example.invalid", *args],
+                   cwd=root, check=True, capture_output=True)
+
+
+def test_only_a_change_to_the_code_marks_a_run_as_off_its_commit(tmp_path):
+    for name in ("pasture/model.py", "dvc.lock", "params.yaml", "metrics/evaluate.json"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("v1\n")
+    git(tmp_path, "init", "-q")
+    git(tmp_path, "add", "-A")
+    git(tmp_path, "commit", "-qm", "one")
+    assert source_state(tmp_path)["code_changed"] == "false"
+    for name in ("dvc.lock", "params.yaml", "metrics/evaluate.json"):   # what DVC rewrites
+        (tmp_path / name).write_text("v2\n")
+    state = source_state(tmp_path)
+    assert state["code_changed"] == "false" and len(state["git_commit"]) == 40
+    (tmp_path / "stages").mkdir()
+    (tmp_path / "stages" / "new.py").write_text("")                    # untracked code
+    assert source_state(tmp_path)["code_changed"] == "true"
+    (tmp_path / "stages" / "new.py").unlink()
+    (tmp_path / "pasture/model.py").write_text("v2\n")
+    assert source_state(tmp_path)["code_changed"] == "true"
+    assert source_state(tmp_path / "nowhere")["git_commit"] == "unknown"
+
+
+def test_a_run_under_dvc_exp_names_the_stage_and_the_experiment(monkeypatch):
+    monkeypatch.setenv("DVC_STAGE", "train@1-simvp")
+    monkeypatch.setenv("DVC_EXP_NAME", "wider-crop")
+    tags = lineage_tags("train@1-simvp", REPO_ROOT)
+    assert tags["dvc.stage"] == "train@1-simvp" and tags["dvc.experiment"] == "wider-crop"
+    assert tags["mlflow.source.git.commit"] == tags["git_commit"]
+
+
+def test_the_lineage_of_a_stage_is_what_dvc_yaml_declares():
+    params = load_params(REPO_ROOT / "params.yaml").model_dump(mode="json")
+    inputs, sections = declared_lineage("perceive", params, REPO_ROOT / "dvc.yaml")
+    assert inputs == [Path(params["perceive"]["input_dir"]), Path("data/processed/heightmaps"),
+                      Path("data/models")]
+    assert set(sections) == {"perceive", "sequences", "train.models", "tracking"}
+    inputs, sections = declared_lineage("train", params, REPO_ROOT / "dvc.yaml",
+                                        item={"model": "simvp", "delta": 4})
+    assert inputs == [Path("data/processed/heightmaps")]
+    assert sections["train.simvp"] == params["train"]["simvp"] and "train.loop" in sections
+
+
+def test_a_stage_run_spans_its_work_and_logs_its_inputs(tmp_path, monkeypatch):
+    import mlflow
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlflow.db")
+    monkeypatch.setenv("PASTURE_MLFLOW_ARTIFACT_ROOT", str(tmp_path / "mlruns"))
+    data = tmp_path / "inputs"
+    data.mkdir()
+    (data / "a.csv").write_text("x\n1\n")
+    with stage_run("lineage", "plan", {"plan": {"trials": 3}}, [data],
+                   tmp_path / "no.lock") as run:
+        time.sleep(1.2)                                  # the work
+        run.log_metrics({"dl+intermittent": 1.5})
+    with pytest.raises(ValueError), stage_run("lineage", "plan", {}, [], tmp_path / "no.lock"):
+        raise ValueError("bad input")
+    client = mlflow.MlflowClient()
+    experiment = client.get_experiment_by_name("lineage")
+    assert experiment.tags["mlflow.experimentKind"] == "custom_model_development"
+    done, failed = sorted(client.search_runs([experiment.experiment_id]),
+                          key=lambda r: r.info.start_time)
+    assert done.info.end_time - done.info.start_time >= 1200
+    assert failed.info.status == "FAILED" and done.info.status == "FINISHED"
+    assert done.data.params["plan.trials"] == "3"
+    assert done.data.metrics["dl-intermittent"] == 1.5
+    (logged,) = done.inputs.dataset_inputs
+    assert logged.dataset.name == str(data) and logged.dataset.digest == dvc_md5(data)
