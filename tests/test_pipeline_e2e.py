@@ -595,3 +595,24 @@ def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     assert bad.returncode == 2
     assert "team.csv: missing columns ['cost']" in bad.stderr
     assert not (project / "plans/bad").exists()
+
+
+def test_a_dvc_experiment_names_its_runs_in_mlflow(project):
+    """`dvc exp run` sets DVC_EXP_NAME and DVC_EXP_BASELINE_REV; the run carries both and is
+    named after the experiment."""
+    project, env, home = project
+    result = dvc(project, env, "exp", "run", "--name", "lineage-check", "--force",
+                 "--single-item", "synthesize")
+    assert result.returncode == 0, result.stdout + result.stderr
+    code = ("import json, mlflow; c = mlflow.MlflowClient();"
+            "e = c.get_experiment_by_name('pasture');"
+            "r = c.search_runs([e.experiment_id],"
+            " \"tags.`dvc.experiment` = 'lineage-check'\");"
+            "print(json.dumps([[x.info.run_name, x.data.tags] for x in r]))")
+    found = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
+                           capture_output=True, text=True, check=True)
+    ((name, tags),) = json.loads(found.stdout.strip().splitlines()[-1])
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=project, capture_output=True,
+                          text=True, check=True).stdout.strip()
+    assert name == "synthesize (lineage-check)" and tags["dvc.stage"] == "synthesize"
+    assert tags["dvc.baseline_rev"] == head and tags["code_changed"] == "false"

@@ -1,0 +1,97 @@
+"""The registered pyfunc forecaster against the project's own module, in one process.
+
+For each model of `train.models` at the default sizes (seeded weights; training does not change
+the cost) on a rows x cols field with alpha frames: seconds to export and register it
+(`register_forecaster`, a throw-away MLflow store), to load it with `mlflow.pyfunc.load_model`,
+and per forecast, deterministic and with K MC dropout passes, beside the project's
+`forecast_from_inputs` on the same input (ratio = pyfunc / project; the largest difference of
+the means, mm). The last line is one JSON object of these figures.
+Run: `python bench/pyfunc.py [--samples 10] [--size 100]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from adapters.model_registry import register_forecaster
+from adapters.model_store import load_trained, save_trained
+from adapters.params import load_params
+from adapters.tracking import configure_tracking
+from pasture.evaluation.forecasts import forecast_from_inputs
+from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.sequences import FeatureEncoder
+
+
+def timed(function):
+    started = time.perf_counter()
+    value = function()
+    return value, time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=10)
+    parser.add_argument("--size", type=int, default=100)
+    parser.add_argument("--threads", type=int, default=2)
+    arguments = parser.parse_args()
+    torch.set_num_threads(arguments.threads)
+    import mlflow
+
+    params = load_params()
+    alpha, size, samples = params.sequences.alpha, arguments.size, arguments.samples
+    rng = np.random.default_rng(0)
+    heights = 80.0 + 30.0 * rng.random((1, alpha, size, size))
+    days = np.arange(150, 150 + 2 * alpha)[None]
+    climatology = tuple(60.0 + 30.0 * np.sin(np.arange(365) / 58.0))
+    encoder = FeatureEncoder(alpha, 1, 80.0, 25.0, climatology, params.sequences.condition)
+    shape = SequenceShape(encoder.input_channels, encoder.future_channels, alpha, alpha)
+    figures = {}
+    with tempfile.TemporaryDirectory() as scratch:
+        os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{scratch}/mlflow.db"
+        os.environ["PASTURE_MLFLOW_ARTIFACT_ROOT"] = f"{scratch}/mlruns"
+        configure_tracking("bench-pyfunc")
+        for name in params.train.models:
+            hyper = params.train.hyperparameters(name)
+            torch.manual_seed(0)
+            module = build_model(name, shape, hyper)
+            folder = Path(scratch) / name
+            save_trained(folder, name, shape, hyper, encoder, module.state_dict(), {})
+            trained = load_trained(folder)
+            with mlflow.start_run():
+                (registered, version), export_s = timed(
+                    lambda: register_forecaster(trained, folder, heights, days))
+            model, load_s = timed(lambda: mlflow.pyfunc.load_model(
+                f"models:/{registered}/{version}"))
+            inputs = {"heights_mm": heights, "days_of_year": days}
+            plain, plain_s = timed(lambda: model.predict(inputs, params={"samples": 0}))
+            mc, mc_s = timed(lambda: model.predict(
+                inputs, params={"samples": samples, "chunk": params.evaluate.mc_chunk}))
+            (own, _), own_plain_s = timed(lambda: forecast_from_inputs(
+                trained.module, encoder, heights[0], days[0], 0, 1, None))
+            _, own_mc_s = timed(lambda: forecast_from_inputs(
+                trained.module, encoder, heights[0], days[0], samples, params.evaluate.mc_chunk,
+                None, torch.Generator().manual_seed(0)))
+            figures[name] = {
+                "register_s": round(export_s, 2), "load_s": round(load_s, 2),
+                "deterministic_s": round(plain_s, 3), "project_deterministic_s":
+                round(own_plain_s, 3), "deterministic_ratio": round(plain_s / own_plain_s, 2),
+                f"mc{samples}_s": round(mc_s, 3), f"project_mc{samples}_s": round(own_mc_s, 3),
+                "mc_ratio": round(mc_s / own_mc_s, 2),
+                "max_mean_difference_mm": float(np.abs(plain["mean_mm"][0] - own).max())}
+            print(f"{name}: register {export_s:.1f} s, load {load_s:.1f} s; deterministic "
+                  f"{plain_s:.3f} s (project {own_plain_s:.3f} s, x{plain_s / own_plain_s:.2f});"
+                  f" K={samples} {mc_s:.2f} s (project {own_mc_s:.2f} s, "
+                  f"x{mc_s / own_mc_s:.2f})")
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
