@@ -2,8 +2,10 @@
 without), every baseline and every fitted GP forecaster (`gp_<kernel>`, with its own posterior
 spread) on the test years, per delta and lead time.
 
-Spread calibration is fitted on validation-year forecasts only. Writes metrics/evaluate.json,
-the paper's figures, RMSE-by-lead series for `dvc plots`, and logs one MLflow run.
+Spread calibration is fitted on validation-year forecasts only. Writes metrics/evaluate.json
+(and its headline), the paper's figures, RMSE-by-lead series for `dvc plots`, and one MLflow
+run with a nested run per forecaster and stride; puts the test scores on the registered model
+versions it scored and moves the `champion` alias (adapters/model_registry.py has the rule).
 """
 
 from __future__ import annotations
@@ -108,12 +110,12 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
     return scores | {"forecasts": int(len(test_starts))}, samples_for
 
 
-def evaluate_headline(scores: dict[str, object], params: Params) -> dict[str, float]:
-    """The best trained model at the first stride: its RMSE, its skill (1 - its RMSE over
-    the best baseline's, GPs included) and its calibrated 90% coverage."""
-    best = min(params.train.models, key=lambda name: scores[name]["rmse"])
-    baseline = min(scores[name]["rmse"]
-                   for name in [*BASELINES.names(), *(f"gp_{k}" for k in params.gp.kernels)])
+def evaluate_headline(scores: dict[str, object], models: list[str],
+                      baselines: list[str]) -> dict[str, float]:
+    """The best trained model of one stride: its RMSE, its skill (1 - its RMSE over the best
+    baseline's) and its calibrated 90% coverage."""
+    best = min(models, key=lambda name: scores[name]["rmse"])
+    baseline = min(scores[name]["rmse"] for name in baselines)
     return {"rmse_mm": scores[best]["rmse"], "skill": 1.0 - scores[best]["rmse"] / baseline,
             "coverage_90": scores[best]["coverage_90"]}
 
@@ -123,11 +125,13 @@ def main(params: Params, tracked: StageRun) -> None:
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     rng = np.random.default_rng(params.evaluate.seed)
     results, figures = {}, {}
+    baselines = [*BASELINES.names(), *(f"gp_{kernel}" for kernel in params.gp.kernels)]
     for delta in params.sequences.deltas:
         results[f"delta_{delta}"], figures[delta] = score_delta(params, maps, delta, rng)
     with staged_outputs() as outputs:
         write_json(results, outputs.path(catalog.EVALUATE_METRICS))
-        write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"], params),
+        write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"],
+                                     params.train.models, baselines),
                    outputs.path(catalog.EVALUATE_HEADLINE))
         plots = outputs.path(catalog.EVALUATE_FIGURES)
         series = outputs.path(catalog.EVALUATE_SERIES)
@@ -151,7 +155,7 @@ def main(params: Params, tracked: StageRun) -> None:
     tracked.log_artifacts([catalog.EVALUATE_METRICS, *sorted(catalog.EVALUATE_FIGURES.glob("*"))])
     champions = publish_evaluation(
         {delta: results[f"delta_{delta}"] for delta in params.sequences.deltas},
-        params.train.models, [*BASELINES.names(), *(f"gp_{k}" for k in params.gp.kernels)],
+        params.train.models, baselines,
         lambda model, delta: catalog.TRAINED_MODEL(model=model, delta=delta), tracked.run_id)
     for delta, winner in champions.items():
         verdict = winner or "none (no model beats every baseline)"

@@ -3,7 +3,8 @@ years with early stopping on the validation years, tracked in MLflow.
 
 Resumable: a checkpoint is written after every epoch under .state/checkpoints/; a run that was
 killed continues from it when started again with the same params and data (the checkpoint
-carries a fingerprint of both). The final model is logged and registered in MLflow's registry.
+carries a fingerprint of both). The final model is registered in MLflow's registry as a
+self-contained pyfunc (adapters/model_registry.py), with a validation sequence as its example.
 """
 
 from __future__ import annotations
