@@ -32,9 +32,6 @@ import numpy as np
 import torch
 from mlflow.pyfunc import PythonModel
 
-DEFAULT_PARAMS = {"samples": 10, "chunk": 4, "seed": 0}
-
-
 class PastureForecaster(PythonModel):
     def load_context(self, context: Any) -> None:
         self.config = json.loads(Path(context.artifacts["config"]).read_text())
@@ -58,7 +55,7 @@ class PastureForecaster(PythonModel):
 
     def predict(self, context, model_input, params=None):  # untyped: MLflow reads hints
         """`model_input` a dict of arrays, returns a dict of arrays (module docstring)."""
-        options = DEFAULT_PARAMS | (params or {})
+        options = self.config["predict_defaults"] | (params or {})
         heights = np.asarray(model_input["heights_mm"], dtype=np.float64)
         days = np.asarray(model_input["days_of_year"], dtype=np.int64)
         alpha = self.config["alpha"]

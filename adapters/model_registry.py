@@ -32,6 +32,8 @@ from pasture.prediction.mc_dropout import stochastic_mode
 
 PYFUNC_CODE = Path(__file__).with_name("forecaster_pyfunc.py")
 CHAMPION = "champion"
+#: The pyfunc's params when a caller gives none: MC passes, passes per batch, mask seed.
+PREDICT_DEFAULTS = {"samples": 10, "chunk": 4, "seed": 0}
 
 
 def registered_name(model: str, delta: int) -> str:
@@ -73,15 +75,16 @@ def register_forecaster(trained: TrainedModel, folder: Path, example_mm: np.ndar
         module.eval()
         files["config"].write_text(json.dumps(
             {**encoder.as_dict(), "model": trained.name, "rows": int(rows), "cols": int(cols),
-             "architecture": trained.description}, indent=1, sort_keys=True))
+             "architecture": trained.description, "predict_defaults": PREDICT_DEFAULTS},
+            indent=1, sort_keys=True))
         field = (-1, alpha, int(rows), int(cols))
         signature = ModelSignature(
             inputs=Schema([TensorSpec(np.dtype(np.float64), field, "heights_mm"),
                            TensorSpec(np.dtype(np.int64), (-1, 2 * alpha), "days_of_year")]),
             outputs=Schema([TensorSpec(np.dtype(np.float64), field, "mean_mm"),
                             TensorSpec(np.dtype(np.float64), field, "std_mm")]),
-            params=ParamSchema([ParamSpec("samples", "long", 10), ParamSpec("chunk", "long", 4),
-                                ParamSpec("seed", "long", 0)]))
+            params=ParamSchema([ParamSpec(key, "long", value)
+                                for key, value in PREDICT_DEFAULTS.items()]))
         info = mlflow.pyfunc.log_model(
             name="model", python_model=str(PYFUNC_CODE),
             artifacts={key: str(path) for key, path in files.items()},

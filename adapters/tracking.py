@@ -156,8 +156,10 @@ def configure_tracking(experiment: str) -> str:
     The experiment is marked for model development, so MLflow 3's UI opens its runs table."""
     import mlflow
 
-    # MLflow's INFO lines (creating tables, ...) would bury a stage's one-line error message
+    # MLflow's INFO lines (creating tables, ...) would bury a stage's one-line error message,
+    # and its download bars fill non-terminal logs
     logging.getLogger("mlflow").setLevel(logging.WARNING)
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     mlflow.set_tracking_uri(os.environ["MLFLOW_TRACKING_URI"])
     existing = mlflow.get_experiment_by_name(experiment)
     if existing is not None:
