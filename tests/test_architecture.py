@@ -194,8 +194,7 @@ def test_the_schema_and_the_cli_take_method_names_from_the_registries(capsys):
     sensors = get_args(params.LidarParams.model_fields["sensor"].annotation)
     assert tuple(get_args(s.model_fields["mode"].annotation)[0] for s in sensors) \
         == SENSORS.names()
-    with pytest.raises(SystemExit):
-        main(["plan", "--origin", "2020-07-01", "--days", "1", "--per-day", "1", "--out", "x",
-              "--policy", "greedy"])
+    assert main(["plan", "--origin", "2020-07-01", "--days", "1", "--per-day", "1", "--out",
+                 "x", "--policy", "greedy"]) == 2
     assert "invalid choice: 'greedy'" in capsys.readouterr().err
     assert "intermittent_submodular" in main.__globals__["POLICIES"].names()

@@ -49,9 +49,14 @@ def test_checkpoints_are_replaced_atomically_and_hold_only_tensors(tmp_path):
     assert store.load() is None
 
 
-def test_dataset_hash_reads_the_heightmaps_entry_of_dvc_lock(tmp_path):
+def test_dataset_hash_reads_the_heightmaps_entry_of_dvc_lock(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     lock = tmp_path / "dvc.lock"
-    assert dataset_hash(lock, HEIGHTMAPS) == "untracked"
+    assert dataset_hash(lock, HEIGHTMAPS) == "missing"
+    (tmp_path / HEIGHTMAPS).mkdir(parents=True)
+    (tmp_path / HEIGHTMAPS / "index.parquet").write_bytes(b"x")
+    computed = dataset_hash(lock, HEIGHTMAPS)          # no lock: hashed as DVC would
+    assert computed.endswith(".dir") and len(computed) == 36
     lock.write_text("schema: '2.0'\nstages:\n  synthesize:\n    outs:\n"
                     "    - path: data/processed/heightmaps\n      md5: abc.dir\n")
     assert dataset_hash(lock, HEIGHTMAPS) == "abc.dir"

@@ -81,7 +81,9 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     # timings go to MLflow and the log, never to tracked outputs (a rerun leaves git clean)
     tracked = [*(project / "metrics").glob("*.json"),
                *(project / "metrics/train").glob("*-delta[12].json"),
-               *(project / "metrics/headline").glob("*.json"),
+               *(project / "metrics/headline").glob("*-delta[12].json"),
+               *(p for p in (project / "metrics/headline").glob("*.json")
+                 if "-delta" not in p.name),
                *(project / "data/models").rglob("model.json")]
     assert len(tracked) == 9 + 4 + (9 + 4) + 4
     for path in tracked:
@@ -601,6 +603,8 @@ def test_a_dvc_experiment_names_its_runs_in_mlflow(project):
     """`dvc exp run` sets DVC_EXP_NAME and DVC_EXP_BASELINE_REV; the run carries both and is
     named after the experiment."""
     project, env, home = project
+    for key, value in (("user.name", "test"), ("user.email", "test@example.invalid")):
+        subprocess.run(["git", "config", key, value], cwd=project, check=True)  # exp commits
     result = dvc(project, env, "exp", "run", "--name", "lineage-check", "--force",
                  "--single-item", "synthesize")
     assert result.returncode == 0, result.stdout + result.stderr
