@@ -1,7 +1,8 @@
 """Synthesis speed: 31 years of daily 100 x 100 maps against writing the same arrays with numpy.
 
-Prints seconds for (1) the GMM synthesis into RAM, (2) into memory-mapped files as the stage
-does, (3) `np.save` of the two finished arrays (the baseline), and the ratios to the baseline.
+Prints seconds for (1) the GMM synthesis into RAM, (2) into `.npy` files by `NpyWriter` as the
+stage does, (3) into memory-mapped files (the stage's former way), (4) `np.save` of the two
+finished arrays (the baseline), and the ratios to the baseline.
 Run: `python bench/synthesize.py [--days 11323] [--size 100]`.
 """
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from pasture.grid import FieldGrid
 from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, synthesize_into
-from adapters.tables import create_npy
+from adapters.tables import NpyWriter, create_npy
 from adapters.params import load_params
 
 
@@ -58,15 +59,26 @@ def main() -> None:
             truth_map.flush()
             del noisy_map, truth_map
 
-        on_disk = timed(to_memmaps)
+        memmapped = timed(to_memmaps)
+
+        def to_files() -> None:
+            noisy_file = NpyWriter(folder / "heights.npy", shape)
+            truth_file = NpyWriter(folder / "truth.npy", shape)
+            synthesize(noisy_file, truth_file)
+            noisy_file.close()
+            truth_file.close()
+
+        on_disk = timed(to_files)
         save = timed(lambda: (np.save(folder / "a.npy", noisy), np.save(folder / "b.npy", truth)))
     gigabytes = 2 * noisy.nbytes / 1e9
     print(f"synthesis of {shape} x 2 arrays ({gigabytes:.2f} GB), float32")
     print(f"  compute into RAM          {in_ram:6.2f} s")
-    print(f"  compute into memory maps  {on_disk:6.2f} s   (the stage's way)")
+    print(f"  compute into .npy files   {on_disk:6.2f} s   (the stage's way)")
+    print(f"  compute into memory maps  {memmapped:6.2f} s")
     print(f"  np.save of both arrays    {save:6.2f} s   (baseline)")
     print(f"  ratio compute / np.save   {in_ram / save:6.2f}")
-    print(f"  ratio memmap  / np.save   {on_disk / save:6.2f}")
+    print(f"  ratio files   / np.save   {on_disk / save:6.2f}")
+    print(f"  ratio memmap  / np.save   {memmapped / save:6.2f}")
 
 
 if __name__ == "__main__":

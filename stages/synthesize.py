@@ -21,7 +21,7 @@ from adapters import catalog
 from adapters.figures import synthesis_figures
 from adapters.params import Params
 from adapters.stage import Progress, run
-from adapters.tables import create_npy, grid_metadata, staged_outputs, write_json, write_parquet
+from adapters.tables import NpyWriter, grid_metadata, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun
 from pasture.grid import FieldGrid
 from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, relief_p95, synthesize_into
@@ -48,8 +48,8 @@ def main(params: Params, tracked: StageRun) -> None:
     with staged_outputs() as out:
         folder = out.path(catalog.HEIGHTMAPS)
         folder.mkdir()
-        noisy = create_npy(folder / "heights.npy", shape)
-        truth = create_npy(folder / "truth.npy", shape)
+        noisy = NpyWriter(folder / "heights.npy", shape)
+        truth = NpyWriter(folder / "truth.npy", shape)
         tracker = Progress(n_frames, "synthesize (days)")
         for site, rows in history.groupby("site", sort=True).indices.items():
             rng = site_generator(config.seed, str(site))
@@ -76,9 +76,11 @@ def main(params: Params, tracked: StageRun) -> None:
                     site=site, date=history["date"].to_numpy()[first:last]
                 )
             )
-        noisy.flush()
-        truth.flush()
+        noisy.close()
+        truth.close()
         seconds = time.perf_counter() - started
+        noisy = np.load(folder / "heights.npy", mmap_mode="r")
+        truth = np.load(folder / "truth.npy", mmap_mode="r")
         index = history[["date", "site", "year", "doy", "split"]].copy()
         index.insert(0, "frame", np.arange(n_frames, dtype=np.int64))
         index["history_mm"] = history["height_mm"].to_numpy()

@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 from adapters.tables import (
+    NpyWriter,
     create_npy,
     parquet_metadata,
     parquet_units,
@@ -68,3 +69,43 @@ def test_npy_memory_map_round_trip(tmp_path):
     loaded = np.load(tmp_path / "a.npy", mmap_mode="r")
     assert isinstance(loaded, np.memmap) and loaded.dtype == np.float32
     np.testing.assert_array_equal(loaded, np.arange(60).reshape(3, 4, 5))
+
+
+def test_an_npy_writer_writes_what_np_save_writes(tmp_path):
+    data = np.arange(6 * 3 * 4, dtype=np.float32).reshape(6, 3, 4)
+    writer = NpyWriter(tmp_path / "w.npy", data.shape)
+    writer[4:6] = data[4:6]                       # any order, through a view of rows too
+    site = writer[1:4]
+    site[0:3] = data[1:4]
+    writer[0:1] = data[0:1]
+    with pytest.raises(ValueError, match=r"expected a block of shape \(2, 3, 4\)"):
+        writer[0:2] = data[0:3]
+    writer.close()
+    np.save(tmp_path / "s.npy", data)
+    assert (tmp_path / "w.npy").read_bytes() == (tmp_path / "s.npy").read_bytes()
+
+
+def test_synthesis_into_npy_writers_equals_synthesis_into_arrays(tmp_path):
+    from pasture.grid import FieldGrid
+    from pasture.synthesis.gmm import Basis, basis_maps, basis_weights, synthesize_into
+
+    bases = [Basis((2.0, 3.0), 1.5, 4.0, 1.2), Basis((7.0, 6.0), 2.0, 3.0, 1.0)]
+    maps = basis_maps(FieldGrid(6, 5, 10.0, 10.0), bases)
+    history = 60 + 30 * np.sin(np.arange(40) / 7.0)
+    outputs = {}
+    for kind in ("arrays", "files"):
+        rng = np.random.default_rng(3)
+        weights = basis_weights(40, bases, 2.0, 10.0, rng)
+        if kind == "arrays":
+            noisy, truth = np.zeros((40, 6, 5), np.float32), np.zeros((40, 6, 5), np.float32)
+        else:
+            noisy = NpyWriter(tmp_path / "n.npy", (40, 6, 5))
+            truth = NpyWriter(tmp_path / "t.npy", (40, 6, 5))
+        synthesize_into(history, weights, maps, 5.0, 3.0, rng, noisy, truth, chunk_days=16)
+        if kind == "files":
+            noisy.close()
+            truth.close()
+            noisy, truth = np.load(tmp_path / "n.npy"), np.load(tmp_path / "t.npy")
+        outputs[kind] = (noisy, truth)
+    for made, expected in zip(outputs["files"], outputs["arrays"], strict=True):
+        np.testing.assert_array_equal(made, expected)

@@ -74,7 +74,8 @@ def synthesize_into(
     chunk_days: int = 64,
     on_chunk: Callable[[int], None] | None = None,
 ) -> SynthesisResult:
-    """Fill `noisy_out` and `truth_out` (T, M, N), e.g. memory maps, a chunk of days at a time.
+    """Fill `noisy_out` and `truth_out` (T, M, N) a chunk of days at a time: arrays, memory
+    maps, or any writer that takes `out[start:stop] = block` of whole days.
 
     `history_mm` (T,) is the target mean height per day, `weights` (T, B) and `bases` (B, M, N).
     The noise is drawn day after day from `rng`, so `chunk_days` changes memory use, not maps;
@@ -90,8 +91,6 @@ def synthesize_into(
     if not np.all(np.isfinite(history_mm)):
         raise ValueError("history_mm has non-finite values")
     flat_bases = bases.reshape(n_bases, rows * cols).astype(np.float32)
-    noisy_flat = noisy_out.reshape(n_days, rows * cols)
-    truth_flat = truth_out.reshape(n_days, rows * cols)
     noisy_mean = np.empty(n_days)
     truth_mean = np.empty(n_days)
     for start in range(0, n_days, chunk_days):
@@ -99,14 +98,14 @@ def synthesize_into(
         target = history_mm[start:stop].astype(np.float64)
         field = weights[start:stop].astype(np.float32) @ flat_bases
         truth = _match_mean_and_clip(field.copy(), target)
-        truth_flat[start:stop] = truth
+        truth_out[start:stop] = truth.reshape(stop - start, rows, cols)
         truth_mean[start:stop] = truth.mean(axis=1, dtype=np.float64)
         noise = rng.standard_normal(field.shape, dtype=np.float32)
         noise *= np.float32(noise_std_mm)
         noise += np.float32(noise_mean_mm)
         field += noise
         noisy = _match_mean_and_clip(field, target)
-        noisy_flat[start:stop] = noisy
+        noisy_out[start:stop] = noisy.reshape(stop - start, rows, cols)
         noisy_mean[start:stop] = noisy.mean(axis=1, dtype=np.float64)
         if on_chunk is not None:
             on_chunk(stop - start)
