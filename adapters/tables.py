@@ -7,6 +7,7 @@ never a half-written file.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import shutil
@@ -164,9 +165,8 @@ class NpyWriter:
         start, stop, step = rows.indices(self.shape[0])
         if step != 1:
             raise ValueError("an NpyWriter takes blocks of consecutive rows")
-        view = object.__new__(NpyWriter)
-        view.__dict__.update(self.__dict__, shape=(stop - start, *self.shape[1:]),
-                             _first=self._first + start)
+        view = copy.copy(self)                   # the same open file, an offset further
+        view.shape, view._first = (stop - start, *self.shape[1:]), self._first + start
         return view
 
     def __setitem__(self, rows: slice, values: np.ndarray) -> None:

@@ -51,24 +51,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory(dir=".") as folder:
         folder = Path(folder)
 
-        def to_memmaps() -> None:
-            noisy_map = create_npy(folder / "heights.npy", shape)
-            truth_map = create_npy(folder / "truth.npy", shape)
-            synthesize(noisy_map, truth_map)
-            noisy_map.flush()
-            truth_map.flush()
-            del noisy_map, truth_map
+        def into_files(open_file, finish) -> None:
+            outputs = [open_file(folder / name, shape) for name in ("heights.npy", "truth.npy")]
+            synthesize(*outputs)
+            for output in outputs:
+                finish(output)
 
-        memmapped = timed(to_memmaps)
-
-        def to_files() -> None:
-            noisy_file = NpyWriter(folder / "heights.npy", shape)
-            truth_file = NpyWriter(folder / "truth.npy", shape)
-            synthesize(noisy_file, truth_file)
-            noisy_file.close()
-            truth_file.close()
-
-        on_disk = timed(to_files)
+        memmapped = timed(lambda: into_files(create_npy, np.memmap.flush))
+        on_disk = timed(lambda: into_files(NpyWriter, NpyWriter.close))
         save = timed(lambda: (np.save(folder / "a.npy", noisy), np.save(folder / "b.npy", truth)))
     gigabytes = 2 * noisy.nbytes / 1e9
     print(f"synthesis of {shape} x 2 arrays ({gigabytes:.2f} GB), float32")

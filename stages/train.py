@@ -29,7 +29,6 @@ from pasture.prediction.sequences import (
     FeatureEncoder,
     SequenceSampler,
     calendar_days,
-    frame_offsets,
     sequence_starts,
 )
 from pasture.prediction.training import TrainConfig, TrainState, train
@@ -132,8 +131,8 @@ def main(params: Params, argv: list[str] | None = None) -> None:
                             / max(state.seconds, 1e-9)})
         for artifact in ("weights.pt", "model.json"):
             active.log_artifacts([folder / artifact], "best_checkpoint")
-        example = sequence_starts(index, "validation", sequences.alpha, delta)[0]
-        frames = example + frame_offsets(sequences.alpha, delta)
+        validation = samplers["validation"]
+        frames = validation.starts[0] + validation.offsets
         register_forecaster(load_trained(folder), folder,
                             np.asarray(maps.heights[frames[:sequences.alpha]])[None],
                             days_of_year[frames][None])

@@ -31,6 +31,14 @@ def dvc(project: Path, env: dict[str, str], *args: str) -> subprocess.CompletedP
                           capture_output=True, text=True, timeout=900)
 
 
+def in_project(project: Path, env: dict[str, str], code: str) -> object:
+    """Run `code` with the project's interpreter and environment; the JSON of its last line."""
+    result = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return json.loads(result.stdout.strip().splitlines()[-1])
+
+
 @pytest.fixture(scope="module")
 def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     root = tmp_path_factory.mktemp("e2e")
@@ -144,9 +152,7 @@ def test_synthesize_run_is_tracked_in_the_repository_mlflow_store(project):
         " 'rows': runs[0].data.params['synthesize.grid.rows'],"
         " 'artifacts': [a.path for a in c.list_artifacts(runs[0].info.run_id)]}))"
     )
-    result = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
-                            capture_output=True, text=True, check=True)
-    info = json.loads(result.stdout.strip().splitlines()[-1])
+    info = in_project(project, env, code)
     assert info["location"] == (project / "mlruns" / "pasture").resolve().as_uri()
     assert set(info["names"]) == {"synthesize"} and len(info["names"]) == 2  # run + forced rerun
     assert info["rows"] == "24" and 0 <= info["metric"] < 0.5
@@ -279,10 +285,7 @@ def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
         " 'children': {k.info.run_name: sorted(k.data.metrics) for k in kids},"
         " 'versions': v, 'model_metrics': {m.key: m.value for m in lm.metrics}}))"
     )
-    result = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
-                            capture_output=True, text=True)
-    assert result.returncode == 0, result.stderr[-3000:]
-    info = json.loads(result.stdout.strip().splitlines()[-1])
+    info = in_project(project, env, code)
     lock = yaml.safe_load((project / "dvc.lock").read_text())
     maps_md5 = next(out["md5"] for out in lock["stages"]["synthesize"]["outs"]
                     if out["path"] == "data/processed/heightmaps")
@@ -521,9 +524,7 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
             "e = c.get_experiment_by_name('pasture');"
             "r = c.search_runs([e.experiment_id], \"attributes.run_name = 'plan'\")[0];"
             "print(json.dumps(r.data.metrics))")
-    run = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
-                         capture_output=True, text=True, check=True)
-    logged = json.loads(run.stdout.strip().splitlines()[-1])
+    logged = in_project(project, env, code)
     assert logged["seconds_all_trials"] > 0 and logged["seconds_per_plan_largest_paper"] > 0
     assert logged["w1_5.intermittent.post_error_mm_mean"] == pytest.approx(
         metrics["w1_5"]["intermittent"]["post_error_mm_mean"])
@@ -613,9 +614,7 @@ def test_a_dvc_experiment_names_its_runs_in_mlflow(project):
             "r = c.search_runs([e.experiment_id],"
             " \"tags.`dvc.experiment` = 'lineage-check'\");"
             "print(json.dumps([[x.info.run_name, x.data.tags] for x in r]))")
-    found = subprocess.run([sys.executable, "-c", code], cwd=project, env=env,
-                           capture_output=True, text=True, check=True)
-    ((name, tags),) = json.loads(found.stdout.strip().splitlines()[-1])
+    ((name, tags),) = in_project(project, env, code)
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=project, capture_output=True,
                           text=True, check=True).stdout.strip()
     assert name == "synthesize (lineage-check)" and tags["dvc.stage"] == "synthesize"

@@ -29,7 +29,7 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from pasture.gp.kernels import SpaceTimeKernel, Term
-from pasture.planning.problem import Feasibility, Instance, Plan, replay
+from pasture.planning.problem import Feasibility, Instance, Plan, quietest_first, replay
 
 LOW_RANK_LIMIT = 64
 
@@ -289,12 +289,10 @@ class MutualInformation:
         return MutualInformationGains(self.covariance(instance), budget.per_day * budget.days)
 
     def value(self, instance: Instance, plan: Plan) -> float:
-        state = self.state(instance)
-        replay(state, plan)
-        return state.value()
+        return replay(self.state(instance), plan).value()
 
     def robot_order(self, instance: Instance) -> np.ndarray:
-        return np.argsort(instance.robots.noise_mm, kind="stable")
+        return quietest_first(instance)
 
 
 def dense_gains(covariance: np.ndarray, selected: list[int],

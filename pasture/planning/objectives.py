@@ -32,7 +32,7 @@ import numpy as np
 from scipy import ndimage
 
 from pasture.planning.mutual_information import MutualInformation
-from pasture.planning.problem import Feasibility, Instance, Plan, replay
+from pasture.planning.problem import Feasibility, Instance, Plan, quietest_first, replay
 from pasture.registry import Registry
 
 
@@ -218,12 +218,10 @@ class VarianceReduction:
         return np.exp((np.arange(days) - (days - 1)) / self.emphasis_days)
 
     def value(self, instance: Instance, plan: Plan) -> float:
-        state = self.state(instance)
-        replay(state, plan)
-        return state.value()
+        return replay(self.state(instance), plan).value()
 
     def robot_order(self, instance: Instance) -> np.ndarray:
-        return np.argsort(instance.robots.noise_mm, kind="stable")
+        return quietest_first(instance)
 
     def state(self, instance: Instance) -> VarianceGains:
         return VarianceGains(self, instance)

@@ -171,10 +171,18 @@ class Feasibility:
         return robot
 
 
-def replay(state, plan: Plan) -> None:
-    """Add every pick of `plan`, in order, to an objective's gain state (`add`)."""
+def replay(state, plan: Plan):
+    """Add every pick of `plan`, in order, to an objective's gain state (`add`); returns the
+    state, so `replay(objective.state(instance), plan).value()` is the plan's value."""
     for pick in zip(plan.day, plan.row, plan.col, plan.robot, strict=True):
         state.add(*(int(v) for v in pick))
+    return state
+
+
+def quietest_first(instance: Instance) -> np.ndarray:
+    """Robots by measurement noise, lowest first: the order of the information objectives,
+    whose gain grows with a robot's quality."""
+    return np.argsort(instance.robots.noise_mm, kind="stable")
 
 
 def check_plan(plan: Plan, instance: Instance) -> None:
