@@ -371,6 +371,54 @@ stages:
           title: Error after deployment per trial (mm), per forecaster + placement
 
 # Figures, declared by folder: every image a stage writes there is shown by `dvc plots show`.
+  season:
+    cmd: python -m stages.season
+    deps:
+      - data/processed/heightmaps
+      - data/models
+      - metrics/evaluate.json
+      - metrics/perception.json
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/figures.py
+      - adapters/model_store.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
+      - stages/season.py
+    params:
+      - season
+      - sequences.alpha
+      - train.loop.threads
+      - plan.paper
+      - plan.variance_reduction
+      - plan.update
+      - lidar
+      - perceive.statistics
+      - perceive.quality
+      - perceive.fit
+      - perceive.crop_margin_m
+      - perceive.ground_sigmas
+      - tracking
+    outs:
+      - metrics/season.json:
+          cache: false
+      - plots/season:
+          cache: false
+    metrics:
+      - metrics/headline/season.json:
+          cache: false
+    plots:
+      - plots/series/season/nowcast:
+          cache: false
+          x: date
+          y: nowcast_rmse_mm
+          title: Daily nowcast RMSE (mm) over the season, per schedule
+
 plots:
   - plots/height
   - plots/synthesize
@@ -378,3 +426,4 @@ plots:
   - plots/perception
   - plots/plan
   - plots/gp
+  - plots/season

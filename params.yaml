@@ -224,5 +224,37 @@ gp:                               # the paper's second comparison: a Gaussian pr
       days: 8                     # this many random cells
       locations: 50
 
+season:                           # the closed-loop season (stage `season`): schedules compared
+  model: simvp                    # on one test-year season of the synthesised field
+  delta: 1                        # the stride that forecasts each day
+  start: "05-01"                  # first and last day (MM-DD) in the first test year
+  end: "09-30"
+  per_day: 16                     # picks on a deployment day (fixed schedules: the 4 x 4 lattice)
+  budget_days: null               # deployment days of adaptive and heuristic (null: as many
+                                  # as every_7_days flies)
+  schedules: [adaptive, heuristic, every_7_days, every_14_days]
+  policy: intermittent_submodular # adaptive's planner over each horizon
+  robot_noise_mm: 4.0             # each robot's measurement noise
+  mc_samples: 10                  # MC dropout passes of each day's forecast
+  level_share: 0.5                # share of the forecast's error that is one level over the
+                                  # field (kriging: the rest decays over plan.update.length_m)
+  lidar_flights: 2                # adaptive's first flights: a simulated LiDAR flight over the
+                                  # true field (lidar params), perceived as `perceive` does
+  seed: 31
+
+monitor:                          # the monitoring flow (`pasture monitor run | serve`)
+  folder: data/monitor            # <folder>/<pasture>/: inbox/ (drop flights here), state.sqlite,
+                                  # archive/, quarantine/, missions/<date>/
+  delta: 1                        # stride of the registered model that forecasts
+  alias: champion                 # registry alias of that model (models:/pasture-*-delta1@alias)
+  season: {start: "05-01", end: "09-30"}   # flights outside count against no budget
+  budget: {days: 20, per_day: 16} # deployment days over the season; picks a day
+  policy: intermittent_submodular
+  robot_noise_mm: 4.0             # the team: per_day robots of this noise
+  flight_noise_mm: 5.0            # error of a perceived map (metrics/perception.json: ~4-6 mm)
+  statistic: 99.5                 # per-cell statistic of a flight's heightmap (perceive.statistics)
+  mc_samples: 10
+  seed: 17
+
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

@@ -86,3 +86,14 @@ GP_HEADLINE = Path("metrics/headline/gp.json")
 GP_TABLES = Path("metrics/gp_tables.md")
 GP_FIGURES = Path("plots/gp")
 GP_SERIES = Path("plots/series/gp/pipeline")
+
+SEASON_METRICS = Path("metrics/season.json")
+SEASON_HEADLINE = Path("metrics/headline/season.json")
+SEASON_FIGURES = Path("plots/season")
+SEASON_SERIES = Path("plots/series/season/nowcast")    # one CSV per schedule
+
+MONITOR_STATE = "state.sqlite"         # files of a pasture's folder under monitor.folder
+MONITOR_INBOX = "inbox"
+MONITOR_ARCHIVE = "archive"
+MONITOR_QUARANTINE = "quarantine"
+MONITOR_MISSIONS = "missions"

@@ -430,3 +430,21 @@ def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: l
     for combination in combinations:
         rows = table[table["combination"] == combination]
         rows[["trial", "post_error_mm"]].to_csv(series / f"{combination}.csv", index=False)
+
+
+def season_figure(dates: pd.DatetimeIndex, traces: dict, path: Path) -> None:
+    """Each schedule's daily nowcast error and 7-day forecast error over the season, its
+    deployment days marked below the curves (a fixed schedule: its first phase)."""
+    figure, (nowcast, forecast) = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    for k, (name, trace) in enumerate(traces.items()):
+        line, = nowcast.plot(dates, trace.nowcast_rmse_mm[0], lw=1.2, label=name)
+        forecast.plot(dates, trace.forecast_rmse_mm[0], lw=1.2, color=line.get_color())
+        flown = dates[trace.flown[0] > 0]
+        nowcast.plot(flown, np.full(len(flown), -1.5 - 1.5 * k), "|", ms=9,
+                     color=line.get_color())
+    nowcast.set_ylabel("nowcast RMSE (mm)")
+    nowcast.set_title("Closed-loop season: daily nowcast error (ticks: deployment days)")
+    nowcast.legend(ncol=len(traces), fontsize=8)
+    forecast.set_ylabel("7-day forecast RMSE (mm)")
+    forecast.set_xlabel("date")
+    _save(figure, path)

@@ -15,7 +15,7 @@ from adapters.georeference import Georeference, to_wgs84, write_geotiff
 from adapters.tables import staged_outputs, write_json
 from pasture.errors import InputError
 from pasture.grid import FieldGrid
-from pasture.planning.problem import PlanningError, Robots
+from pasture.planning.problem import Plan, PlanningError, Robots
 
 GEOJSON_DECIMALS = 8    # about 1 mm of longitude or latitude
 
@@ -50,6 +50,26 @@ def read_team(path: Path) -> Robots:
         return Robots(table["noise_mm"].to_numpy(float), table["cost"].to_numpy(float))
     except (PlanningError, ValueError) as exc:
         raise InputError(str(path), str(exc)) from None
+
+
+PLAN_COLUMNS = ("date", "horizon_day", "robot", "x_m", "y_m", "row", "col", "predicted_mm",
+                "predicted_std_mm", "robot_noise_mm", "robot_cost")
+
+
+def plan_table(plan: Plan, mean_mm: np.ndarray, std_mm: np.ndarray, dates: list[str],
+               robots: Robots, cell_m: float) -> pd.DataFrame:
+    """One row per pick: its date (of `dates`, the horizon's days), robot, cell centre in
+    field metres, the forecast it was planned on and its robot's noise and cost."""
+    day = np.asarray(plan.day, np.int64)
+    table = pd.DataFrame({
+        "date": np.asarray(dates, dtype=object)[day] if len(day) else np.array([], object),
+        "horizon_day": day + 1, "robot": plan.robot,
+        "x_m": (plan.row + 0.5) * cell_m, "y_m": (plan.col + 0.5) * cell_m,
+        "row": plan.row, "col": plan.col,
+        "predicted_mm": mean_mm[plan.day, plan.row, plan.col],
+        "predicted_std_mm": std_mm[plan.day, plan.row, plan.col],
+        "robot_noise_mm": robots.noise_mm[plan.robot], "robot_cost": robots.cost[plan.robot]})
+    return table[list(PLAN_COLUMNS)]
 
 
 def plan_features(table: pd.DataFrame, coordinates: np.ndarray) -> list[dict[str, object]]:

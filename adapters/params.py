@@ -30,10 +30,12 @@ from pasture.gp.regression import MIN_POINTS
 from pasture.planning.objectives import Objective, get_objective
 from pasture.planning.policies import POLICIES, get_policy
 from pasture.planning.trials import Assimilation, TrialSettings
+from pasture.monitoring.season import SCHEDULES
 from pasture.prediction.registry import MODELS
 
 ModelName = Literal[MODELS.names()]
 PolicyName = Literal[POLICIES.names()]
+ScheduleName = Literal[SCHEDULES.names()]
 KernelName = Literal[KERNELS.names()]
 PriorName = Literal[PRIORS.names()]
 GroundFitName = Literal[GROUND_FITS.names()]
@@ -597,6 +599,56 @@ class GPParams(Section):
 
 
 # --- mlflow -------------------------------------------------------------------------------------
+# --- Monitoring: the closed-loop season and the monitoring flow ---------------------------------
+class SeasonParams(Section):
+    model: ModelName
+    delta: int = Field(ge=1, description="the trained stride that forecasts each day")
+    start: MonthDay = Field(description="first season day, MM-DD of the first test year")
+    end: MonthDay = Field(description="last season day")
+    per_day: int = Field(ge=1, description="picks on a deployment day (the lattice's cells)")
+    budget_days: int | None = Field(ge=1, description="deployment days of the budgeted "
+                                    "schedules (null: as many as every_7_days flies)")
+    schedules: list[ScheduleName] = Field(min_length=1)
+    policy: PolicyName
+    robot_noise_mm: float = Field(ge=0)
+    mc_samples: int = Field(ge=2)
+    level_share: float = Field(ge=0, lt=1, description="field-level share of the residual")
+    lidar_flights: int = Field(ge=0, description="adaptive's first flights flown as LiDAR")
+    seed: int = Field(ge=0)
+
+    @field_validator("schedules")
+    @classmethod
+    def _compares_with_every_7_days(cls, names: list[str]) -> list[str]:
+        if "every_7_days" not in names or "adaptive" not in names:
+            raise ValueError("schedules must include adaptive and every_7_days (the budget and "
+                             "the days saved are measured against it)")
+        return names
+
+
+class MonitorSeasonParams(Section):
+    start: MonthDay
+    end: MonthDay
+
+
+class MonitorBudgetParams(Section):
+    days: int = Field(ge=0, description="deployment days over the season")
+    per_day: int = Field(ge=1, description="picks on a deployment day")
+
+
+class MonitorParams(Section):
+    folder: str = Field(min_length=1, description="one sub-folder per pasture")
+    delta: int = Field(ge=1, description="the stride of the registered model used")
+    alias: str = Field(min_length=1, description="registry alias of the model used")
+    season: MonitorSeasonParams
+    budget: MonitorBudgetParams
+    policy: PolicyName
+    robot_noise_mm: float = Field(ge=0)
+    flight_noise_mm: float = Field(gt=0, description="error of a perceived map")
+    statistic: Literal["max"] | float
+    mc_samples: int = Field(ge=2)
+    seed: int = Field(ge=0)
+
+
 class TrackingParams(Section):
     experiment: str = Field(min_length=1)
 
@@ -613,6 +665,8 @@ class Params(Section):
     perceive: PerceiveParams
     plan: PlanParams
     gp: GPParams
+    season: SeasonParams
+    monitor: MonitorParams
     tracking: TrackingParams
 
     @model_validator(mode="after")
@@ -632,6 +686,14 @@ class Params(Section):
                              f"{self.sequences.deltas})")
         return self
 
+
+    @model_validator(mode="after")
+    def _season_uses_a_trained_model(self) -> Params:
+        if self.season.model not in self.train.models or self.season.delta not in \
+                self.sequences.deltas:
+            raise ValueError(f"season.model {self.season.model!r} at season.delta "
+                             f"{self.season.delta} is not trained")
+        return self
 
     @model_validator(mode="after")
     def _comparison_within_the_plan_trials(self) -> Params:

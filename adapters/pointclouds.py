@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import datetime
 import multiprocessing
+import re
 import struct
 from concurrent.futures import ProcessPoolExecutor, TimeoutError
 from concurrent.futures.process import BrokenProcessPool
@@ -67,6 +68,31 @@ def write_cloud(points: np.ndarray, path: Path, acquired: datetime.date | None =
             raise OSError(f"{path}: open3d could not write the PLY file")
         return
     raise ValueError(f"{path}: unknown point-cloud format (use {', '.join(SUFFIXES)})")
+
+
+NAME_DATE = re.compile(r"(?<!\d)(\d{4})-?(\d{2})-?(\d{2})(?!\d)")
+
+
+def flight_date(path: Path) -> datetime.date | None:
+    """The day a cloud was flown: a date in its file name (2020-07-01 or 20200701) first, as
+    tools often stamp the LAS header with the day of processing instead; else the LAS
+    header's creation date; else None."""
+    for match in NAME_DATE.finditer(path.name):
+        try:
+            return datetime.date(*(int(part) for part in match.groups()))
+        except ValueError:
+            continue
+    if path.suffix.lower() not in (".las", ".laz"):
+        return None
+    import laspy
+
+    try:
+        with laspy.open(str(path)) as reader:
+            return reader.header.date
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException:  # an unreadable header: reading the cloud names the problem
+        return None
 
 
 def read_cloud(path: Path, max_scale_m: float, max_points: int) -> Cloud:

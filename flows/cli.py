@@ -7,12 +7,17 @@
     pasture profile paper            `dvc exp run -S` arguments of profiles/paper.yaml
     pasture plan --origin 2020-07-01 --days 6 --per-day 16 --out plans/0701
                                      a deployment plan and its forecast maps for a day
+    pasture monitor run --pasture north [--date 2020-07-01]
+                                     one monitoring run: new flights -> forecast -> mission
+    pasture monitor serve --pasture north --cron "0 6 * * *"
+                                     schedule it on a running `prefect server start`
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import re
 import sys
@@ -102,6 +107,23 @@ def _main(argv: list[str] | None) -> int:
     plan.add_argument("--team", type=Path, default=None,
                       help="CSV of robots (noise_mm, cost); default: a random team per params")
     plan.add_argument("--out", type=Path, required=True, help="folder for the plan files")
+    monitor = commands.add_parser("monitor", help="the monitoring season of one pasture")
+    monitor_commands = monitor.add_subparsers(dest="monitor_command", required=True,
+                                              parser_class=OneLineParser)
+    monitor_run = monitor_commands.add_parser("run", help="one monitoring run now")
+    monitor_serve = monitor_commands.add_parser("serve", help="monitoring runs on a schedule")
+    for sub in (monitor_run, monitor_serve):
+        sub.add_argument("--pasture", required=True, help="the pasture (its folder name)")
+        sub.add_argument("--inbox", default=None,
+                         help="drop folder of new flights (default: <monitor.folder>/<pasture>/"
+                         "inbox)")
+        sub.add_argument("--root", default=".", help="the project (default: here)")
+    monitor_run.add_argument("--date", type=iso_date, default=None,
+                             help="the run's day, YYYY-MM-DD (default: today)")
+    monitor_serve.add_argument("--cron", default="0 6 * * *",
+                               help="cron schedule (default 06:00 daily)")
+    monitor_serve.add_argument("--name", default=None,
+                               help="deployment name (default: monitor-<pasture>)")
     args = parser.parse_args(argv)
 
     if args.command == "env":
@@ -125,6 +147,8 @@ def _main(argv: list[str] | None) -> int:
                            args.team, args.out)
         print(describe(table))
         return 0
+    if args.command == "monitor":
+        return _monitor(args)
     if args.command == "serve":
         # Schedules live in a Prefect server; a temporary per-process API cannot hold them.
         os.environ.setdefault("PREFECT_API_URL", DEFAULT_API_URL)
@@ -142,6 +166,31 @@ def _main(argv: list[str] | None) -> int:
         return 0
     pipeline.serve(name=args.name, cron=args.cron,
                    parameters={"root": str(Path(args.root).resolve())})
+    return 0
+
+
+def _monitor(args: argparse.Namespace) -> int:
+    """`pasture monitor run|serve`: inputs checked here, so a bad one is one line."""
+    from adapters.params import ParamsError, load_params
+    from flows.monitor import monitor, pasture_folder
+
+    root = Path(args.root).resolve()
+    try:
+        params = load_params(root / "params.yaml")
+    except ParamsError as exc:
+        raise UsageError(str(exc)) from None
+    pasture_folder(params, root, args.pasture)
+    parameters = {"pasture": args.pasture, "root": str(root),
+                  "inbox": str(Path(args.inbox).resolve()) if args.inbox else None}
+    if args.monitor_command == "run":
+        report = monitor(as_of=args.date, **parameters)
+        print(json.dumps({key: report.get(key) for key in ("ingested", "forecast", "plan")},
+                         default=str))
+        return 0
+    os.environ.setdefault("PREFECT_API_URL", DEFAULT_API_URL)
+    require_prefect_server()
+    monitor.serve(name=args.name or f"monitor-{args.pasture}", cron=args.cron,
+                  parameters=parameters)
     return 0
 
 

@@ -18,7 +18,7 @@ import torch
 
 from adapters import catalog
 from adapters.georeference import GEOREFERENCE_FILE, field_georeference
-from adapters.missions import read_team, write_plan_files
+from adapters.missions import plan_table, read_team, write_plan_files
 from adapters.model_store import load_world, spread_scale
 from adapters.params import Params
 from adapters.tables import open_heightmaps
@@ -66,17 +66,10 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
     chosen = get_policy(policy)
     plan = chosen.plan(instance, settings.build_objectives(w1)[chosen.objective], rng)
     horizon_dates = dates.to_numpy()[frames[alpha:2 * alpha]]
-    table = pd.DataFrame({
-        "date": pd.to_datetime(horizon_dates[plan.day]).strftime("%Y-%m-%d"),
-        "horizon_day": plan.day + 1, "robot": plan.robot,
-        "x_m": (plan.row + 0.5) * world.cell_m, "y_m": (plan.col + 0.5) * world.cell_m,
-        "row": plan.row, "col": plan.col,
-        "predicted_mm": mean[plan.day, plan.row, plan.col],
-        "predicted_std_mm": std[plan.day, plan.row, plan.col],
-        "robot_noise_mm": robots.noise_mm[plan.robot], "robot_cost": robots.cost[plan.robot]})
+    horizon_days = [str(pd.Timestamp(day).date()) for day in horizon_dates]
+    table = plan_table(plan, mean, std, horizon_days, robots, world.cell_m)
     georeference = field_georeference(params.perceive.plot, maps.grid,
                                       catalog.PERCEPTION / GEOREFERENCE_FILE)
-    horizon_days = [str(pd.Timestamp(day).date()) for day in horizon_dates]
     write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
                                   "per_day": per_day}, georeference, maps.grid,
                      (mean, std, horizon_days))

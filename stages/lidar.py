@@ -24,14 +24,8 @@ from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_parquet
 from adapters.tracking import StageRun
 from pasture.errors import InputError
-from pasture.perception.lidar import (
-    RayCaster,
-    calibrate_gap_fraction,
-    fly,
-    gap_fraction,
-    get_sensor,
-)
-from pasture.perception.pasture import DEFAULT_SPECIES, build_pasture, plant_layout, ring_layout
+from pasture.perception.lidar import get_sensor
+from pasture.perception.simulation import SimulatedPasture
 
 
 def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int) -> pd.DataFrame:
@@ -59,25 +53,19 @@ def main(params: Params, tracked: StageRun) -> None:
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     extent_x, extent_y = maps.grid.extent_x_m, maps.grid.extent_y_m
     days = flight_days(maps.index, settings.origin, settings.deltas, params.sequences.alpha)
-    layout = plant_layout(settings.plants, extent_x, extent_y, len(DEFAULT_SPECIES),
-                          settings.seed)
-    ring = (ring_layout(settings.plants / (extent_x * extent_y), extent_x, extent_y,
-                        settings.margin_m, len(DEFAULT_SPECIES), settings.seed + 1)
-            if settings.ring == "mowed" else None)
     sensor_settings = settings.sensor.model_dump(exclude={"mode"})
     sensor = get_sensor(settings.sensor.mode)(**sensor_settings)
 
     def field_of(frame: int) -> np.ndarray:
         return np.asarray(maps.truth[frame], dtype=np.float64) / 1000.0
 
-    species = DEFAULT_SPECIES
-    if settings.gap_fraction is not None:
-        try:
-            species, _ = calibrate_gap_fraction(field_of(int(days["frame"].iloc[-1])), extent_x,
-                                                extent_y, layout, DEFAULT_SPECIES,
-                                                settings.gap_fraction, seed=settings.seed)
-        except ValueError as exc:
-            raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
+    try:
+        scene = SimulatedPasture.build(
+            settings.plants, extent_x, extent_y, settings.seed, settings.ring, settings.margin_m,
+            settings.tilt_deg, settings.ring_height_m, settings.gap_fraction,
+            field_of(int(days["frame"].iloc[-1])))
+    except ValueError as exc:
+        raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
     rng = np.random.default_rng(settings.seed)
     rows, seconds = [], []
     progress = Progress(len(days), "lidar (flights)")
@@ -86,19 +74,14 @@ def main(params: Params, tracked: StageRun) -> None:
         folder.mkdir()
         for day in days.itertuples():
             started = time.perf_counter()
-            mesh, _ = build_pasture(field_of(int(day.frame)), extent_x, extent_y, layout,
-                                    species, margin_m=settings.margin_m,
-                                    tilt_deg=settings.tilt_deg, seed=settings.seed, ring=ring,
-                                    ring_height_m=settings.ring_height_m)
-            caster = RayCaster(mesh)
-            cloud = fly(caster, sensor, extent_x, extent_y, rng)
+            flown = scene.fly(field_of(int(day.frame)), sensor, rng)
+            cloud = flown.points
             seconds.append(time.perf_counter() - started)
             name = f"{pd.Timestamp(day.date).date()}.{settings.format}"
             write_cloud(cloud, folder / name, acquired=pd.Timestamp(day.date).date())
             rows.append({"file": name, "date": pd.Timestamp(day.date), "frame": int(day.frame),
-                         "points": len(cloud),
-                         "gap_fraction": gap_fraction(caster, extent_x, extent_y),
-                         "triangles": len(mesh.triangles)})
+                         "points": len(cloud), "gap_fraction": flown.gap_fraction,
+                         "triangles": flown.triangles})
             progress.advance()
         write_parquet(pd.DataFrame(rows), folder / catalog.FLIGHTS_TABLE)
     print(f"lidar: {len(rows)} flights, {np.mean(seconds):.2f} s each", file=sys.stderr)

@@ -1,0 +1,161 @@
+"""The pasture's daily state: one nowcast map per day (mean and spread, mm), forecast forward
+from the latest days and corrected where measurements arrive.
+
+A forecaster sees alpha maps `delta` days apart ending on the last known day and predicts the
+alpha frames after them; `daily_forecast` spreads those frames over every day of the horizon
+(linear between frames, so any stride gives a daily state). Before the first flight there is
+no history, so the first flight's map is taken to hold for the input days before it
+(persistence); the model's day-of-year conditioning still shapes the forecast from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from pasture.prediction.mc_dropout import forecast_field
+from pasture.prediction.sequences import FeatureEncoder
+
+BatchForecaster = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+"""(B, alpha, M, N) input maps in mm at the stride, (B, 2 alpha) calendar days of the inputs
+and the predicted frames -> mean and calibrated std (B, alpha, M, N) in mm."""
+
+
+@dataclass(frozen=True)
+class Stride:
+    alpha: int          # input frames = predicted frames
+    delta: int          # days between frames
+
+    @property
+    def horizon_days(self) -> int:
+        return self.alpha * self.delta
+
+    def input_days(self, last: int) -> np.ndarray:
+        """Day numbers of the alpha inputs ending on day `last`."""
+        return last - self.delta * np.arange(self.alpha - 1, -1, -1)
+
+    def frame_days(self, last: int) -> np.ndarray:
+        """Day numbers of the inputs and the predicted frames of a forecast from `last`."""
+        return last + self.delta * np.arange(-(self.alpha - 1), self.alpha + 1)
+
+
+def module_forecaster(module: nn.Module, encoder: FeatureEncoder, samples: int, chunk: int,
+                      spread_scale: tuple[float, ...], generator: torch.Generator,
+                      ) -> BatchForecaster:
+    """A `BatchForecaster` of a trained module: MC dropout over the whole batch at once, the
+    spread calibrated per lead (`spread_scale`)."""
+    scale = np.asarray(spread_scale, np.float64)[:, None, None]
+
+    def forecast(inputs_mm: np.ndarray, days_of_year: np.ndarray) -> tuple[np.ndarray,
+                                                                         np.ndarray]:
+        inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64), days_of_year)
+        mean, variance = forecast_field(module, inputs, future, samples, chunk, None, generator)
+        mean_mm = np.maximum(encoder.to_mm(mean.double().numpy()), 0.0)
+        return mean_mm, np.sqrt(variance.double().numpy()) * encoder.std_mm * scale
+
+    return forecast
+
+
+def daily_forecast(last_mean: np.ndarray, last_std: np.ndarray, frames_mean: np.ndarray,
+                   frames_std: np.ndarray, delta: int) -> tuple[np.ndarray, np.ndarray]:
+    """The forecast frames (alpha, M, N) at days delta, 2 delta, ... after the last known day,
+    as one map per day 1 .. alpha delta: linear between the last known map and the frames."""
+    alpha = len(frames_mean)
+    if delta == 1:
+        return np.asarray(frames_mean, np.float64), np.asarray(frames_std, np.float64)
+    known = np.arange(alpha + 1) * delta
+    days = np.arange(1, alpha * delta + 1)
+    upper = np.searchsorted(known, days)
+    weight = ((days - known[upper - 1]) / delta)[:, None, None]
+    mean = np.concatenate([np.asarray(last_mean, np.float64)[None], frames_mean])
+    std = np.concatenate([np.asarray(last_std, np.float64)[None], frames_std])
+    return ((1 - weight) * mean[upper - 1] + weight * mean[upper],
+            (1 - weight) * std[upper - 1] + weight * std[upper])
+
+
+@dataclass
+class Nowcast:
+    """Daily maps from `first_day` on (day numbers are the caller's, e.g. days since 1970)."""
+
+    first_day: int
+    mean_mm: np.ndarray          # (days, M, N)
+    std_mm: np.ndarray
+
+    @property
+    def last_day(self) -> int:
+        return self.first_day + len(self.mean_mm) - 1
+
+    @classmethod
+    def from_first_map(cls, day: int, mean_mm: np.ndarray, std_mm: np.ndarray,
+                       stride: Stride) -> Nowcast:
+        """The history a first flight gives: its map on `day` and on the input days before
+        it (persistence, see the module docstring)."""
+        days = stride.delta * (stride.alpha - 1) + 1
+        mean = np.broadcast_to(np.asarray(mean_mm, np.float64), (days, *np.shape(mean_mm)))
+        std = np.broadcast_to(np.asarray(std_mm, np.float64), mean.shape)
+        return cls(day - days + 1, mean.copy(), std.copy())
+
+    def inputs(self, stride: Stride) -> np.ndarray:
+        """The alpha input maps of a forecast from the last day."""
+        return self.mean_mm[stride.input_days(self.last_day) - self.first_day]
+
+    def append(self, mean_mm: np.ndarray, std_mm: np.ndarray) -> None:
+        self.mean_mm = np.concatenate([self.mean_mm, np.asarray(mean_mm, np.float64)])
+        self.std_mm = np.concatenate([self.std_mm, np.asarray(std_mm, np.float64)])
+
+    def replace_last(self, mean_mm: np.ndarray, std_mm: np.ndarray) -> None:
+        self.mean_mm[-1], self.std_mm[-1] = mean_mm, std_mm
+
+
+def forecast_ahead(nowcast: Nowcast, days: int, stride: Stride, forecaster: BatchForecaster,
+                   calendar: Callable[[np.ndarray], np.ndarray],
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Daily mean and std for the `days` days after the nowcast's last day. Past one horizon
+    the forecast continues from its own maps (its spread then understates the error)."""
+    state = Nowcast(nowcast.first_day, nowcast.mean_mm, nowcast.std_mm)
+    means, stds, made = [], [], 0
+    while made < days:
+        last = state.last_day
+        frames_mean, frames_std = forecaster(state.inputs(stride)[None],
+                                             calendar(stride.frame_days(last))[None])
+        mean, std = daily_forecast(state.mean_mm[-1], state.std_mm[-1], frames_mean[0],
+                                   frames_std[0], stride.delta)
+        take = min(days - made, len(mean))
+        means.append(mean[:take])
+        stds.append(std[:take])
+        made += take
+        if made < days:
+            state = Nowcast(state.first_day, np.concatenate([state.mean_mm, mean]),
+                            np.concatenate([state.std_mm, std]))
+    return np.concatenate(means), np.concatenate(stds)
+
+
+def fuse_map(prior_mean: np.ndarray, prior_std: np.ndarray, observed_mm: np.ndarray,
+             noise_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """A whole-field map (a perceived flight, error `noise_mm`) combined with the day's prior
+    cell by cell (the Gaussian posterior); cells the map lacks (NaN) keep the prior."""
+    prior_var = np.asarray(prior_std, np.float64) ** 2
+    gain = prior_var / (prior_var + noise_mm**2)
+    observed = np.asarray(observed_mm, np.float64)
+    seen = np.isfinite(observed)
+    mean = np.where(seen, prior_mean + gain * (np.where(seen, observed, 0.0) - prior_mean),
+                    prior_mean)
+    std = np.where(seen, np.sqrt(prior_var * (1 - gain)), prior_std)
+    return np.maximum(mean, 0.0), std
+
+
+def horizon_budget(remaining_days: int, horizon_days: int, season_days_left: int,
+                   urgency: float = 1.0) -> int:
+    """Deployment days a plan over the next `horizon_days` may use: the season's remaining
+    days at the pace that spends them by the season's end (at least one while any is left),
+    times `urgency` (clipped to 0.5 .. 2: faster while the forecaster is off more than it
+    says, slower while it is right; the pace corrects itself as the days run out)."""
+    if remaining_days <= 0 or horizon_days <= 0 or season_days_left <= 0:
+        return 0
+    paced = int(round(remaining_days * horizon_days / season_days_left
+                      * float(np.clip(urgency, 0.5, 2.0))))
+    return max(1, min(remaining_days, horizon_days, paced))

@@ -1,0 +1,180 @@
+"""Stage `season`: the closed-loop season. The simulated team monitors the first test year's
+season (`season.start` to `season.end`) day by day under each schedule of `season.schedules`
+(`pasture.monitoring.season`), forecasting with the trained `season.model` at `season.delta`
+(MC dropout, the spread calibrated by `evaluate`), measuring only what a schedule flies and
+kriging it in as the `plan` stage does (`plan.update`).
+
+Measurements read the synthesised field with each robot's noise; adaptive's first
+`season.lidar_flights` flights instead fly the simulated LiDAR (the `lidar` params) over the
+true field and read the picks off the heightmap `perceive` would make of it (its ground fit,
+quality gates and best statistic). The budgeted schedules get `season.budget_days` deployment
+days (null: as many as every_7_days flies).
+
+Writes metrics/season.json (per schedule: nowcast_rmse_mm, forecast7_rmse_mm,
+deployment_days, measurements), its headline, the daily errors (plots/series/season/) and the
+season figure (plots/season/).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import torch
+
+from adapters import catalog
+from adapters.figures import season_figure
+from adapters.model_store import load_trained, spread_scale
+from adapters.params import Params
+from adapters.stage import run
+from adapters.tables import open_heightmaps, staged_outputs, write_json
+from adapters.tracking import StageRun, flat_metrics
+from pasture.errors import InputError
+from pasture.monitoring.nowcast import Stride, module_forecaster
+from pasture.grid import FieldGrid
+from pasture.monitoring.season import Measure, SeasonSetup, play_season
+from pasture.perception.flight import process_flight
+from pasture.perception.lidar import get_sensor
+from pasture.perception.placement import PlotFrame
+from pasture.perception.processing import PointCloudError
+from pasture.perception.simulation import SimulatedPasture
+from pasture.planning.policies import get_policy
+from pasture.planning.problem import Plan, Robots
+from pasture.planning.update import Measurements, footprint_values, simulate_measurements
+from pasture.prediction.sequences import calendar_days
+
+
+def season_frames(index: pd.DataFrame, start: str, end: str, survey_days: int) -> np.ndarray:
+    """Frames of the first test year's season, after `survey_days` days that must exist too,
+    all consecutive days of one site."""
+    source = str(catalog.HEIGHTMAPS / "index.parquet")
+    test = index[index["split"] == "test"]
+    if test.empty:
+        raise InputError(source, "no test year to play the season in")
+    year, site = int(test["year"].min()), test["site"].iloc[0]
+    first, last = pd.Timestamp(f"{year}-{start}"), pd.Timestamp(f"{year}-{end}")
+    if last < first:
+        raise InputError("params.yaml", f"season.end {end} is before season.start {start}")
+    rows = index[(index["site"] == site)
+                 & pd.to_datetime(index["date"]).between(first - pd.Timedelta(days=survey_days),
+                                                         last)]
+    expected = (last - first).days + 1 + survey_days
+    if len(rows) != expected or not (np.diff(rows["frame"].to_numpy()) == 1).all():
+        raise InputError(source, f"the season {first.date()}..{last.date()} and the "
+                         f"{survey_days} days before it are not all daily maps of {site}")
+    return rows["frame"].to_numpy()
+
+
+def main(params: Params, tracked: StageRun) -> None:
+    settings, alpha = params.season, params.sequences.alpha
+    stride = Stride(alpha, settings.delta)
+    survey = stride.delta * (alpha - 1) + 1
+    maps = open_heightmaps(catalog.HEIGHTMAPS)
+    frames = season_frames(maps.index, settings.start, settings.end, survey)
+    season = frames[survey:]
+    # the whole span plus the forecast horizon where the maps have it (scores stop at the end)
+    span = slice(int(frames[0]), int(season[-1]) + 1)
+    heights = np.asarray(maps.heights[span], np.float64)
+    truth_mm = maps.truth[span]
+    dates = pd.DatetimeIndex(pd.to_datetime(maps.index["date"].to_numpy()[span]))
+    calendar = calendar_days(pd.date_range(dates[0], periods=len(dates) + stride.horizon_days))
+    trained = load_trained(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta))
+    torch.set_num_threads(params.train.loop.threads)
+    forecaster = module_forecaster(
+        trained.module, trained.encoder, settings.mc_samples, settings.mc_samples,
+        spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
+        torch.Generator().manual_seed(settings.seed))
+    plan, grid = params.plan, maps.grid
+    budget = settings.budget_days or len(season) // 7
+    robots = Robots(np.full(settings.per_day, settings.robot_noise_mm), np.ones(settings.per_day))
+    setup = SeasonSetup(len(season), settings.per_day, budget, robots, grid.square_cell_m,
+                        plan.update.length_m, plan.update.tau_days, settings.policy,
+                        plan.build_objectives(plan.paper.w1[0])[
+                            get_policy(settings.policy).objective], settings.level_share)
+    measure, lidar_log = _measure(params, heights, truth_mm, grid, survey, robots)
+    started = time.perf_counter()
+    traces = play_season(heights, calendar, survey, stride, forecaster, settings.schedules,
+                         setup, measure, settings.robot_noise_mm, settings.seed)
+    seconds = time.perf_counter() - started
+    metrics = {name: trace.summary() for name, trace in traces.items()}
+    adaptive, fixed = metrics["adaptive"], metrics["every_7_days"]
+    headline = {"nowcast_rmse_mm": adaptive["nowcast_rmse_mm"],
+                "forecast7_rmse_mm": adaptive["forecast7_rmse_mm"],
+                "days_saved": round(fixed["deployment_days"] - adaptive["deployment_days"], 3)}
+    season_dates = dates[survey:]
+    with staged_outputs() as outputs:
+        write_json(metrics, outputs.path(catalog.SEASON_METRICS))
+        write_json(headline, outputs.path(catalog.SEASON_HEADLINE))
+        series = outputs.path(catalog.SEASON_SERIES)
+        series.mkdir()
+        for name, trace in traces.items():     # phase 0 of a fixed schedule
+            pd.DataFrame({"date": season_dates.strftime("%Y-%m-%d"),
+                          "nowcast_rmse_mm": np.round(trace.nowcast_rmse_mm[0], 4),
+                          "flown": trace.flown[0]}).to_csv(series / f"{name}.csv", index=False)
+        figures = outputs.path(catalog.SEASON_FIGURES)
+        figures.mkdir()
+        season_figure(season_dates, traces, figures / "season.png")
+    print(f"season: {len(season)} days x {len(traces)} schedules in {seconds:.1f} s; "
+          f"{json.dumps(headline)}", file=sys.stderr)
+    tracked.log_metrics(flat_metrics(metrics) | headline | {"seconds": seconds}
+                        | flat_metrics({"lidar": lidar_log}))
+    tracked.log_artifacts([catalog.SEASON_METRICS, catalog.SEASON_FIGURES / "season.png"])
+
+
+def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: FieldGrid,
+             survey: int, robots: Robots) -> tuple[Measure, dict[str, list[float]]]:
+    """The season's `Measure`: the synthesised field with robot noise, except adaptive's
+    first `season.lidar_flights` flights, read off a perceived simulated LiDAR flight."""
+    settings, update = params.season, params.plan.update
+    rng = np.random.default_rng([settings.seed, 1])
+    lidar, perceive = params.lidar, params.perceive
+    statistic = _best_statistic(perceive.statistics)
+    log: dict[str, list[float]] = {"error_mm": [], "points": []}
+    scene = None
+
+    def measure(schedule: str, day: int, picks: Plan) -> Measurements:
+        nonlocal scene
+        frame = survey + day
+        if schedule != "adaptive" or len(log["points"]) >= settings.lidar_flights:
+            return simulate_measurements(picks, heights[frame][None], robots,
+                                         update.footprint_cells, rng)
+        field_m = np.asarray(truth_mm[frame], np.float64) / 1000.0
+        if scene is None:
+            scene = SimulatedPasture.build(
+                lidar.plants, grid.extent_x_m, grid.extent_y_m, lidar.seed, lidar.ring,
+                lidar.margin_m, lidar.tilt_deg, lidar.ring_height_m, lidar.gap_fraction,
+                field_m)
+        sensor = get_sensor(lidar.sensor.mode)(**lidar.sensor.model_dump(exclude={"mode"}))
+        flown = scene.fly(field_m, sensor, np.random.default_rng([lidar.seed, day]))
+        try:
+            flight = process_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
+                                    {"statistic": statistic}, perceive.quality.build(),
+                                    fit=perceive.fit, crop_margin_m=perceive.crop_margin_m,
+                                    ground_sigmas=perceive.ground_sigmas)
+        except PointCloudError as exc:
+            raise InputError(f"season day {day}", f"the simulated flight: {exc}") from None
+        perceived = flight.maps["statistic"].processed_m * 1000
+        log["error_mm"].append(float(np.sqrt(np.mean((perceived - heights[frame]) ** 2))))
+        log["points"].append(float(len(flown.points)))
+        return Measurements(picks.day, picks.row, picks.col,
+                            footprint_values(picks, perceived[None], update.footprint_cells),
+                            robots.noise_mm[picks.robot])
+
+    return measure, log
+
+
+def _best_statistic(statistics: list) -> str | float:
+    """The per-cell statistic the perceive stage found best (metrics/perception.json)."""
+    chosen = json.loads(catalog.PERCEPTION_METRICS.read_text())["statistic"]
+    for statistic in statistics:
+        if (statistic == "max" and chosen == "max") or chosen == f"p{float(statistic):g}":
+            return statistic
+    raise InputError(str(catalog.PERCEPTION_METRICS), f"statistic {chosen!r} is not one of "
+                     f"perceive.statistics {statistics}")
+
+
+if __name__ == "__main__":
+    run(main, tracked="season")
