@@ -235,7 +235,8 @@ season:                           # the closed-loop season (stage `season`): sch
   schedules: [adaptive, heuristic, every_7_days, every_14_days]
   policy: intermittent_submodular # adaptive's planner over each horizon
   robot_noise_mm: 4.0             # each robot's measurement noise
-  mc_samples: 10                  # MC dropout passes of each day's forecast
+  mc_samples: 10                  # MC dropout passes of each day's forecast (all schedules
+  mc_chunk: 2                     # and phases in one batch), this many passes at a time
   level_share: 0.5                # share of the forecast's error that is one level over the
                                   # field (kriging: the rest decays over plan.update.length_m)
   lidar_flights: 2                # adaptive's first flights: a simulated LiDAR flight over the

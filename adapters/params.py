@@ -612,6 +612,7 @@ class SeasonParams(Section):
     policy: PolicyName
     robot_noise_mm: float = Field(ge=0)
     mc_samples: int = Field(ge=2)
+    mc_chunk: int = Field(ge=1, description="passes batched together")
     level_share: float = Field(ge=0, lt=1, description="field-level share of the residual")
     lidar_flights: int = Field(ge=0, description="adaptive's first flights flown as LiDAR")
     seed: int = Field(ge=0)

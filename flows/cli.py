@@ -172,7 +172,7 @@ def _main(argv: list[str] | None) -> int:
 def _monitor(args: argparse.Namespace) -> int:
     """`pasture monitor run|serve`: inputs checked here, so a bad one is one line."""
     from adapters.params import ParamsError, load_params
-    from flows.monitor import monitor, pasture_folder
+    from flows.monitor import aliased_version, monitor, pasture_folder
 
     root = Path(args.root).resolve()
     try:
@@ -180,6 +180,7 @@ def _monitor(args: argparse.Namespace) -> int:
     except ParamsError as exc:
         raise UsageError(str(exc)) from None
     pasture_folder(params, root, args.pasture)
+    aliased_version(params)                  # no model to forecast with: say so before a run
     parameters = {"pasture": args.pasture, "root": str(root),
                   "inbox": str(Path(args.inbox).resolve()) if args.inbox else None}
     if args.monitor_command == "run":

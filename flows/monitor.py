@@ -455,9 +455,9 @@ def ordinal_calendar(days: np.ndarray) -> np.ndarray:
     return calendar_days(pd.to_datetime([datetime.date.fromordinal(int(d)) for d in days]))
 
 
-def registered_forecaster(params: Params) -> RegisteredForecaster:
-    """The model of stride `monitor.delta` that the registry's `monitor.alias` names, as a
-    `BatchForecaster` with its version's calibrated spread; a clear error without it."""
+def aliased_version(params: Params):
+    """The registry's model version of stride `monitor.delta` holding `monitor.alias` (the
+    newest where several models do); a clear error naming what was looked for without it."""
     import mlflow
 
     from adapters.model_registry import registered_name
@@ -478,7 +478,16 @@ def registered_forecaster(params: Params) -> RegisteredForecaster:
                          f"no registered model of stride {settings.delta} has the alias "
                          f"{settings.alias!r} (tracking store {mlflow.get_tracking_uri()}); "
                          "`dvc repro evaluate` sets `champion`, or set monitor.alias")
-    version = max(holders, key=lambda v: int(v.version))
+    return max(holders, key=lambda v: int(v.version))
+
+
+def registered_forecaster(params: Params) -> RegisteredForecaster:
+    """The aliased model (`aliased_version`) as a `BatchForecaster` with its version's
+    calibrated spread (tag `spread_scale`; uncalibrated where `evaluate` has not scored it)."""
+    import mlflow
+
+    settings = params.monitor
+    version = aliased_version(params)
     uri = f"models:/{version.name}@{settings.alias}"
     model = mlflow.pyfunc.load_model(uri)
     config = model.unwrap_python_model().config
@@ -511,7 +520,18 @@ RETRIES = {"assimilate": 2, "forecast": 2, "export": 1, "publish": 2}   # where 
 # the registry or the tracking store busy, a full disk freed; perceiving a file never changes
 
 
-@task(cache_policy=NO_CACHE, retry_delay_seconds=5)
+def transient(task, task_run, state) -> bool:
+    """Retry a failed step unless the input was at fault (a retry would fail alike)."""
+    try:
+        state.result()
+    except InputError:
+        return False
+    except Exception:
+        return True
+    return True
+
+
+@task(cache_policy=NO_CACHE, retry_delay_seconds=5, retry_condition_fn=transient)
 def run_step(run: MonitorRun, name: str) -> object:
     step = getattr(run, name)
     return step(True) if name == "publish" else step()

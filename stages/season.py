@@ -80,11 +80,12 @@ def main(params: Params, tracked: StageRun) -> None:
     heights = np.asarray(maps.heights[span], np.float64)
     truth_mm = maps.truth[span]
     dates = pd.DatetimeIndex(pd.to_datetime(maps.index["date"].to_numpy()[span]))
-    calendar = calendar_days(pd.date_range(dates[0], periods=len(dates) + stride.horizon_days))
+    calendar = calendar_days(pd.date_range(   # past the season: the last forecasts' days
+        dates[0], periods=len(dates) + SeasonSetup.forecast_lead + stride.horizon_days))
     trained = load_trained(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta))
     torch.set_num_threads(params.train.loop.threads)
     forecaster = module_forecaster(
-        trained.module, trained.encoder, settings.mc_samples, settings.mc_samples,
+        trained.module, trained.encoder, settings.mc_samples, settings.mc_chunk,
         spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
         torch.Generator().manual_seed(settings.seed))
     plan, grid = params.plan, maps.grid
@@ -99,12 +100,12 @@ def main(params: Params, tracked: StageRun) -> None:
     traces = play_season(heights, calendar, survey, stride, forecaster, settings.schedules,
                          setup, measure, settings.robot_noise_mm, settings.seed)
     seconds = time.perf_counter() - started
+    season_dates = dates[survey:]
     metrics = {name: trace.summary() for name, trace in traces.items()}
     adaptive, fixed = metrics["adaptive"], metrics["every_7_days"]
     headline = {"nowcast_rmse_mm": adaptive["nowcast_rmse_mm"],
                 "forecast7_rmse_mm": adaptive["forecast7_rmse_mm"],
                 "days_saved": round(fixed["deployment_days"] - adaptive["deployment_days"], 3)}
-    season_dates = dates[survey:]
     with staged_outputs() as outputs:
         write_json(metrics, outputs.path(catalog.SEASON_METRICS))
         write_json(headline, outputs.path(catalog.SEASON_HEADLINE))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -77,7 +78,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     assert result.returncode == 0, result.stdout + result.stderr
     for stage in ("weather", "growth", "height", "synthesize", "train@1-convlstm_unet",
                   "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate",
-                  "lidar", "perceive", "plan", "gp_fit", "gp"):
+                  "lidar", "perceive", "plan", "gp_fit", "gp", "season"):
         assert f"Running stage '{stage}'" in result.stdout
     height = json.loads((project / "metrics/height.json").read_text())
     assert height["sites"] == ["central-iowa"] and height["years"] == [2017, 2020]
@@ -93,7 +94,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
                *(p for p in (project / "metrics/headline").glob("*.json")
                  if "-delta" not in p.name),
                *(project / "data/models").rglob("model.json")]
-    assert len(tracked) == 9 + 4 + (9 + 4) + 4
+    assert len(tracked) == 10 + 4 + (10 + 4) + 4
     for path in tracked:
         assert "second" not in path.read_text(), path
     for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet",
@@ -598,6 +599,58 @@ def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     assert bad.returncode == 2
     assert "team.csv: missing columns ['cost']" in bad.stderr
     assert not (project / "plans/bad").exists()
+
+
+def test_the_season_compares_every_schedule_over_the_test_year(project):
+    project, env, home = project
+    season = json.loads((project / "metrics/season.json").read_text())
+    assert set(season) == {"adaptive", "heuristic", "every_7_days", "every_14_days"}
+    for name, entry in season.items():
+        assert {"nowcast_rmse_mm", "forecast7_rmse_mm", "deployment_days",
+                "measurements"} <= set(entry), name
+        assert 0 < entry["nowcast_rmse_mm"] < 200 and 0 < entry["forecast7_rmse_mm"] < 300
+    assert season["every_7_days"]["phases"] == 7
+    assert season["every_7_days"]["deployment_days"] == pytest.approx(153 / 7, abs=1)
+    assert season["adaptive"]["deployment_days"] <= 153 // 7
+    assert season["adaptive"]["measurements"] == 16 * season["adaptive"]["deployment_days"]
+    headline = json.loads((project / "metrics/headline/season.json").read_text())
+    assert headline["nowcast_rmse_mm"] == season["adaptive"]["nowcast_rmse_mm"]
+    series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
+    assert len(series) == 153 and series["date"].iloc[0] == "2020-05-01"
+    assert (series["flown"] > 0).sum() == season["adaptive"]["deployment_days"]
+    assert (project / "plots/season/season.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_monitor_forecasts_the_pipelines_flights_with_the_champion(project):
+    """The monitoring flow against what `dvc repro` made: the lidar stage's flights, and the
+    registry's champion of stride 1 where evaluate gave one (else the clear error)."""
+    project, env, home = project
+    inbox = project / "data/monitor/e2e/inbox"
+    inbox.mkdir(parents=True)
+    flights = sorted((project / "data/lidar").glob("*.laz"))[-3:]
+    for path in flights:
+        shutil.copy(path, inbox / path.name)
+    last = flights[-1].stem
+    champion = in_project(project, env, "import json; from adapters.model_registry import "
+                          "champion_uri; print(json.dumps(champion_uri(1)))")
+    result = subprocess.run([sys.executable, "-m", "flows.cli", "monitor", "run", "--pasture",
+                             "e2e", "--date", last], cwd=project, env=env, capture_output=True,
+                            text=True, timeout=600)
+    if champion is None:
+        assert result.returncode == 2
+        assert "no registered model of stride 1 has the alias 'champion'" in result.stderr
+        return
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    assert [row["status"] for row in report["ingested"]] == ["ingested"] * 3
+    assert report["forecast"]["model"] == champion
+    mission = project / "data/monitor/e2e/missions" / last
+    assert {"plan.csv", "plan.local.json", "forecast_mean.tif", "forecast_std.tif",
+            "report.md"} <= {p.name for p in mission.iterdir()}
+    again = subprocess.run(result.args, cwd=project, env=env, capture_output=True, text=True,
+                           timeout=600)
+    assert again.returncode == 0
+    assert json.loads(again.stdout.strip().splitlines()[-1])["ingested"] == []
 
 
 def test_a_dvc_experiment_names_its_runs_in_mlflow(project):

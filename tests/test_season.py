@@ -145,7 +145,7 @@ def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: i
                         get_objective("variance_reduction")(footprint_m=2.0, tau_days=3.0,
                                                             reference_mm=10.0,
                                                             emphasis_days=None),
-                        level_share=0.9, forecast_lead=3)
+                        level_share=0.9, forecast_lead=5)
     rng = np.random.default_rng(seed)
 
     def measure(name: str, day: int, picks: Plan) -> Measurements:
@@ -170,8 +170,8 @@ def test_the_closed_loop_season_flies_within_its_budget_and_measuring_pays():
     # persistence misses the growth: more flights, smaller errors
     assert (traces["every_7_days"].summary()["nowcast_rmse_mm"]
             < traces["every_14_days"].summary()["nowcast_rmse_mm"])
-    assert np.isnan(every_7.forecast_rmse_mm[:, -3:]).all()       # past the season's end
-    assert np.isfinite(every_7.forecast_rmse_mm[:, :-3]).all()
+    assert np.isnan(every_7.forecast_rmse_mm[:, -5:]).all()       # past the season's end
+    assert np.isfinite(every_7.forecast_rmse_mm[:, :-5]).all()
 
 
 def test_a_season_that_does_not_fit_the_maps_is_refused():

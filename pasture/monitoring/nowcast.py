@@ -107,8 +107,11 @@ class Nowcast:
         self.mean_mm = np.concatenate([self.mean_mm, np.asarray(mean_mm, np.float64)])
         self.std_mm = np.concatenate([self.std_mm, np.asarray(std_mm, np.float64)])
 
-    def replace_last(self, mean_mm: np.ndarray, std_mm: np.ndarray) -> None:
-        self.mean_mm[-1], self.std_mm[-1] = mean_mm, std_mm
+    def keep_last(self, days: int) -> None:
+        """Forget all but the last `days` days (what a forecast needs as inputs)."""
+        if len(self.mean_mm) > days:
+            self.first_day = self.last_day - days + 1
+            self.mean_mm, self.std_mm = self.mean_mm[-days:], self.std_mm[-days:]
 
 
 def forecast_ahead(nowcast: Nowcast, days: int, stride: Stride, forecaster: BatchForecaster,

@@ -188,6 +188,29 @@ def variants(name: str) -> list[int]:
     return list(range(interval)) if interval else [0]
 
 
+def _lead_forecast(states: list[Nowcast], daily: list[tuple[np.ndarray, np.ndarray]],
+                   lead: int, stride: Stride, forecaster: BatchForecaster,
+                   calendar: np.ndarray) -> list[np.ndarray]:
+    """Each state's forecast `lead` days on: from its daily forecast, continued from its own
+    maps (one batch per extra horizon) where the horizon is shorter than the lead."""
+    means = [mean for mean, _ in daily]
+    stds = [std for _, std in daily]
+    while len(means[0]) < lead:
+        extended = [Nowcast(state.first_day, np.concatenate([state.mean_mm, mean]),
+                            np.concatenate([state.std_mm, std]))
+                    for state, mean, std in zip(states, means, stds, strict=True)]
+        last = extended[0].last_day
+        frames_mean, frames_std = forecaster(
+            np.stack([state.inputs(stride) for state in extended]),
+            np.tile(calendar[stride.frame_days(last)], (len(states), 1)))
+        for k, state in enumerate(extended):
+            more_mean, more_std = daily_forecast(state.mean_mm[-1], state.std_mm[-1],
+                                                 frames_mean[k], frames_std[k], stride.delta)
+            means[k] = np.concatenate([means[k], more_mean])
+            stds[k] = np.concatenate([stds[k], more_std])
+    return [mean[lead - 1] for mean in means]
+
+
 @dataclass(frozen=True)
 class SeasonTrace:
     """A schedule's season, day by day (index 0: the season's first day), in each of its
@@ -222,16 +245,13 @@ def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: 
     """Play `names` over the season of `setup.days` days from frame `first` of the daily true
     field `truth_mm` (frames, M, N; `calendar` their 365-day calendar days). The days before
     `first` that the forecaster takes as inputs are surveyed for every schedule; `calendar`
-    runs a horizon past the season's end (the last forecasts' calendar days)."""
+    runs a lead and a horizon past the season's end (the last forecasts' calendar days)."""
     lead = setup.forecast_lead
-    if stride.horizon_days < lead:
-        raise ValueError(f"a {lead}-day forecast needs a horizon of at least {lead} days, the "
-                         f"forecaster's is {stride.horizon_days}")
     span = stride.delta * (stride.alpha - 1) + 1
     if first < span or first + setup.days > len(truth_mm):
         raise ValueError(f"the season (frames {first}..{first + setup.days - 1}) and its "
                          f"{span} surveyed days must lie within the {len(truth_mm)} frames")
-    if len(calendar) < first + setup.days + stride.horizon_days:
+    if len(calendar) < first + setup.days + lead + stride.horizon_days:
         raise ValueError("the calendar must run a forecast horizon past the season's end")
     rows, cols = truth_mm.shape[1:]
     survey = np.asarray(truth_mm[first - span:first], np.float64)
@@ -252,13 +272,19 @@ def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: 
         days = np.tile(calendar[stride.frame_days(last)], (len(played), 1))
         frames_mean, frames_std = forecaster(inputs, days)
         truth = np.asarray(truth_mm[frame], np.float64)
+        daily = [daily_forecast(states[key].mean_mm[-1], states[key].std_mm[-1],
+                                frames_mean[k], frames_std[k], stride.delta)
+                 for k, key in enumerate(played)]
+        scored = day > 0 and day - 1 + lead < setup.days     # made at the end of the day before
+        if scored:
+            ahead = _lead_forecast([states[key] for key in played], daily, lead, stride,
+                                   forecaster, calendar)
+            target = np.asarray(truth_mm[last + lead], np.float64)
         for k, key in enumerate(played):
             name, state = key[0], states[key]
-            mean, std = daily_forecast(state.mean_mm[-1], state.std_mm[-1], frames_mean[k],
-                                       frames_std[k], stride.delta)
-            if day > 0 and day - 1 + lead < setup.days:    # made at the end of the day before
-                target = np.asarray(truth_mm[last + lead], np.float64)
-                forecast_error[key][day - 1] = np.sqrt(np.mean((mean[lead - 1] - target)**2))
+            mean, std = daily[k]
+            if scored:
+                forecast_error[key][day - 1] = np.sqrt(np.mean((ahead[k] - target) ** 2))
             schedule = schedules[key]
             age = day - schedule.last_flown
             picks = schedule.picks_today(day, mean, std, age)
@@ -273,6 +299,7 @@ def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: 
                 schedule.last_flown = day
                 flown[key][day] = len(picks)
             state.append(today_mean[None], today_std[None])
+            state.keep_last(span)
             nowcast_error[key][day] = np.sqrt(np.mean((today_mean - truth) ** 2))
     return {name: SeasonTrace(*(np.stack([series[(name, phase)] for phase in variants(name)])
                                 for series in (nowcast_error, forecast_error, flown)))
