@@ -414,3 +414,20 @@ def test_a_real_prefect_server_serves_the_monitor_on_a_cron_schedule(project, tm
     with MonitorStore.open(project / "data" / "monitor" / "north") as store:
         assert store.last_flight_date() == FLIGHT_DAYS[0].isoformat()   # the run changed it
         assert store.forecast(FLIGHT_DAYS[0].isoformat()) is not None
+
+
+def test_the_command_line_says_in_one_line_what_is_missing(project, capsys):
+    from flows.cli import main
+
+    params = yaml.safe_load((project / PARAMS_FILE).read_text())
+    params["monitor"]["alias"] = "production"
+    (project / PARAMS_FILE).write_text(yaml.safe_dump(params, sort_keys=False))
+    for argv, expected in (
+            (["--pasture", "north"], "no registered model of stride 1 has the alias "
+             "'production'"),
+            (["--pasture", "../elsewhere"], "'../elsewhere' is not a folder name for a pasture"),
+            (["--pasture", "north", "--date", "2020-6-1"], "is not an ISO date")):
+        assert main(["monitor", "run", "--root", str(project), *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and expected in err[0], err
+    assert not (project / "data" / "monitor" / "north").exists()     # nothing started
