@@ -5,8 +5,8 @@ season (`season.start` to `season.end`) day by day under each schedule of `seaso
 kriging it in as the `plan` stage does (`plan.update`).
 
 Measurements read the synthesised field with each robot's noise; adaptive's first
-`season.lidar_flights` flights instead fly the simulated LiDAR (the `lidar` params) over the
-true field and read the picks off the heightmap `perceive` would make of it (its ground fit,
+`season.lidar_flights` flights instead fly the simulated LiDAR over the true field (the
+`lidar` stage's pasture: its params, calibrated on `lidar.origin`) and read the picks off the heightmap `perceive` would make of it (its ground fit,
 quality gates and best statistic). The budgeted schedules get `season.budget_days` deployment
 days (null: as many as every_7_days flies).
 
@@ -95,7 +95,9 @@ def main(params: Params, tracked: StageRun) -> None:
                         plan.update.length_m, plan.update.tau_days, settings.policy,
                         plan.build_objectives(plan.paper.w1[0])[
                             get_policy(settings.policy).objective], settings.level_share)
-    measure, lidar_log = _measure(params, heights, truth_mm, grid, survey, robots)
+    calibration_mm = maps.truth[_lidar_origin_frame(maps.index, params.lidar.origin)]
+    measure, lidar_log = _measure(params, heights, truth_mm, grid, survey, robots,
+                                  np.asarray(calibration_mm, np.float64) / 1000.0)
     started = time.perf_counter()
     traces = play_season(heights, calendar, survey, stride, forecaster, settings.schedules,
                          setup, measure, settings.robot_noise_mm, settings.seed)
@@ -125,8 +127,21 @@ def main(params: Params, tracked: StageRun) -> None:
     tracked.log_artifacts([catalog.SEASON_METRICS, catalog.SEASON_FIGURES / "season.png"])
 
 
+def _lidar_origin_frame(index: pd.DataFrame, origin: str) -> int:
+    """The frame the `lidar` stage calibrates its pasture on (`lidar.origin` of the first test
+    year), so the season flies the same simulated pasture."""
+    test = index[index["split"] == "test"]
+    day = pd.Timestamp(f"{int(test['year'].min())}-{origin}")
+    rows = test[(test["site"] == test["site"].iloc[0]) & (pd.to_datetime(test["date"]) == day)]
+    if rows.empty:
+        raise InputError(str(catalog.HEIGHTMAPS / "index.parquet"), f"no map on lidar.origin "
+                         f"{day.date()} to calibrate the simulated pasture on")
+    return int(rows["frame"].iloc[0])
+
+
 def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: FieldGrid,
-             survey: int, robots: Robots) -> tuple[Measure, dict[str, list[float]]]:
+             survey: int, robots: Robots, calibration_m: np.ndarray,
+             ) -> tuple[Measure, dict[str, list[float]]]:
     """The season's `Measure`: the synthesised field with robot noise, except adaptive's
     first `season.lidar_flights` flights, read off a perceived simulated LiDAR flight."""
     settings, update = params.season, params.plan.update
@@ -143,11 +158,14 @@ def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: Fi
             return simulate_measurements(picks, heights[frame][None], robots,
                                          update.footprint_cells, rng)
         field_m = np.asarray(truth_mm[frame], np.float64) / 1000.0
-        if scene is None:
-            scene = SimulatedPasture.build(
-                lidar.plants, grid.extent_x_m, grid.extent_y_m, lidar.seed, lidar.ring,
-                lidar.margin_m, lidar.tilt_deg, lidar.ring_height_m, lidar.gap_fraction,
-                field_m)
+        if scene is None:                    # the lidar stage's pasture, calibrated alike
+            try:
+                scene = SimulatedPasture.build(
+                    lidar.plants, grid.extent_x_m, grid.extent_y_m, lidar.seed, lidar.ring,
+                    lidar.margin_m, lidar.tilt_deg, lidar.ring_height_m, lidar.gap_fraction,
+                    calibration_m)
+            except ValueError as exc:
+                raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
         sensor = get_sensor(lidar.sensor.mode)(**lidar.sensor.model_dump(exclude={"mode"}))
         flown = scene.fly(field_m, sensor, np.random.default_rng([lidar.seed, day]))
         try:
