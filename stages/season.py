@@ -105,8 +105,7 @@ def main(params: Params, tracked: StageRun) -> None:
     season_dates = dates[survey:]
     metrics = {name: trace.summary() for name, trace in traces.items()}
     adaptive, fixed = metrics["adaptive"], metrics["every_7_days"]
-    headline = {"nowcast_rmse_mm": adaptive["nowcast_rmse_mm"],
-                "forecast7_rmse_mm": adaptive["forecast7_rmse_mm"],
+    headline = {"rmse_mm": adaptive["nowcast_rmse_mm"],        # shared names: a screen wide
                 "days_saved": round(fixed["deployment_days"] - adaptive["deployment_days"], 3)}
     with staged_outputs() as outputs:
         write_json(metrics, outputs.path(catalog.SEASON_METRICS))

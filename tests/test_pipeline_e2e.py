@@ -330,7 +330,7 @@ def test_dvc_metrics_show_is_a_screen_wide_and_plots_render_offline(project):
     shown = dvc(project, env, "metrics", "show")
     assert shown.returncode == 0, shown.stderr
     lines = shown.stdout.rstrip().splitlines()
-    assert len(lines) == 1 + 9 + 4 and max(map(len, lines)) <= 200, shown.stdout
+    assert len(lines) == 1 + 10 + 4 and max(map(len, lines)) <= 200, shown.stdout
     assert "metrics/headline/evaluate.json" in shown.stdout
     plots = dvc(project, env, "plots", "show", "--out", "offline-plots")
     assert plots.returncode == 0, plots.stderr
@@ -614,7 +614,9 @@ def test_the_season_compares_every_schedule_over_the_test_year(project):
     assert season["adaptive"]["deployment_days"] <= 153 // 7
     assert season["adaptive"]["measurements"] == 16 * season["adaptive"]["deployment_days"]
     headline = json.loads((project / "metrics/headline/season.json").read_text())
-    assert headline["nowcast_rmse_mm"] == season["adaptive"]["nowcast_rmse_mm"]
+    assert headline["rmse_mm"] == season["adaptive"]["nowcast_rmse_mm"]
+    assert headline["days_saved"] == pytest.approx(season["every_7_days"]["deployment_days"]
+                                                   - season["adaptive"]["deployment_days"])
     series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
     assert len(series) == 153 and series["date"].iloc[0] == "2020-05-01"
     assert (series["flown"] > 0).sum() == season["adaptive"]["deployment_days"]
