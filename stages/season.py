@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+import zlib
 
 import numpy as np
 import pandas as pd
@@ -141,10 +142,10 @@ def _lidar_origin_frame(index: pd.DataFrame, origin: str) -> int:
 def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: FieldGrid,
              survey: int, robots: Robots, calibration_m: np.ndarray,
              ) -> tuple[Measure, dict[str, list[float]]]:
-    """The season's `Measure`: the synthesised field with robot noise, except adaptive's
-    first `season.lidar_flights` flights, read off a perceived simulated LiDAR flight."""
+    """The season's `Measure`: the synthesised field with robot noise (drawn per schedule and
+    day, so one schedule's choices never shift another's noise), except adaptive's first
+    `season.lidar_flights` flights, read off a perceived simulated LiDAR flight."""
     settings, update = params.season, params.plan.update
-    rng = np.random.default_rng([settings.seed, 1])
     lidar, perceive = params.lidar, params.perceive
     statistic = _best_statistic(perceive.statistics)
     log: dict[str, list[float]] = {"error_mm": [], "points": []}
@@ -154,8 +155,9 @@ def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: Fi
         nonlocal scene
         frame = survey + day
         if schedule != "adaptive" or len(log["points"]) >= settings.lidar_flights:
+            noise = np.random.default_rng([settings.seed, zlib.crc32(schedule.encode()), day])
             return simulate_measurements(picks, heights[frame][None], robots,
-                                         update.footprint_cells, rng)
+                                         update.footprint_cells, noise)
         field_m = np.asarray(truth_mm[frame], np.float64) / 1000.0
         if scene is None:                    # the lidar stage's pasture, calibrated alike
             try:
