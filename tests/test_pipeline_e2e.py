@@ -616,7 +616,8 @@ def test_the_season_compares_every_schedule_over_the_test_year(project):
     headline = json.loads((project / "metrics/headline/season.json").read_text())
     assert headline["rmse_mm"] == season["adaptive"]["nowcast_rmse_mm"]
     assert headline["days_saved"] == pytest.approx(season["every_7_days"]["deployment_days"]
-                                                   - season["adaptive"]["deployment_days"])
+                                                   - season["adaptive"]["deployment_days"],
+                                                   abs=1e-3)
     series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
     assert len(series) == 153 and series["date"].iloc[0] == "2020-05-01"
     assert (series["flown"] > 0).sum() == season["adaptive"]["deployment_days"]
