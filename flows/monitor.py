@@ -46,7 +46,7 @@ from adapters import catalog
 from adapters.georeference import Georeference, resolve
 from adapters.missions import PLAN_COLUMNS, plan_table, write_plan_files
 from adapters.monitor_store import FlightRecord, MonitorStore, file_sha256
-from adapters.params import Params, load_params
+from adapters.params import Params, PlotParams, load_params
 from adapters.pointclouds import SUFFIXES, BoundedReader, flight_date
 from adapters.quiet import native_stdout_silenced
 from adapters.tables import staged_outputs
@@ -193,7 +193,8 @@ class MonitorRun:
                 {"heightmap": flight.maps[label].processed_m * 1000, "statistic": label,
                  "quality": quality, "meta": {"georeference": placed.to_json()}})
 
-    def _plot(self):
+    def _plot(self) -> PlotParams:
+        """`perceive.plot`, its outline file found from the project root."""
         plot = self.params.perceive.plot
         if plot.outline is not None and not Path(plot.outline).is_absolute():
             return plot.model_copy(update={"outline": str(self.root / plot.outline)})

@@ -7,8 +7,9 @@ kriging it in as the `plan` stage does (`plan.update`).
 Measurements read the synthesised field with each robot's noise; adaptive's first
 `season.lidar_flights` flights instead fly the simulated LiDAR over the true field (the
 `lidar` stage's pasture: its params, calibrated on `lidar.origin`) and read the picks off the
-heightmap `perceive` would make of it (its ground fit, quality gates and best statistic). The budgeted schedules get `season.budget_days` deployment
-days (null: as many as every_7_days flies).
+heightmap `perceive` would make of it (its ground fit, quality gates and best statistic). The
+budgeted schedules get `season.budget_days` deployment days (null: as many as every_7_days
+flies).
 
 Writes metrics/season.json (per schedule: nowcast_rmse_mm, forecast7_rmse_mm,
 deployment_days, measurements), its headline, the daily errors (plots/series/season/) and the

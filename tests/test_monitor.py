@@ -25,7 +25,7 @@ import torch
 import yaml
 
 from adapters import catalog
-from adapters.model_registry import register_forecaster, registered_name
+from adapters.model_registry import register_forecaster
 from adapters.model_store import load_trained, save_trained
 from adapters.monitor_store import MonitorStore, PastureBusy
 from adapters.params import PARAMS_FILE, load_params
@@ -267,8 +267,9 @@ KILLED_RUN = textwrap.dedent("""
         monitor.MonitorRun(pasture, datetime.date.fromisoformat(as_of), params, root, store,
                            folder / "inbox", log=lambda _: None).run_steps()
 """)
-KILL_POINTS = ["inside:record_flight", "inside:_move_out", "inside:assimilated", "after:ingest", "after:assimilate",
-               "after:forecast", "after:plan", "after:export", "after:publish"]
+KILL_POINTS = ["inside:record_flight", "inside:_move_out", "inside:assimilated",
+               "after:ingest", "after:assimilate", "after:forecast", "after:plan", "after:export",
+               "after:publish"]
 
 
 def outcome(project: Path, pasture: str) -> dict[str, object]:

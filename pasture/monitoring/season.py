@@ -15,10 +15,11 @@ Schedules: `adaptive` decides each morning: over the forecast horizon, with the 
 remaining days at the pace that spends them (`nowcast.horizon_budget`), more of them while the
 last flight found the forecaster off by more than its spread (`innovation`), the flight days that
 minimise the summed field variance (`flight_days`); when today is one of them it flies the
-day's picks of a deployment policy on the day's spread map; `heuristic` flies the paper's heuristic at the
-same total budget (days evenly over the season, lattice cells); `every_<n>_days` flies the
-lattice every n days, played in each of its n phases (which day of the first n it starts on)
-and scored as their mean, since a fixed schedule's start day is arbitrary.
+day's picks of a deployment policy on the day's spread map; `heuristic` flies the paper's
+heuristic at the same total budget (days evenly over the season, lattice cells);
+`every_<n>_days` flies the lattice every n days, played in each of its n phases (which day of
+the first n it starts on) and scored as their mean, since a fixed schedule's start day is
+arbitrary.
 """
 
 from __future__ import annotations
@@ -127,23 +128,23 @@ def flight_days(waiting: np.ndarray, by_lead: np.ndarray, flights: int) -> list[
     where `waiting[j]` is day j's with no flight before it (by the information's present age)
     and a flight on day f makes day f + j's `by_lead[j - 1]` instead (0 on day f itself).
     Dynamic programming over the previous flight; ties keep the fewer flights."""
-    days, variance = len(waiting), waiting
+    days = len(waiting)
     profile = np.concatenate([[0.0], by_lead])              # by age since a flight
 
     def after(f: int, g: int) -> float:                     # flight on f, the next on g
         return float(profile[:g - f].sum())
 
-    cost = {(0, None): float(variance.sum())}
+    # best[(k, g)]: the least variance of the days before g with k flights, the k-th on g
     best: dict[tuple[int, int], tuple[float, list[int]]] = {}
     for g in range(days):
-        best[(1, g)] = (float(variance[:g].sum()), [g])
+        best[(1, g)] = (float(waiting[:g].sum()), [g])
         for k in range(2, flights + 1):
             options = [(best[(k - 1, f)][0] + after(f, g), best[(k - 1, f)][1] + [g])
                        for f in range(g) if (k - 1, f) in best]
             if options:
                 best[(k, g)] = min(options, key=lambda option: option[0])
-    chosen, lowest = [], cost[(0, None)]
-    for (k, f), (value, days_flown) in sorted(best.items(), key=lambda item: item[0]):
+    chosen, lowest = [], float(waiting.sum())               # no flight at all
+    for (k, f), (value, days_flown) in sorted(best.items()):
         total = value + after(f, days)
         if total < lowest - 1e-12 * max(1.0, abs(lowest)):
             chosen, lowest = days_flown, total
