@@ -54,10 +54,9 @@ from pasture.errors import InputError
 from pasture.grid import FieldGrid
 from pasture.monitoring.nowcast import (
     BatchForecaster,
-    Nowcast,
     Stride,
+    assimilate_map,
     forecast_ahead,
-    fuse_map,
     horizon_budget,
 )
 from pasture.perception.flight import process_flight
@@ -224,26 +223,11 @@ class MonitorRun:
         noise = self.params.monitor.flight_noise_mm
         done = []
         for sha, date, heightmap in self.store.unassimilated():
-            day = datetime.date.fromisoformat(date).toordinal()
-            nowcast = self.store.nowcast()
-            if nowcast is None:
-                stride = self.forecaster().stride
-                first = Nowcast.from_first_map(day, heightmap, np.full_like(heightmap, noise),
-                                               stride)
-                sources = ["before the first flight"] * (len(first.mean_mm) - 1) + ["flight"]
-                self.store.assimilated(sha, first.first_day, first.mean_mm, first.std_mm,
-                                       sources)
-            elif day == nowcast.last_day:    # a second flight of the same day
-                mean, std = fuse_map(nowcast.mean_mm[-1], nowcast.std_mm[-1], heightmap, noise)
-                self.store.assimilated(sha, day, mean[None], std[None], ["flight"])
-            else:
-                forecaster = self.forecaster()
-                gap = day - nowcast.last_day
-                mean, std = forecast_ahead(nowcast, gap, forecaster.stride,
-                                           forecaster.forecast, ordinal_calendar)
-                mean[-1], std[-1] = fuse_map(mean[-1], std[-1], heightmap, noise)
-                self.store.assimilated(sha, nowcast.last_day + 1, mean, std,
-                                       ["forecast"] * (gap - 1) + ["flight"])
+            forecaster = self.forecaster()
+            first_day, mean, std, sources = assimilate_map(
+                self.store.nowcast(), datetime.date.fromisoformat(date).toordinal(), heightmap,
+                noise, forecaster.stride, forecaster.forecast, ordinal_calendar)
+            self.store.assimilated(sha, first_day, mean, std, sources)
             done.append(date)
         self.report["assimilated"] = done
         return {"flights": done}
@@ -262,8 +246,9 @@ class MonitorRun:
                              f"ingested flight ({datetime.date.fromordinal(nowcast.last_day)})")
         forecaster = self.forecaster()
         horizon = forecaster.stride.horizon_days
-        mean, std = forecast_ahead(nowcast, today - nowcast.last_day + horizon,
-                                   forecaster.stride, forecaster.forecast, ordinal_calendar)
+        [(mean, std)] = forecast_ahead([nowcast], today - nowcast.last_day + horizon,
+                                       forecaster.stride, forecaster.forecast,
+                                       ordinal_calendar)
         mean, std = mean[-horizon:], std[-horizon:]
         dates = [datetime.date.fromordinal(today + k).isoformat()
                  for k in range(1, horizon + 1)]

@@ -72,9 +72,9 @@ def registry(tmp_path_factory) -> dict[str, str]:
     root = tmp_path_factory.mktemp("registry")
     env = {"MLFLOW_TRACKING_URI": f"sqlite:///{root}/mlflow.db",
            "PASTURE_MLFLOW_ARTIFACT_ROOT": str(root / "mlruns")}
-    saved = {key: os.environ.get(key) for key in env}
-    os.environ.update(env)
-    try:
+    with pytest.MonkeyPatch.context() as patch:
+        for key, value in env.items():
+            patch.setenv(key, value)
         configure_tracking("monitor-test")
         climatology = tuple(120.0 + 20.0 * np.sin(np.arange(365) / 58.0))
         encoder = FeatureEncoder(ALPHA, 1, 120.0, 25.0, climatology, "climatology")
@@ -96,12 +96,6 @@ def registry(tmp_path_factory) -> dict[str, str]:
         client.set_registered_model_alias(name, "champion", version)
         client.set_model_version_tag(name, version, "spread_scale", json.dumps([1.5] * ALPHA))
         yield env
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 @pytest.fixture

@@ -12,6 +12,7 @@ import pytest
 from pasture.monitoring.nowcast import (
     Nowcast,
     Stride,
+    assimilate_map,
     daily_forecast,
     forecast_ahead,
     fuse_map,
@@ -50,8 +51,11 @@ def test_forecasting_past_the_horizon_continues_from_its_own_maps():
         return last + np.arange(1, 3)[None, :, None, None], np.ones_like(inputs)
 
     nowcast = Nowcast(100, np.zeros((2, 1, 1)), np.zeros((2, 1, 1)))
-    mean, std = forecast_ahead(nowcast, 5, stride, plus_one, lambda d: d % 365 + 1)
-    assert mean[:, 0, 0].tolist() == [1, 2, 3, 4, 5] and len(calls) == 3
+    other = Nowcast(100, np.full((2, 1, 1), 10.0), np.zeros((2, 1, 1)))
+    [(mean, std), (other_mean, _)] = forecast_ahead([nowcast, other], 5, stride, plus_one,
+                                                    lambda d: d % 365 + 1)
+    assert mean[:, 0, 0].tolist() == [1, 2, 3, 4, 5] and len(calls) == 3   # one batch each
+    assert other_mean[:, 0, 0].tolist() == [11, 12, 13, 14, 15]
     assert calls[0][0].tolist() == [101, 102, 103, 104]   # inputs' and frames' calendar days
     assert nowcast.last_day == 101                       # the nowcast itself is unchanged
 
@@ -61,6 +65,31 @@ def test_a_first_flight_holds_for_the_input_days_before_it():
     first = Nowcast.from_first_map(1000, np.full((2, 2), 50.0), np.full((2, 2), 5.0), stride)
     assert first.first_day == 996 and first.last_day == 1000
     assert first.inputs(stride).shape == (3, 2, 2) and (first.inputs(stride) == 50).all()
+
+
+def test_a_flight_adds_its_days_to_the_nowcast():
+    stride = Stride(alpha=2, delta=1)
+
+    def level(inputs, days):                        # forecasts hold the last map, spread 10
+        mean = np.repeat(inputs[:, -1:], 2, axis=1)
+        return mean, np.full_like(mean, 10.0)
+
+    calendar = lambda d: d % 365 + 1                # noqa: E731
+    first_day, mean, std, sources = assimilate_map(None, 50, np.full((1, 1), 80.0), 10.0,
+                                                   stride, level, calendar)
+    assert (first_day, mean[:, 0, 0].tolist(), std[-1, 0, 0]) == (49, [80.0, 80.0], 10.0)
+    assert sources == ["before the first flight", "flight"]
+    nowcast = Nowcast(first_day, mean, std)
+    first_day, mean, std, sources = assimilate_map(nowcast, 53, np.full((1, 1), 100.0), 10.0,
+                                                   stride, level, calendar)
+    assert first_day == 51 and sources == ["forecast", "forecast", "flight"]
+    assert mean[:, 0, 0].tolist() == [80.0, 80.0, 90.0]         # equal spreads: halfway
+    same_day = assimilate_map(Nowcast(49, mean, std), 51, np.full((1, 1), 60.0), 10.0, stride,
+                              level, calendar)
+    assert same_day[0] == 51 and same_day[3] == ["flight"]
+    with pytest.raises(ValueError, match="before the nowcast's last day"):
+        assimilate_map(Nowcast(49, mean, std), 50, np.full((1, 1), 60.0), 10.0, stride, level,
+                       calendar)
 
 
 def test_fusing_a_map_weighs_it_by_the_spreads_and_keeps_the_prior_where_it_has_no_cells():

@@ -114,27 +114,54 @@ class Nowcast:
             self.mean_mm, self.std_mm = self.mean_mm[-days:], self.std_mm[-days:]
 
 
-def forecast_ahead(nowcast: Nowcast, days: int, stride: Stride, forecaster: BatchForecaster,
-                   calendar: Callable[[np.ndarray], np.ndarray],
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Daily mean and std for the `days` days after the nowcast's last day. Past one horizon
-    the forecast continues from its own maps (its spread then understates the error)."""
-    state = Nowcast(nowcast.first_day, nowcast.mean_mm, nowcast.std_mm)
-    means, stds, made = [], [], 0
+def forecast_ahead(nowcasts: list[Nowcast], days: int, stride: Stride,
+                   forecaster: BatchForecaster, calendar: Callable[[np.ndarray], np.ndarray],
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each nowcast's daily mean and std for the `days` days after its last day (the nowcasts
+    share that day; one forecaster batch per horizon). Past one horizon the forecast continues
+    from its own maps (its spread then understates the error)."""
+    states = [Nowcast(n.first_day, n.mean_mm, n.std_mm) for n in nowcasts]
+    means: list[list[np.ndarray]] = [[] for _ in states]
+    stds: list[list[np.ndarray]] = [[] for _ in states]
+    made = 0
     while made < days:
-        last = state.last_day
-        frames_mean, frames_std = forecaster(state.inputs(stride)[None],
-                                             calendar(stride.frame_days(last))[None])
-        mean, std = daily_forecast(state.mean_mm[-1], state.std_mm[-1], frames_mean[0],
-                                   frames_std[0], stride.delta)
-        take = min(days - made, len(mean))
-        means.append(mean[:take])
-        stds.append(std[:take])
+        frames_mean, frames_std = forecaster(
+            np.stack([state.inputs(stride) for state in states]),
+            np.tile(calendar(stride.frame_days(states[0].last_day)), (len(states), 1)))
+        for k, state in enumerate(states):
+            mean, std = daily_forecast(state.mean_mm[-1], state.std_mm[-1], frames_mean[k],
+                                       frames_std[k], stride.delta)
+            take = min(days - made, len(mean))
+            means[k].append(mean[:take])
+            stds[k].append(std[:take])
+            if made + take < days:
+                state.append(mean, std)
         made += take
-        if made < days:
-            state = Nowcast(state.first_day, np.concatenate([state.mean_mm, mean]),
-                            np.concatenate([state.std_mm, std]))
-    return np.concatenate(means), np.concatenate(stds)
+    return [(np.concatenate(m), np.concatenate(s)) for m, s in zip(means, stds, strict=True)]
+
+
+def assimilate_map(nowcast: Nowcast | None, day: int, observed_mm: np.ndarray, noise_mm: float,
+                   stride: Stride, forecaster: BatchForecaster,
+                   calendar: Callable[[np.ndarray], np.ndarray],
+                   ) -> tuple[int, np.ndarray, np.ndarray, list[str]]:
+    """What a whole-field map flown on `day` (not before the nowcast's last day) adds to the
+    nowcast: the first day it writes, the daily mean and std from there, and each day's
+    source. The first flight also holds for the input days before it; a second flight of the
+    same day is fused into that day; a later one after the days between are forecast."""
+    if nowcast is None:
+        first = Nowcast.from_first_map(day, observed_mm, np.full_like(observed_mm, noise_mm),
+                                       stride)
+        return (first.first_day, first.mean_mm, first.std_mm,
+                ["before the first flight"] * (len(first.mean_mm) - 1) + ["flight"])
+    if day < nowcast.last_day:
+        raise ValueError(f"day {day} is before the nowcast's last day {nowcast.last_day}")
+    if day == nowcast.last_day:
+        mean, std = fuse_map(nowcast.mean_mm[-1], nowcast.std_mm[-1], observed_mm, noise_mm)
+        return day, mean[None], std[None], ["flight"]
+    gap = day - nowcast.last_day
+    [(mean, std)] = forecast_ahead([nowcast], gap, stride, forecaster, calendar)
+    mean[-1], std[-1] = fuse_map(mean[-1], std[-1], observed_mm, noise_mm)
+    return nowcast.last_day + 1, mean, std, ["forecast"] * (gap - 1) + ["flight"]
 
 
 def fuse_map(prior_mean: np.ndarray, prior_std: np.ndarray, observed_mm: np.ndarray,

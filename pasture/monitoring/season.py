@@ -34,6 +34,7 @@ from pasture.monitoring.nowcast import (
     Nowcast,
     Stride,
     daily_forecast,
+    forecast_ahead,
     horizon_budget,
 )
 from pasture.planning.objectives import Objective
@@ -193,23 +194,15 @@ def _lead_forecast(states: list[Nowcast], daily: list[tuple[np.ndarray, np.ndarr
                    lead: int, stride: Stride, forecaster: BatchForecaster,
                    calendar: np.ndarray) -> list[np.ndarray]:
     """Each state's forecast `lead` days on: from its daily forecast, continued from its own
-    maps (one batch per extra horizon) where the horizon is shorter than the lead."""
-    means = [mean for mean, _ in daily]
-    stds = [std for _, std in daily]
-    while len(means[0]) < lead:
-        extended = [Nowcast(state.first_day, np.concatenate([state.mean_mm, mean]),
-                            np.concatenate([state.std_mm, std]))
-                    for state, mean, std in zip(states, means, stds, strict=True)]
-        last = extended[0].last_day
-        frames_mean, frames_std = forecaster(
-            np.stack([state.inputs(stride) for state in extended]),
-            np.tile(calendar[stride.frame_days(last)], (len(states), 1)))
-        for k, state in enumerate(extended):
-            more_mean, more_std = daily_forecast(state.mean_mm[-1], state.std_mm[-1],
-                                                 frames_mean[k], frames_std[k], stride.delta)
-            means[k] = np.concatenate([means[k], more_mean])
-            stds[k] = np.concatenate([stds[k], more_std])
-    return [mean[lead - 1] for mean in means]
+    maps (`forecast_ahead`) where the horizon is shorter than the lead."""
+    horizon = len(daily[0][0])
+    if lead <= horizon:
+        return [mean[lead - 1] for mean, _ in daily]
+    extended = [Nowcast(state.first_day, np.concatenate([state.mean_mm, mean]),
+                        np.concatenate([state.std_mm, std]))
+                for state, (mean, std) in zip(states, daily, strict=True)]
+    return [mean[-1] for mean, _ in forecast_ahead(extended, lead - horizon, stride,
+                                                   forecaster, calendar.__getitem__)]
 
 
 @dataclass(frozen=True)
