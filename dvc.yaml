@@ -90,6 +90,30 @@ stages:
           y: mean_mm
           title: Mean sward height by day of year (over the historical years)
 
+  crop_ensemble:
+    cmd: python -m stages.crop_ensemble
+    deps:
+      - data/interim/yield.parquet
+      - data/processed/height.parquet
+      - pasture
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/params.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - stages/__init__.py
+      - stages/crop_ensemble.py
+    params:
+      - height
+      - sequences.alpha
+      - sequences.deltas
+    outs:
+      - metrics/crop_ensemble.json:
+          cache: false
+      - data/processed/crop_ensemble.parquet
+
   synthesize:
     cmd: python -m stages.synthesize
     deps:
@@ -193,6 +217,8 @@ stages:
     cmd: python -m stages.evaluate
     deps:
       - data/processed/heightmaps
+      - data/processed/height.parquet
+      - data/processed/crop_ensemble.parquet
       - data/models
       - data/gp/fits
       - pasture
@@ -228,6 +254,16 @@ stages:
           x: lead
           y: rmse_mm
           title: RMSE by lead time (mm), per stride and forecaster
+      - plots/series/evaluate/pit:
+          cache: false
+          x: pit
+          y: share
+          title: PIT histogram (flat when calibrated), per stride and forecaster
+      - plots/series/evaluate/reliability:
+          cache: false
+          x: nominal
+          y: observed
+          title: Reliability (observed against nominal central-interval coverage)
 
   lidar:
     cmd: python -m stages.lidar

@@ -46,7 +46,7 @@ height:
   relation: agpasture             # agpasture (APSIM HeightfromDM) | linear (needs height.linear)
   agpasture: {h_min_mm: 25.0, h_max_mm: 600.0, mass_for_max_kg_ha: 10000.0, exponent: 2.8}
   linear: null                    # e.g. {slope_kg_ha_per_mm: 20.0, intercept_kg_ha: 0.0}
-  split: {validation_years: 2, test_years: 1}   # the last years are held out
+  split: {validation_years: 2, test_years: 3}   # the last years are held out
   growing_season_months: [5, 6, 7, 8, 9]
   winter_months: [12, 1, 2]
 
@@ -105,11 +105,14 @@ train:
     loop: {}
 
 evaluate:
-  mc_samples: 10                  # K stochastic passes per forecast (paper 500)
+  mc_samples: 6                   # K stochastic passes per forecast (paper 500)
   mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
-  forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day)
+  forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
+                                  # 205 forecasts over 3 test years (a ConvLSTM MC forecast
+                                  # costs ~3 s at K = 6 on 2 cores: bench/evaluate_batching.py)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
-  calibration: {level: 0.9, forecast_every_days: 15, max_pixels: 200000}
+  calibration: {level: 0.9, forecast_every_days: 20, max_pixels: 200000}   # validation years
+  bootstrap_draws: 1000           # intervals and paired tests (blocks of overlapping forecasts)
   map_leads: [5, 15]
   scatter_pixels: 20000
   seed: 11

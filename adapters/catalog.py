@@ -45,6 +45,9 @@ HEIGHT_HEADLINE = Path("metrics/headline/height.json")
 HEIGHT_FIGURES = Path("plots/height")
 HEIGHT_SERIES = Path("plots/series/height/doy_mean.csv")
 
+CROP_ENSEMBLE = Path("data/processed/crop_ensemble.parquet")
+CROP_ENSEMBLE_METRICS = Path("metrics/crop_ensemble.json")
+
 HEIGHTMAPS = Path("data/processed/heightmaps")
 SYNTHESIZE_METRICS = Path("metrics/synthesize.json")
 SYNTHESIZE_HEADLINE = Path("metrics/headline/synthesize.json")
@@ -61,6 +64,8 @@ EVALUATE_METRICS = Path("metrics/evaluate.json")
 EVALUATE_HEADLINE = Path("metrics/headline/evaluate.json")
 EVALUATE_FIGURES = Path("plots/evaluate")
 EVALUATE_SERIES = Path("plots/series/evaluate/rmse_by_lead")
+EVALUATE_PIT = Path("plots/series/evaluate/pit")                   # PIT histograms
+EVALUATE_RELIABILITY = Path("plots/series/evaluate/reliability")   # central-interval coverage
 
 LIDAR = Path("data/lidar")
 FLIGHTS_TABLE = "flights.parquet"      # beside the clouds of a flight folder

@@ -181,7 +181,8 @@ def champion_uri(delta: int) -> str | None:
 
 
 #: The test metrics every forecaster's comparison run carries, under the same keys.
-COMPARED = ("rmse", "mae", "mape", "crps", "coverage_50", "coverage_90", "spread_skill", "astd")
+COMPARED = ("rmse", "mae", "mape", "crps", "coverage_50", "coverage_90", "spread_skill",
+            "spatial_skill", "astd")
 
 
 def publish_evaluation(scores_by_delta: Mapping[int, Mapping[str, object]], models: list[str],

@@ -334,6 +334,7 @@ class EvaluateParams(Section):
     forecast_every_days: int = Field(ge=1, description="test forecast start spacing")
     tiling: TilingParams | None
     calibration: CalibrationParams
+    bootstrap_draws: int = Field(ge=100, description="moving-block bootstrap resamples")
     map_leads: list[int] = Field(min_length=1)
     scatter_pixels: int = Field(ge=100)
     seed: int = Field(ge=0)

@@ -11,8 +11,10 @@ versions it scored and moves the `champion` alias (adapters/model_registry.py ha
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import torch
 
 from adapters import catalog
@@ -30,21 +32,29 @@ from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_c
 from adapters.model_registry import publish_evaluation
 from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
+from pasture.evaluation.bootstrap import headline_intervals
 from pasture.evaluation.forecasts import (
+    FrameEnsemble,
     baseline_forecasts,
+    crop_ensemble_forecasts,
     gp_forecasts,
     model_forecasts,
-    spread_calibration,
 )
-from pasture.evaluation.metrics import MetricAccumulator
+from pasture.evaluation.metrics import RELIABILITY_LEVELS, MetricAccumulator
+from pasture.prediction.calibration import CalibrationFit, spread_scales, standardised_errors
 from pasture.prediction.baselines import BASELINES, get_baseline
 from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
 from pasture.prediction.tiling import Tiling
 
+#: The crop-model ensemble's name among the forecasters.
+CROP_ENSEMBLE = "crop_ensemble"
 
-def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Generator,
-                ) -> tuple[dict[str, object], dict[str, FigureSamples]]:
-    """Scores of every model and baseline at stride `delta`, and the figures' samples."""
+
+def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta: int,
+                rng: np.random.Generator,
+                ) -> tuple[dict[str, object], dict[str, FigureSamples], dict[str, dict]]:
+    """Scores of every model and baseline at stride `delta`, the figures' samples and each
+    scored forecaster's per-forecast totals and calibration curves."""
     settings, alpha, index = params.evaluate, params.sequences.alpha, maps.index
     days_of_year = calendar_days(index["date"])
     tiling = Tiling(**settings.tiling.model_dump()) if settings.tiling else None
@@ -54,17 +64,33 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
     if len(test_starts) == 0 or len(validation_starts) == 0:
         raise InputError(str(catalog.HEIGHTMAPS), f"delta {delta}: the test or validation years "
                          f"are too short for {2 * alpha} frames at stride {delta}")
+    origin_year = pd.to_datetime(index["date"]).dt.year.to_numpy()[
+        test_starts + (alpha - 1) * delta]
+    year_of = dict(zip(test_starts.tolist(), origin_year.tolist(), strict=True))
+    pixels = settings.calibration.max_pixels // len(validation_starts)
     map_start = int(test_starts[len(test_starts) // 2])
     per_forecast = max(1, settings.scatter_pixels // len(test_starts))
     scores: dict[str, object] = {}
     samples_for: dict[str, FigureSamples] = {}
+    scored: dict[str, MetricAccumulator] = {}
+
+    def field_spread(start: int) -> np.ndarray:
+        return ensemble.change(start, alpha, delta)[1]
+
     progress = Progress(len(params.train.models) * 2 + 1, f"evaluate delta {delta} (models)")
     for name in params.train.models:
         trained = load_trained(catalog.TRAINED_MODEL(model=name, delta=delta))
-        scales = spread_calibration(trained.module, trained.encoder, maps.heights, days_of_year,
-                                    validation_starts, settings.mc_samples, settings.mc_chunk,
-                                    tiling, settings.seed + 1, settings.calibration.max_pixels,
-                                    settings.calibration.level, rng)
+        fit = CalibrationFit(max(1, pixels), rng)
+        single: list[np.ndarray] = []
+        for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
+                                        days_of_year, validation_starts, settings.mc_samples,
+                                        settings.mc_chunk, tiling, settings.seed + 1):
+            fit.add(forecast.truth_mm - forecast.mean_mm, forecast.std_mm,
+                    field_spread(forecast.start))
+            single.append(standardised_errors(forecast.mean_mm[None], forecast.std_mm[None],
+                                              forecast.truth_mm[None], max(1, pixels), rng))
+        calibration = fit.fit(settings.calibration.level)
+        scales = spread_scales(single, settings.calibration.level)
         progress.advance()
         raw = MetricAccumulator(alpha, with_uncertainty=True)
         calibrated = MetricAccumulator(alpha, with_uncertainty=True)
@@ -72,16 +98,22 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
         for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
                                         days_of_year, test_starts, settings.mc_samples,
                                         settings.mc_chunk, tiling, settings.seed):
-            std = forecast.std_mm * scales[:, None, None]
-            raw.update(forecast.mean_mm[None], forecast.truth_mm[None], forecast.std_mm[None])
-            calibrated.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None])
+            std = calibration.std(forecast.std_mm, field_spread(forecast.start))
+            year = [year_of[forecast.start]]
+            raw.update(forecast.mean_mm[None], forecast.truth_mm[None], forecast.std_mm[None],
+                       year)
+            calibrated.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None], year)
             samples_for[name].add(forecast, std, per_forecast)
         deterministic = MetricAccumulator(alpha, with_uncertainty=False)
         for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
                                         days_of_year, test_starts, 0, 1, tiling, settings.seed):
-            deterministic.update(forecast.mean_mm[None], forecast.truth_mm[None])
+            deterministic.update(forecast.mean_mm[None], forecast.truth_mm[None],
+                                 labels=[year_of[forecast.start]])
         progress.advance()
-        scores[name] = calibrated.summary() | {"spread_scale": [float(s) for s in scales]}
+        scores[name] = calibrated.summary() | {"calibration": calibration.as_dict(),
+                                               "spread_scale": [float(s) for s in scales]}
+        scored |= {name: calibrated, f"{name}_uncalibrated": raw,
+                   f"{name}_no_ue": deterministic}
         scores[f"{name}_uncalibrated"] = raw.summary()
         scores[f"{name}_no_ue"] = deterministic.summary()
     climatology = climatology_table(index)
@@ -90,9 +122,13 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
         samples_for[name] = FigureSamples(map_start, per_forecast, rng)
         for forecast in baseline_forecasts(get_baseline(name), climatology, maps.heights,
                                            days_of_year, test_starts, alpha, delta):
-            accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None])
+            accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
+                               labels=[year_of[forecast.start]])
             samples_for[name].add(forecast, None, per_forecast)
-        scores[name] = accumulator.summary()
+        scores[name], scored[name] = accumulator.summary(), accumulator
+    scores[CROP_ENSEMBLE], scored[CROP_ENSEMBLE], samples_for[CROP_ENSEMBLE] = score_crop_ensemble(
+        ensemble, maps.heights, days_of_year, validation_starts, test_starts, year_of, alpha,
+        delta, settings.calibration.level, max(1, pixels), map_start, per_forecast, rng)
     for kernel in params.gp.kernels:
         forecaster = load_gp(catalog.GP_FIT(kernel=kernel, delta=delta))
         name = f"gp_{kernel}"
@@ -103,40 +139,119 @@ def score_delta(params: Params, maps: Heightmaps, delta: int, rng: np.random.Gen
         for forecast in gp_forecasts(forecaster, climatology, maps.heights, days_of_year,
                                      test_starts, alpha, delta, settings.seed):
             accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
-                               forecast.std_mm[None])
+                               forecast.std_mm[None], [year_of[forecast.start]])
             samples_for[name].add(forecast, forecast.std_mm, per_forecast)
-        scores[name] = accumulator.summary()
+        scores[name], scored[name] = accumulator.summary(), accumulator
     progress.advance()
-    return scores | {"forecasts": int(len(test_starts))}, samples_for
+    best = min(params.train.models, key=lambda name: scores[name]["rmse"])
+    scores["summary"] = headline_intervals(
+        {name: accumulator.forecast_totals() for name, accumulator in scored.items()},
+        origin_year, best, list(BASELINES.names()), [CROP_ENSEMBLE],
+        block=-(-alpha * delta // settings.forecast_every_days), draws=settings.bootstrap_draws,
+        rng=np.random.default_rng((settings.seed, delta, 2)))
+    curves = {name: accumulator.calibration_curves() for name, accumulator in scored.items()
+              if accumulator.with_uncertainty}
+    return (scores | {"n_forecasts": int(len(test_starts)),
+                      "test_years": sorted({int(year) for year in origin_year})},
+            samples_for, curves)
 
 
-def evaluate_headline(scores: dict[str, object], models: list[str],
-                      baselines: list[str]) -> dict[str, float]:
+def score_crop_ensemble(ensemble: FrameEnsemble, heights: np.ndarray, days_of_year: np.ndarray,
+                        validation_starts: np.ndarray, test_starts: np.ndarray,
+                        year_of: dict[int, int], alpha: int, delta: int, level: float,
+                        pixels: int, map_start: int, per_forecast: int,
+                        rng: np.random.Generator,
+                        ) -> tuple[dict[str, object], MetricAccumulator, FigureSamples]:
+    """The crop-model ensemble as a forecaster with spread: its field-level spread plus a
+    per-lead pixel part, both calibrated on the validation years as the models' are."""
+    fit = CalibrationFit(pixels, rng)
+    for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, validation_starts,
+                                            alpha, delta):
+        fit.add(forecast.truth_mm - forecast.mean_mm, np.ones(forecast.mean_mm.shape),
+                forecast.std_mm[:, 0, 0])
+    calibration = fit.fit(level)
+    accumulator = MetricAccumulator(alpha, with_uncertainty=True)
+    samples = FigureSamples(map_start, per_forecast, rng)
+    for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, test_starts,
+                                            alpha, delta):
+        std = calibration.std(np.ones(forecast.mean_mm.shape), forecast.std_mm[:, 0, 0])
+        accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None],
+                           [year_of[forecast.start]])
+        samples.add(forecast, std, per_forecast)
+    return (accumulator.summary() | {"calibration": calibration.as_dict()}, accumulator,
+            samples)
+
+
+def frame_ensemble(index: pd.DataFrame) -> FrameEnsemble:
+    """The crop ensemble and the growth model's height at every heightmap frame (its site and
+    date), from the crop_ensemble and height stages' tables."""
+    table = pd.read_parquet(catalog.CROP_ENSEMBLE)
+    history = pd.read_parquet(catalog.HEIGHT_HISTORY, columns=["site", "date", "height_mm"])
+    keys = pd.MultiIndex.from_arrays([index["site"].astype(str),
+                                      pd.to_datetime(index["date"])])
+    leads = int(table["lead"].max())
+    wide = table.assign(site=table["site"].astype(str)).pivot_table(
+        index=["site", "date"], columns="lead", values=["mean_mm", "std_mm"])
+    wide = wide.reindex(keys)
+    origin = history.assign(site=history["site"].astype(str)).set_index(
+        ["site", "date"])["height_mm"].reindex(keys).to_numpy()
+    mean = wide["mean_mm"].to_numpy()
+    if np.isnan(origin).any() or mean.shape[1] != leads:
+        raise InputError(str(catalog.CROP_ENSEMBLE), "the crop ensemble does not cover every "
+                         "heightmap frame: run the crop_ensemble stage on the same history")
+    return FrameEnsemble(mean, wide["std_mm"].to_numpy(), origin)
+
+
+def evaluate_headline(summary: dict[str, object]) -> dict[str, float]:
     """The best trained model of one stride: its RMSE, its skill (1 - its RMSE over the best
-    baseline's) and its calibrated 90% coverage."""
-    best = min(models, key=lambda name: scores[name]["rmse"])
-    baseline = min(scores[name]["rmse"] for name in baselines)
-    return {"rmse_mm": scores[best]["rmse"], "skill": 1.0 - scores[best]["rmse"] / baseline,
-            "coverage_90": scores[best]["coverage_90"]}
+    simple baseline's) and its calibrated 90% coverage, each with its bootstrap range, and the
+    paired test's p-value against the crop ensemble."""
+    headline: dict[str, float] = {}
+    for key in ("rmse_mm", "skill", "coverage_90"):
+        low, high = summary[f"{key}_ci"]
+        headline |= {key: summary[key], f"{key}_low": low, f"{key}_high": high}
+    return headline | {"p_crop_ensemble": summary["p_value"][CROP_ENSEMBLE]}
+
+
+def forecasters(scores: dict[str, object]) -> dict[str, dict]:
+    """The scored forecasters of one stride (entries with per-lead scores)."""
+    return {name: entry for name, entry in scores.items()
+            if isinstance(entry, dict) and "by_lead" in entry}
+
+
+def write_curves(curves: dict[str, dict], delta: int, pit: Path, reliability: Path) -> None:
+    """PIT histograms and reliability curves of every forecaster with spread, as DVC plots."""
+    for name, curve in curves.items():
+        bins = len(curve["pit"])
+        write_csv(pit / f"delta{delta}-{name}.csv",
+                  {"pit": [f"{(b + 0.5) / bins:.3f}" for b in range(bins)],
+                   "share": [f"{value:.5f}" for value in curve["pit"]]})
+        write_csv(reliability / f"delta{delta}-{name}.csv",
+                  {"nominal": [f"{level:.1f}" for level in RELIABILITY_LEVELS],
+                   "observed": [f"{value:.5f}" for value in curve["reliability"]]})
 
 
 def main(params: Params, tracked: StageRun) -> None:
     torch.set_num_threads(params.train.loop.threads)
     maps = open_heightmaps(catalog.HEIGHTMAPS)
+    ensemble = frame_ensemble(maps.index)
     rng = np.random.default_rng(params.evaluate.seed)
-    results, figures = {}, {}
-    baselines = [*BASELINES.names(), *(f"gp_{kernel}" for kernel in params.gp.kernels)]
+    results, figures, curves = {}, {}, {}
+    baselines = [*BASELINES.names(), CROP_ENSEMBLE,
+                 *(f"gp_{kernel}" for kernel in params.gp.kernels)]
     for delta in params.sequences.deltas:
-        results[f"delta_{delta}"], figures[delta] = score_delta(params, maps, delta, rng)
+        results[f"delta_{delta}"], figures[delta], curves[delta] = score_delta(
+            params, maps, ensemble, delta, rng)
     with staged_outputs() as outputs:
         write_json(results, outputs.path(catalog.EVALUATE_METRICS))
-        write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"],
-                                     params.train.models, baselines),
+        write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"]["summary"]),
                    outputs.path(catalog.EVALUATE_HEADLINE))
         plots = outputs.path(catalog.EVALUATE_FIGURES)
         series = outputs.path(catalog.EVALUATE_SERIES)
-        plots.mkdir()
-        series.mkdir()
+        pit = outputs.path(catalog.EVALUATE_PIT)
+        reliability = outputs.path(catalog.EVALUATE_RELIABILITY)
+        for folder in (plots, series, pit, reliability):
+            folder.mkdir()
         for delta, samples_for in figures.items():
             models = {name: samples_for[name] for name in params.train.models}
             lead_maps_figure(models, params.evaluate.map_leads, delta,
@@ -145,16 +260,16 @@ def main(params: Params, tracked: StageRun) -> None:
                                           plots / f"predicted_true_delta{delta}.png")
             error_against_spread_figure(models, delta, plots / f"error_spread_delta{delta}.png")
             lead_boxplot_figure(samples_for, delta, plots / f"mean_by_lead_delta{delta}.png")
-            for name, values in results[f"delta_{delta}"].items():
-                if isinstance(values, dict):
-                    rmse = values["by_lead"]["rmse"]
-                    write_csv(series / f"delta{delta}-{name}.csv",
-                              {"lead": range(1, len(rmse) + 1),
-                               "rmse_mm": [f"{value:.4f}" for value in rmse]})
+            for name, values in forecasters(results[f"delta_{delta}"]).items():
+                rmse = values["by_lead"]["rmse"]
+                write_csv(series / f"delta{delta}-{name}.csv",
+                          {"lead": range(1, len(rmse) + 1),
+                           "rmse_mm": [f"{value:.4f}" for value in rmse]})
+            write_curves(curves[delta], delta, pit, reliability)
     tracked.log_metrics(flat_metrics(results))
     tracked.log_artifacts([catalog.EVALUATE_METRICS, *sorted(catalog.EVALUATE_FIGURES.glob("*"))])
     champions = publish_evaluation(
-        {delta: results[f"delta_{delta}"] for delta in params.sequences.deltas},
+        {delta: forecasters(results[f"delta_{delta}"]) for delta in params.sequences.deltas},
         params.train.models, baselines,
         lambda model, delta: catalog.TRAINED_MODEL(model=model, delta=delta), tracked.run_id)
     for delta, winner in champions.items():

@@ -47,7 +47,8 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     home = root / "home"
     home.mkdir()
     params = yaml.safe_load((project / "params.yaml").read_text())
-    params["weather"].update(first_year=2017, last_year=2020)
+    params["weather"].update(first_year=2016, last_year=2020)
+    params["height"]["split"].update(validation_years=1, test_years=2)   # 2 training years
     params["synthesize"]["grid"].update(rows=24, cols=20, extent_x_m=12.0)   # square 0.5 m cells
     params["sequences"].update(alpha=3, deltas=[1, 2])
     params["train"]["loop"].update(crop=8, max_epochs=2, batches_per_epoch=3,
@@ -76,16 +77,17 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     var_tmp = os.stat("/var/tmp").st_mtime_ns
     result = dvc(project, env, "repro")
     assert result.returncode == 0, result.stdout + result.stderr
-    for stage in ("weather", "growth", "height", "synthesize", "train@1-convlstm_unet",
+    for stage in ("weather", "growth", "height", "crop_ensemble", "synthesize",
+                  "train@1-convlstm_unet",
                   "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate",
                   "lidar", "perceive", "plan", "gp_fit", "gp", "season"):
         assert f"Running stage '{stage}'" in result.stdout
     height = json.loads((project / "metrics/height.json").read_text())
-    assert height["sites"] == ["central-iowa"] and height["years"] == [2017, 2020]
-    assert height["n_days"] == 1461
+    assert height["sites"] == ["central-iowa"] and height["years"] == [2016, 2020]
+    assert height["n_days"] == 1827
     assert 80 <= height["growing_season_mean_mm"] <= 250 and height["winter_min_mm"] >= 20
     synth = json.loads((project / "metrics/synthesize.json").read_text())
-    assert synth["shape"] == [1461, 24, 20]
+    assert synth["shape"] == [1827, 24, 20]
     assert synth["max_abs_mean_error_mm"] < 0.5 and synth["min_height_mm"] >= 0
     # timings go to MLflow and the log, never to tracked outputs (a rerun leaves git clean)
     tracked = [*(project / "metrics").glob("*.json"),
@@ -94,7 +96,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
                *(p for p in (project / "metrics/headline").glob("*.json")
                  if "-delta" not in p.name),
                *(project / "data/models").rglob("model.json")]
-    assert len(tracked) == 10 + 4 + (10 + 4) + 4
+    assert len(tracked) == 11 + 4 + (10 + 4) + 4
     for path in tracked:
         assert "second" not in path.read_text(), path
     for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet",
@@ -138,7 +140,7 @@ def test_heightmaps_open_lazily_and_agree_with_their_index(project):
     np.testing.assert_allclose(maps.heights.mean(axis=(1, 2)), maps.index["mean_mm"], atol=1e-3)
     np.testing.assert_allclose(maps.index["mean_mm"], maps.index["history_mm"], atol=0.5)
     assert set(maps.index["split"]) == {"train", "validation", "test"}
-    assert maps.index.loc[maps.index["split"] == "test", "year"].unique().tolist() == [2020]
+    assert maps.index.loc[maps.index["split"] == "test", "year"].unique().tolist() == [2019, 2020]
 
 
 def test_synthesize_run_is_tracked_in_the_repository_mlflow_store(project):
@@ -203,29 +205,54 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
     scores = json.loads((project / "metrics/evaluate.json").read_text())
     assert set(scores) == {"delta_1", "delta_2"}
     for delta_scores in scores.values():
-        names = {name for name, value in delta_scores.items() if isinstance(value, dict)}
+        names = {name for name, value in delta_scores.items()
+                 if isinstance(value, dict) and "by_lead" in value}
         assert names == {"convlstm_unet", "convlstm_unet_uncalibrated", "convlstm_unet_no_ue",
                          "simvp", "simvp_uncalibrated", "simvp_no_ue",
-                         "persistence", "climatology", "linear_trend", "gp_paper",
-                         "gp_product"}
-        for name in ("convlstm_unet", "simvp", "gp_paper", "gp_product"):
+                         "persistence", "climatology", "linear_trend", "crop_ensemble",
+                         "gp_paper", "gp_product"}
+        assert delta_scores["test_years"] == [2019, 2020] and delta_scores["n_forecasts"] > 2
+        for name in ("convlstm_unet", "simvp", "crop_ensemble", "gp_paper", "gp_product"):
             entry = delta_scores[name]
             for key in ("rmse", "mae", "mape", "astd", "crps", "coverage_50", "coverage_90",
-                        "spread_skill"):
+                        "spread_skill", "spatial_skill"):
                 assert np.isfinite(entry[key]), (name, key)
                 assert len(entry["by_lead"][key]) == 3
             assert 0 <= entry["coverage_50"] <= entry["coverage_90"] <= 1
+            assert set(entry["coverage_90_by_year"]) == {"2019", "2020"}
         for name in ("convlstm_unet", "simvp"):
             assert len(delta_scores[name]["spread_scale"]) == 3
+            assert set(delta_scores[name]["calibration"]) == {
+                "pixel", "field", "field_floor_mm", "coverage"}
+        assert delta_scores["crop_ensemble"]["spatial_skill"] == 0.0   # a flat spread map
         assert "astd" not in delta_scores["persistence"]
         assert "crps" not in delta_scores["simvp_no_ue"]
         assert delta_scores["persistence"]["rmse"] > 0
+        summary = delta_scores["summary"]
+        assert summary["model"] in ("convlstm_unet", "simvp")
+        assert summary["rmse_mm"] == pytest.approx(delta_scores[summary["model"]]["rmse"])
+        for key in ("rmse_mm", "skill", "coverage_90"):
+            low, high = summary[f"{key}_ci"]
+            assert low <= summary[key] <= high, key
+        assert set(summary["p_value"]) == {summary["best_baseline"], "crop_ensemble"}
+        assert all(0 < p <= 1 for p in summary["p_value"].values())
+    headline = json.loads((project / "metrics/headline/evaluate.json").read_text())
+    assert headline["rmse_mm_low"] <= headline["rmse_mm"] <= headline["rmse_mm_high"]
+    assert headline["p_crop_ensemble"] == scores["delta_1"]["summary"]["p_value"]["crop_ensemble"]
     series = project / "plots/series/evaluate/rmse_by_lead"
-    assert len(list(series.glob("*.csv"))) == 2 * 11
+    assert len(list(series.glob("*.csv"))) == 2 * 12
     table = (series / "delta1-simvp.csv").read_text().splitlines()
     assert table[0] == "lead,rmse_mm" and len(table) == 4
     assert float(table[1].split(",")[1]) == pytest.approx(
         scores["delta_1"]["simvp"]["by_lead"]["rmse"][0], abs=1e-4)
+    pit = (project / "plots/series/evaluate/pit/delta1-simvp.csv").read_text().splitlines()
+    assert pit[0] == "pit,share" and len(pit) == 11
+    assert sum(float(line.split(",")[1]) for line in pit[1:]) == pytest.approx(1.0, abs=1e-3)
+    reliability = (project / "plots/series/evaluate/reliability/delta2-crop_ensemble.csv")
+    rows = reliability.read_text().splitlines()
+    assert rows[0] == "nominal,observed" and len(rows) == 10
+    crop = json.loads((project / "metrics/crop_ensemble.json").read_text())
+    assert crop["members"] == 2 and crop["leads"] == 3 * 2
 
 
 def test_every_registered_model_forecasts_through_pyfunc_without_the_project(project):
@@ -300,10 +327,13 @@ def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
     assert info["params"]["sequences.alpha"] == "3" and info["params"]["train.simvp.hidden"] == "8"
     assert info["span_ms"] > 1000                   # opened before the epochs, not after
     assert info["kind"]["mlflow.experimentKind"] == "custom_model_development"
-    assert info["evaluate_inputs"] == ["data/gp/fits", "data/models", "data/processed/heightmaps"]
+    assert info["evaluate_inputs"] == ["data/gp/fits", "data/models",
+                                       "data/processed/crop_ensemble.parquet",
+                                       "data/processed/height.parquet",
+                                       "data/processed/heightmaps"]
     # the forecasters side by side under the same metric keys
     scores = json.loads((project / "metrics/evaluate.json").read_text())
-    assert len(info["children"]) == 2 * 11
+    assert len(info["children"]) == 2 * 12
     assert info["children"]["simvp · delta 1"] == info["children"]["gp_paper · delta 1"]
     assert {"rmse", "crps", "coverage_90", "rmse_by_lead"} <= set(
         info["children"]["simvp · delta 1"])

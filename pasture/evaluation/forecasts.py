@@ -88,6 +88,41 @@ def gp_forecasts(forecaster: GPForecaster, climatology_mm: np.ndarray, heights: 
         yield Forecast(int(start), frames[alpha:], mean, std)
 
 
+@dataclass(frozen=True)
+class FrameEnsemble:
+    """The crop-model ensemble (`pasture.history.ensemble`) from every heightmap frame as origin:
+    field-mean height mean and std (frames, lead days 1..L) and the growth model's own height on
+    the origin day (frames,), from which the ensemble's change is measured."""
+
+    mean_mm: np.ndarray
+    std_mm: np.ndarray
+    origin_mm: np.ndarray
+
+    def change(self, start: int, alpha: int, delta: int) -> tuple[np.ndarray, np.ndarray]:
+        """Field-mean change from the last input frame of the sequence at `start` to each of its
+        alpha target frames, and the ensemble's spread there: (alpha,) each."""
+        origin = start + (alpha - 1) * delta
+        leads = delta * np.arange(1, alpha + 1) - 1
+        if leads[-1] >= self.mean_mm.shape[1]:
+            raise ValueError(f"the crop ensemble reaches {self.mean_mm.shape[1]} days, the "
+                             f"forecast {leads[-1] + 1}")
+        return (self.mean_mm[origin, leads] - self.origin_mm[origin],
+                self.std_mm[origin, leads])
+
+
+def crop_ensemble_forecasts(ensemble: FrameEnsemble, heights: np.ndarray,
+                            days_of_year: np.ndarray, starts: np.ndarray, alpha: int,
+                            delta: int) -> Iterator[Forecast]:
+    """The last input map moved by the ensemble's mean change (its spatial pattern kept, as the
+    climatology baseline does); `std_mm` is the ensemble's field-level spread on every pixel."""
+    for start in starts:
+        frames, _ = sequence_frames(heights, days_of_year, int(start), alpha, delta)
+        change, spread = ensemble.change(int(start), alpha, delta)
+        mean = np.maximum(frames[alpha - 1][None] + change[:, None, None], 0.0)
+        std = np.broadcast_to(spread[:, None, None], mean.shape)
+        yield Forecast(int(start), frames[alpha:], mean, std)
+
+
 def spread_calibration(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
                        days_of_year: np.ndarray, starts: np.ndarray, samples: int, chunk: int,
                        tiling: Tiling | None, seed: int, max_pixels: int, level: float,

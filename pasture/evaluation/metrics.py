@@ -7,6 +7,13 @@ ground). `truth_mean` and `prediction_mean` are the mean true and predicted heig
 "Truth" and "Prediction" columns; their difference is its "Error"). ASTD is the root mean
 predicted variance; spread/skill is ASTD / RMSE (1 when the
 spread matches the error). CRPS is the closed form for a Gaussian predictive distribution.
+
+Beside the means, the accumulator keeps each forecast's totals (for bootstrap intervals and
+paired tests over forecasts, `pasture.evaluation.bootstrap`) under a label (its test year), a
+PIT histogram and the coverage of central intervals at every tenth (reliability), and
+`spatial_skill`: the within-forecast rank correlation between per-pixel spread and absolute
+error, averaged over forecasts and leads. The planner chooses *where* to measure from the spread
+map, so this says whether the map's pattern means anything; a constant map scores 0.
 """
 
 from __future__ import annotations
@@ -15,6 +22,12 @@ import numpy as np
 from scipy.stats import norm
 
 INTERVALS = (0.5, 0.9)
+RELIABILITY_LEVELS = tuple(round(0.1 * step, 1) for step in range(1, 10))
+PIT_BINS = 10
+#: Pixels per forecast and lead that the spatial rank correlation uses (an even subsample).
+SPATIAL_PIXELS = 2048
+#: Per-forecast totals kept for bootstrap and paired tests.
+PER_FORECAST = ("squared", "count", "hit_90")
 
 
 def gaussian_crps(error: np.ndarray, std: np.ndarray) -> np.ndarray:
@@ -22,6 +35,16 @@ def gaussian_crps(error: np.ndarray, std: np.ndarray) -> np.ndarray:
     std = np.maximum(std, 1e-9)
     z = error / std
     return std * (z * (2 * norm.cdf(z) - 1) + 2 * norm.pdf(z) - 1 / np.sqrt(np.pi))
+
+
+def rank_correlation(spread: np.ndarray, abs_error: np.ndarray) -> float:
+    """Spearman correlation of two flat arrays (ties ranked by order); 0 where the spread is
+    constant, so a map without a pattern scores 0."""
+    if np.ptp(spread) <= 1e-9 * max(float(np.abs(spread).max()), 1.0):
+        return 0.0
+    ranks_spread = np.argsort(np.argsort(spread, kind="stable"), kind="stable")
+    ranks_error = np.argsort(np.argsort(abs_error, kind="stable"), kind="stable")
+    return float(np.corrcoef(ranks_spread, ranks_error)[0, 1])
 
 
 def central_interval_hit(error: np.ndarray, std: np.ndarray, level: float) -> np.ndarray:
@@ -38,15 +61,27 @@ class MetricAccumulator:
         names = ["squared", "absolute", "percentage", "count", "percentage_count", "truth",
                  "prediction"]
         if with_uncertainty:
-            names += ["variance", "crps"] + [f"hit_{int(level * 100)}" for level in INTERVALS]
+            names += ["variance", "crps", "spatial", "spatial_count"] + [
+                f"hit_{int(level * 100)}" for level in INTERVALS]
         self.sums = {name: np.zeros(leads) for name in names}
+        self.pit = np.zeros(PIT_BINS)
+        self.reliability_hits = np.zeros(len(RELIABILITY_LEVELS))
+        self.labels: list[object] = []
+        self.per_forecast: dict[str, list[float]] = {
+            name: [] for name in PER_FORECAST if name in self.sums}
 
-    def update(self, mean: np.ndarray, truth: np.ndarray, std: np.ndarray | None = None) -> None:
+    def update(self, mean: np.ndarray, truth: np.ndarray, std: np.ndarray | None = None,
+               labels: list[object] | None = None) -> None:
+        """Score forecasts (B, leads, M, N); `labels` (one per forecast, e.g. its year) group
+        the per-forecast totals."""
         if self.with_uncertainty and std is None:
             raise ValueError("this accumulator scores uncertainty: pass std")
         axes = (0, 2, 3)
         error = np.asarray(truth, np.float64) - np.asarray(mean, np.float64)
         positive = truth > 0
+        self.labels += list(labels) if labels is not None else [None] * len(error)
+        self.per_forecast["squared"] += np.square(error).sum(axis=(1, 2, 3)).tolist()
+        self.per_forecast["count"] += [float(error[0].size)] * len(error)
         self.sums["squared"] += np.square(error).sum(axis=axes)
         self.sums["absolute"] += np.abs(error).sum(axis=axes)
         ratio = np.divide(np.abs(error), truth, out=np.zeros_like(error), where=positive)
@@ -62,6 +97,19 @@ class MetricAccumulator:
             for level in INTERVALS:
                 hits = central_interval_hit(error, std, level)
                 self.sums[f"hit_{int(level * 100)}"] += hits.sum(axis=axes)
+                if level == 0.9:
+                    self.per_forecast["hit_90"] += hits.sum(axis=(1, 2, 3)).tolist()
+            z = error / np.maximum(std, 1e-9)
+            self.pit += np.histogram(norm.cdf(z), bins=PIT_BINS, range=(0.0, 1.0))[0]
+            self.reliability_hits += [
+                int((np.abs(z) <= norm.ppf(0.5 + level / 2)).sum()) for level in RELIABILITY_LEVELS]
+            step = max(1, error[0, 0].size // SPATIAL_PIXELS)
+            for forecast_std, forecast_error in zip(std, error, strict=True):
+                for lead, (lead_std, lead_error) in enumerate(
+                        zip(forecast_std, forecast_error, strict=True)):
+                    self.sums["spatial"][lead] += rank_correlation(
+                        lead_std.reshape(-1)[::step], np.abs(lead_error.reshape(-1)[::step]))
+                    self.sums["spatial_count"][lead] += 1
 
     def _metrics(self, sums: dict[str, np.ndarray | float]) -> dict[str, np.ndarray | float]:
         count = sums["count"]
@@ -81,8 +129,36 @@ class MetricAccumulator:
                 **{f"coverage_{int(level * 100)}": sums[f"hit_{int(level * 100)}"] / count
                    for level in INTERVALS},
                 "spread_skill": astd / np.maximum(rmse, 1e-12),
+                "spatial_skill": sums["spatial"] / np.maximum(sums["spatial_count"], 1),
             }
         return values
+
+    def forecast_totals(self) -> dict[str, np.ndarray]:
+        """Per-forecast totals (`PER_FORECAST`), in the order scored."""
+        return {name: np.asarray(values) for name, values in self.per_forecast.items()}
+
+    def by_label(self) -> dict[str, dict[str, float]]:
+        """RMSE (and 90% coverage) per label, in label order."""
+        labels = np.array([str(label) for label in self.labels])
+        totals = self.forecast_totals()
+        result: dict[str, dict[str, float]] = {}
+        for label in sorted(set(labels)):
+            chosen = labels == label
+            count = totals["count"][chosen].sum()
+            entry = {"rmse": float(np.sqrt(totals["squared"][chosen].sum() / count))}
+            if "hit_90" in totals:
+                entry["coverage_90"] = float(totals["hit_90"][chosen].sum() / count)
+            result[label] = entry
+        return result
+
+    def calibration_curves(self) -> dict[str, list[float]]:
+        """PIT histogram (shares per bin; flat when calibrated) and observed coverage of the
+        central intervals at `RELIABILITY_LEVELS` (on the diagonal when calibrated)."""
+        if not self.with_uncertainty:
+            raise ValueError("this accumulator scores no uncertainty")
+        count = self.sums["count"].sum()
+        return {"pit": [float(v) for v in self.pit / max(self.pit.sum(), 1)],
+                "reliability": [float(v) for v in self.reliability_hits / count]}
 
     def summary(self) -> dict[str, object]:
         """Overall metrics plus `by_lead` lists, as in metrics/evaluate.json."""
@@ -92,4 +168,10 @@ class MetricAccumulator:
         by_lead = self._metrics(self.sums)
         result: dict[str, object] = {name: float(value) for name, value in overall.items()}
         result["by_lead"] = {name: [float(v) for v in value] for name, value in by_lead.items()}
+        if any(label is not None for label in self.labels):
+            years = self.by_label()
+            result["rmse_by_year"] = {label: entry["rmse"] for label, entry in years.items()}
+            if self.with_uncertainty:
+                result["coverage_90_by_year"] = {label: entry["coverage_90"]
+                                                 for label, entry in years.items()}
         return result

@@ -1,0 +1,110 @@
+"""The crop-model ensemble forecast of field-mean sward height (operational grass-growth
+forecasting: Ireland's MoSt, New Zealand's Pasture Growth Forecaster, Rawnsley et al. 2015).
+
+From a forecast origin, the growth model's state that day (its standing green dry matter) is
+carried forward with the daily net growth the model gave under each other year's weather, one
+member per year, and the management calendar applied on the way: on a mowing day a member
+above the residual is cut to it, as the growth model's own mowing does. Net growth is the
+day's change of green dry matter with that day's harvest put back, so a member year's own
+mowing does not leak into another year's trajectory.
+
+Why growth rates and not a re-run of the growth model from the state: pcse's LINGRA steps about
+400 days a second and its engines cannot be copied, so a re-run per origin and member (thousands
+of origins, 60-day horizons, 25 members) would take hours; the daily growth rates are the
+model's response to each year's weather, computed once. What it leaves out is the dependence
+of growth on the state itself (a denser sward intercepting more light); a light-interception
+correction of the rates measured no better on held-out years.
+
+Works on any yield table (`pasture.history.growth.YIELD_COLUMNS`), LINGRA's or APSIM's: the
+mowing days are the calendar days with a harvest in any member year and the residual is the
+median green dry matter left on them (no harvest column: no mowing is applied).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from pasture.prediction.sequences import DAYS_IN_YEAR, calendar_days
+
+
+@dataclass(frozen=True)
+class GrowthYears:
+    """One site's yield table as calendar-day arrays (February 29 dropped)."""
+
+    years: np.ndarray            # (Y,) calendar years, ascending and consecutive
+    green_dm: np.ndarray         # (Y, 365) kg/ha at the end of each calendar day
+    growth: np.ndarray           # (Y, 365) net growth during the next day (kg/ha; last: NaN)
+    mowing_days: np.ndarray      # calendar days (1..365) of the management's mowing
+    residual_kg_ha: float        # green dry matter a mowing leaves
+
+    @classmethod
+    def from_yields(cls, yields: pd.DataFrame) -> GrowthYears:
+        """`yields`: one site's daily rows (`date`, `green_dm_kg_ha`, `harvested_kg_ha`)."""
+        dates = pd.to_datetime(yields["date"])
+        keep = ~((dates.dt.month == 2) & (dates.dt.day == 29)).to_numpy()
+        rows = yields.loc[keep]
+        day = calendar_days(rows["date"])
+        year = pd.to_datetime(rows["date"]).dt.year.to_numpy()
+        years = np.arange(year.min(), year.max() + 1)
+        green = np.full((len(years), DAYS_IN_YEAR), np.nan)
+        harvested = np.zeros((len(years), DAYS_IN_YEAR))
+        green[year - years[0], day - 1] = rows["green_dm_kg_ha"].to_numpy(np.float64)
+        if "harvested_kg_ha" in rows:
+            harvested[year - years[0], day - 1] = np.nan_to_num(
+                rows["harvested_kg_ha"].to_numpy(np.float64))
+        flat_green = green.reshape(-1)
+        flat_growth = np.full(flat_green.shape, np.nan)
+        flat_growth[:-1] = np.diff(flat_green) + harvested.reshape(-1)[1:]
+        mowed = harvested > 0
+        mowing_days = np.flatnonzero(mowed.any(axis=0)) + 1
+        residual = float(np.median(green[mowed])) if mowed.any() else np.inf
+        return cls(years, green, flat_growth.reshape(green.shape), mowing_days, residual)
+
+    def forecast(self, origin_years: np.ndarray, origin_days: np.ndarray, leads: int,
+                 members: Callable[[int], np.ndarray], to_height: Callable[[np.ndarray],
+                                                                           np.ndarray],
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """Ensemble mean and std (mm) of field-mean height for leads 1..`leads` days after each
+        origin (its year and calendar day, whose green dry matter is the state): (O, leads)
+        each. `members(year)` names the member years of an origin year (a year's own weather is
+        never its member); a member whose weather ends before the horizon does is left out."""
+        if not 1 <= leads <= DAYS_IN_YEAR:
+            raise ValueError(f"leads must be 1..{DAYS_IN_YEAR} days, got {leads}")
+        flat_growth = self.growth.reshape(-1)
+        origin_years = np.asarray(origin_years)
+        origin_days = np.asarray(origin_days)
+        mean = np.full((len(origin_years), leads), np.nan)
+        std = np.full_like(mean, np.nan)
+        mowing = np.zeros(DAYS_IN_YEAR + 1, dtype=bool)
+        mowing[self.mowing_days] = True
+        for origin_year in np.unique(origin_years):
+            at = np.flatnonzero(origin_years == origin_year)
+            member_rows = np.asarray(members(int(origin_year)), dtype=np.int64) - self.years[0]
+            days = origin_days[at]
+            state = np.repeat(
+                self.green_dm[origin_year - self.years[0], days - 1][:, None],
+                len(member_rows), axis=1)                                  # (origins, members)
+            position = member_rows[None, :] * DAYS_IN_YEAR + (days - 1)[:, None]
+            valid = np.ones(state.shape, dtype=bool)
+            for lead in range(1, leads + 1):
+                inside = position < flat_growth.size
+                step = flat_growth[np.minimum(position, flat_growth.size - 1)]
+                valid &= inside & np.isfinite(step)
+                state = np.maximum(state + np.where(valid, step, 0.0), 0.0)
+                position = position + 1
+                calendar_day = (days - 1 + lead) % DAYS_IN_YEAR + 1
+                cut = mowing[calendar_day][:, None]
+                state = np.where(cut, np.minimum(state, self.residual_kg_ha), state)
+                count = valid.sum(axis=1)
+                heights = np.where(valid, to_height(state), 0.0)
+                centre = heights.sum(axis=1) / np.maximum(count, 1)
+                spread = np.where(valid, heights - centre[:, None], 0.0)
+                mean[at, lead - 1] = np.where(count > 0, centre, np.nan)
+                std[at, lead - 1] = np.where(
+                    count > 0, np.sqrt(np.square(spread).sum(axis=1) / np.maximum(count, 1)),
+                    np.nan)
+        return mean, std

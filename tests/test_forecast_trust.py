@@ -1,0 +1,189 @@
+"""The crop-model ensemble, two-part spread calibration, bootstrap intervals and paired tests,
+and the spatial-skill and reliability scores: known values and properties."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pasture.evaluation.bootstrap import (
+    block_resamples,
+    headline_intervals,
+    interval,
+    paired_p_value,
+)
+from pasture.evaluation.forecasts import FrameEnsemble, crop_ensemble_forecasts
+from pasture.evaluation.metrics import MetricAccumulator, rank_correlation
+from pasture.history.ensemble import GrowthYears
+from pasture.prediction.calibration import CalibrationFit, spread_scales, standardised_errors
+
+
+def yields_table(daily_growth: dict[int, float], mowing=((5, 15),), residual=1000.0,
+                 start_dm=500.0) -> pd.DataFrame:
+    """Whole years of green DM growing by a constant per year, cut to `residual` on the mowing
+    days (the harvest recorded), as a growth backend writes them."""
+    rows = []
+    for year, growth in daily_growth.items():
+        green = start_dm
+        for date in pd.date_range(f"{year}-01-01", f"{year}-12-31"):
+            green += growth
+            harvested = 0.0
+            if (date.month, date.day) in mowing and green > residual:
+                harvested, green = green - residual, residual
+            rows.append({"date": date, "site": "s", "year": year, "doy": date.day_of_year,
+                         "green_dm_kg_ha": green, "harvested_kg_ha": harvested, "lai": np.nan})
+    return pd.DataFrame(rows)
+
+
+def test_members_carry_the_origin_state_with_their_growth_and_the_mowing_calendar():
+    years = GrowthYears.from_yields(yields_table({2000: 10.0, 2001: 20.0, 2002: 30.0}))
+    assert years.mowing_days.tolist() == [135] and years.residual_kg_ha == 1000.0
+    assert years.growth[0, 10] == pytest.approx(10.0)      # harvest put back: pure growth
+    assert years.growth[0, 133] == pytest.approx(10.0)
+    # origin 2002, day 100 (state 500 + 100 * 30 = 3500, above the residual: not yet cut)
+    identity = lambda dm: dm  # noqa: E731 -- heights in kg/ha keep the arithmetic visible
+    mean, std = years.forecast(np.array([2002]), np.array([100]), 40,
+                               lambda year: np.array([2000, 2001]), identity)
+    state = 500.0 + 100 * 30.0
+    assert mean[0, 0] == pytest.approx(state + 15.0)       # members grow 10 and 20 a day
+    assert std[0, 0] == pytest.approx(5.0)
+    assert mean[0, 33] == pytest.approx(state + 34 * 15.0)  # day 134
+    assert mean[0, 34] == pytest.approx(1000.0)            # cut on day 135: every member
+    assert std[0, 34] == pytest.approx(0.0)
+    assert mean[0, 35] == pytest.approx(1015.0)
+
+
+def test_members_whose_weather_ends_before_the_horizon_are_left_out():
+    years = GrowthYears.from_yields(yields_table({2000: 10.0, 2001: 20.0}, mowing=()))
+    mean, std = years.forecast(np.array([2001]), np.array([360]), 10,
+                               lambda year: np.array([2000, 2001]), lambda dm: dm)
+    # both members for 5 days (10 and 20 a day), then only 2000, whose weather carries on
+    # into 2001 (the crop's restart on 1 January included); 2001's ends on its day 365
+    state = 500.0 + 360 * 20.0
+    assert mean[0, 4] == pytest.approx(state + 75.0) and std[0, 4] == pytest.approx(25.0)
+    assert mean[0, 5] == pytest.approx(state + 50.0 + (520.0 - (500.0 + 366 * 10.0)))   # leap
+    assert std[0, 5] == 0.0
+    with pytest.raises(ValueError, match="leads must be 1..365"):
+        years.forecast(np.array([2001]), np.array([1]), 400, lambda y: np.array([2000]),
+                       lambda dm: dm)
+
+
+def test_the_ensemble_forecast_moves_the_last_map_by_its_change():
+    heights = np.stack([np.full((3, 4), 10.0 + t) for t in range(8)])
+    heights[3, 0, 0] = 50.0
+    mean = np.tile(np.arange(1, 9, dtype=float), (8, 1)) + 100.0
+    ensemble = FrameEnsemble(mean, np.full((8, 8), 2.0), np.full(8, 100.0))
+    [forecast] = crop_ensemble_forecasts(ensemble, heights, np.arange(1, 9), np.array([0]),
+                                         alpha=2, delta=2)
+    # last input frame is frame 2; targets at 2 and 4 days later
+    assert forecast.mean_mm[:, 1, 1].tolist() == [12.0 + 2.0, 12.0 + 4.0]
+    assert forecast.truth_mm.shape == (2, 3, 4) and np.all(forecast.std_mm == 2.0)
+    with pytest.raises(ValueError, match="reaches 8 days"):
+        ensemble.change(0, alpha=3, delta=3)
+
+
+def two_part_forecasts(count: int, rng: np.random.Generator, shape=(4, 20, 20)):
+    """Errors = a field level with std 3 x the ensemble spread (which varies by forecast) plus
+    pixel noise 2 x the model's spread map; the model's own spread says nothing of the level."""
+    for _ in range(count):
+        field_std = np.full(shape[0], rng.uniform(0.5, 6.0))
+        pixel_std = rng.uniform(0.5, 2.0, size=shape)
+        error = (3.0 * field_std * rng.standard_normal(shape[0]))[:, None, None] + (
+            2.0 * pixel_std * rng.standard_normal(shape))
+        yield error, pixel_std, field_std
+
+
+def test_the_two_part_calibration_holds_where_one_factor_per_lead_does_not():
+    rng = np.random.default_rng(0)
+    fit = CalibrationFit(100, rng)
+    single = []
+    for error, pixel_std, field_std in two_part_forecasts(400, rng):
+        fit.add(error, pixel_std, field_std)
+        single.append(standardised_errors(-error[None], pixel_std[None],
+                                          np.zeros((1, *error.shape)), 100, rng))
+    calibration = fit.fit(0.9)
+    assert calibration.pixel == pytest.approx(np.full(4, 2.0), rel=0.05)
+    assert calibration.field == pytest.approx(np.full(4, 3.0), rel=0.15)
+    scales = spread_scales(single, 0.9)
+    # held out: the quiet forecasts (small ensemble spread) and the wild ones apart
+    quiet, wild = MetricAccumulator(4, True), MetricAccumulator(4, True)
+    quiet_single, wild_single = MetricAccumulator(4, True), MetricAccumulator(4, True)
+    for error, pixel_std, field_std in two_part_forecasts(300, np.random.default_rng(1)):
+        calm = field_std.mean() < 3.25
+        target, target_single = (quiet, quiet_single) if calm else (wild, wild_single)
+        zero = np.zeros((1, *error.shape))
+        target.update(zero, error[None], calibration.std(pixel_std, field_std)[None])
+        target_single.update(zero, error[None], (scales[:, None, None] * pixel_std)[None])
+    for accumulator in (quiet, wild):
+        assert 0.86 <= accumulator.summary()["coverage_90"] <= 0.94
+    single_coverage = sorted(a.summary()["coverage_90"] for a in (quiet_single, wild_single))
+    assert single_coverage[0] < 0.86 and single_coverage[1] > 0.94
+
+
+def test_a_flat_ensemble_spread_calibrates_to_a_constant_field_part():
+    rng = np.random.default_rng(3)
+    fit = CalibrationFit(50, rng)
+    for _ in range(200):
+        error = 4.0 * rng.standard_normal(2)[:, None, None] + rng.standard_normal((2, 8, 8))
+        fit.add(error, np.ones((2, 8, 8)), np.zeros(2))
+    calibration = fit.fit(0.9)
+    assert calibration.field_floor_mm == pytest.approx(np.full(2, 4.0), rel=0.15)
+    assert calibration.pixel == pytest.approx(np.ones(2), rel=0.05)
+
+
+def test_block_resamples_keep_each_years_count_and_runs_of_consecutive_forecasts():
+    years = np.array([2018] * 7 + [2019] * 5)
+    draws = block_resamples(years, 3, 200, np.random.default_rng(0))
+    assert draws.shape == (200, 12)
+    assert np.all(years[draws[:, :7]] == 2018) and np.all(years[draws[:, 7:]] == 2019)
+    first_block = draws[:, :3]
+    assert np.all(np.diff(first_block, axis=1) == 1)
+    with pytest.raises(ValueError, match="block and draws"):
+        block_resamples(years, 0, 10, np.random.default_rng(0))
+
+
+def test_paired_tests_and_intervals_on_known_gaps():
+    rng = np.random.default_rng(5)
+    count = 60
+    years = np.repeat([2018, 2019, 2020], 20)
+    squared_model = rng.uniform(80, 120, count)
+    totals = {
+        "model": {"squared": squared_model, "count": np.ones(count),
+                  "hit_90": np.full(count, 0.9)},
+        "close": {"squared": squared_model + rng.normal(0, 5, count), "count": np.ones(count)},
+        "worse": {"squared": squared_model * 2.0, "count": np.ones(count)},
+    }
+    summary = headline_intervals(totals, years, "model", ["worse"], ["close"], block=3,
+                                 draws=500, rng=rng)
+    assert summary["best_baseline"] == "worse"
+    assert summary["skill"] == pytest.approx(1 - 1 / np.sqrt(2))
+    low, high = summary["skill_ci"]
+    assert low <= summary["skill"] <= high and high - low < 0.05
+    assert summary["rmse_mm_ci"][0] <= summary["rmse_mm"] <= summary["rmse_mm_ci"][1]
+    assert summary["coverage_90"] == pytest.approx(0.9)
+    assert summary["p_value"]["worse"] == pytest.approx(1 / 500)
+    assert summary["p_value"]["close"] > 0.05
+    assert paired_p_value(np.array([-1.0, 1.0])) == 1.0
+    assert interval(np.arange(101.0)) == pytest.approx([5.0, 95.0])
+
+
+def test_spatial_skill_is_zero_for_a_flat_map_and_one_for_a_perfect_ranking():
+    assert rank_correlation(np.full(50, 3.0), np.arange(50.0)) == 0.0
+    assert rank_correlation(np.arange(50.0), np.arange(50.0) ** 2) == pytest.approx(1.0)
+    assert rank_correlation(-np.arange(50.0), np.arange(50.0)) == pytest.approx(-1.0)
+    rng = np.random.default_rng(2)
+    std = rng.uniform(1, 5, size=(3, 2, 10, 10))
+    error = std * rng.standard_normal(std.shape)
+    informed, flat = MetricAccumulator(2, True), MetricAccumulator(2, True)
+    informed.update(np.zeros_like(error), error, std, [2018, 2018, 2019])
+    flat.update(np.zeros_like(error), error, np.full_like(std, 3.0), [2018, 2018, 2019])
+    assert informed.summary()["spatial_skill"] > 0.2
+    assert flat.summary()["spatial_skill"] == 0.0
+    summary = informed.summary()
+    assert set(summary["coverage_90_by_year"]) == {"2018", "2019"}
+    assert set(summary["rmse_by_year"]) == {"2018", "2019"}
+    curves = informed.calibration_curves()
+    assert sum(curves["pit"]) == pytest.approx(1.0) and len(curves["reliability"]) == 9
+    assert curves["reliability"] == sorted(curves["reliability"])
+    assert curves["reliability"][8] == pytest.approx(summary["coverage_90"])
