@@ -202,15 +202,13 @@ def frame_ensemble(index: pd.DataFrame) -> FrameEnsemble:
     return FrameEnsemble(mean, wide["std_mm"].to_numpy(), origin)
 
 
-def evaluate_headline(summary: dict[str, object]) -> dict[str, float]:
+def evaluate_headline(summary: dict[str, object]) -> dict[str, object]:
     """The best trained model of one stride: its RMSE, its skill (1 - its RMSE over the best
-    simple baseline's) and its calibrated 90% coverage, each with its bootstrap range, and the
-    paired test's p-value against the crop ensemble."""
-    headline: dict[str, float] = {}
-    for key in ("rmse_mm", "skill", "coverage_90"):
-        low, high = summary[f"{key}_ci"]
-        headline |= {key: summary[key], f"{key}_low": low, f"{key}_high": high}
-    return headline | {"p_crop_ensemble": summary["p_value"][CROP_ENSEMBLE]}
+    simple baseline's) and its calibrated 90% coverage, and their bootstrap ranges (lists,
+    which `dvc metrics show` leaves out of its table; the p-values are in the summary)."""
+    keys = ("rmse_mm", "skill", "coverage_90")
+    return {key: summary[key] for key in keys} | {
+        "ranges_90": {key: summary[f"{key}_ci"] for key in keys}}
 
 
 def forecasters(scores: dict[str, object]) -> dict[str, dict]:

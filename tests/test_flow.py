@@ -44,7 +44,10 @@ def test_stage_graph_comes_from_dvc():
     dependencies = stage_dependencies(REPO_ROOT)
     assert dependencies["synthesize"] == ["growth", "height", "weather"]
     assert dependencies["weather"] == []
-    assert execution_order(dependencies)[:4] == ["weather", "growth", "height", "synthesize"]
+    assert dependencies["crop_ensemble"] == ["growth", "height", "weather"]
+    assert "crop_ensemble" in dependencies["evaluate"]
+    assert execution_order(dependencies)[:5] == ["weather", "growth", "height", "crop_ensemble",
+                                                 "synthesize"]
 
 
 def test_execution_order_rejects_cycles():

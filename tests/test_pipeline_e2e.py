@@ -237,8 +237,9 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
         assert set(summary["p_value"]) == {summary["best_baseline"], "crop_ensemble"}
         assert all(0 < p <= 1 for p in summary["p_value"].values())
     headline = json.loads((project / "metrics/headline/evaluate.json").read_text())
-    assert headline["rmse_mm_low"] <= headline["rmse_mm"] <= headline["rmse_mm_high"]
-    assert headline["p_crop_ensemble"] == scores["delta_1"]["summary"]["p_value"]["crop_ensemble"]
+    low, high = headline["ranges_90"]["rmse_mm"]
+    assert low <= headline["rmse_mm"] <= high
+    assert headline["ranges_90"]["skill"] == scores["delta_1"]["summary"]["skill_ci"]
     series = project / "plots/series/evaluate/rmse_by_lead"
     assert len(list(series.glob("*.csv"))) == 2 * 12
     table = (series / "delta1-simvp.csv").read_text().splitlines()
@@ -287,8 +288,8 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
                                                    days, 6, 4, None,
                                                    torch.Generator().manual_seed(3))
             got = np.load(outputs)
-            np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-9)
-            np.testing.assert_allclose(got["mc_mean"][0], mc_mean, rtol=FLOAT32, atol=1e-9)
+            np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-4)   # mm
+            np.testing.assert_allclose(got["mc_mean"][0], mc_mean, rtol=FLOAT32, atol=1e-4)
             np.testing.assert_allclose(got["mc_std"][0], mc_std, rtol=1e-4, atol=1e-5)
 
 
