@@ -349,8 +349,8 @@ def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
 
     for delta in (1, 2):
         winner = champion(scores[f"delta_{delta}"], ["convlstm_unet", "simvp"],
-                          ["persistence", "climatology", "linear_trend", "gp_paper",
-                           "gp_product"])
+                          ["persistence", "climatology", "linear_trend", "crop_ensemble",
+                           "gp_paper", "gp_product"])
         holders = [m for m in ("convlstm_unet", "simvp")
                    if "champion" in info["versions"][f"{m}{delta}"]["aliases"]]
         assert holders == ([winner] if winner else [])
@@ -432,8 +432,8 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
     metrics = json.loads((project / "metrics/perception.json").read_text())
     # alpha 3 input days per delta ending 06-10: 06-08..10 (delta 1) and 06-06, 08, 10 (delta 2)
     assert metrics["clouds"] == 4
-    assert sorted(metrics["percentiles"]) == ["2020-06-06", "2020-06-08", "2020-06-09",
-                                              "2020-06-10"]
+    assert sorted(metrics["percentiles"]) == ["2019-06-06", "2019-06-08", "2019-06-09",
+                                              "2019-06-10"]
     assert set(metrics["by_statistic"]) == {"max", "p99.5", "p99", "p95"}
     assert metrics["heightmap"] == metrics["by_statistic"][metrics["statistic"]]
     assert 0 < metrics["heightmap"]["rmse_mm"] < 80
@@ -442,7 +442,7 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
     assert metrics["growth_error_pct"]["p99"] >= 0
     for delta in ("delta_1", "delta_2"):
         forecast = metrics["prediction"][delta]
-        assert forecast["origin"] == "2020-06-10"
+        assert forecast["origin"] == "2019-06-10"
         for model in ("convlstm_unet", "simvp"):
             for source in ("point_cloud", "synthetic"):
                 scores = forecast[model][source]
@@ -650,7 +650,7 @@ def test_the_season_compares_every_schedule_over_the_test_year(project):
                                                    - season["adaptive"]["deployment_days"],
                                                    abs=1e-3)
     series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
-    assert len(series) == 153 and series["date"].iloc[0] == "2020-05-01"
+    assert len(series) == 153 and series["date"].iloc[0] == "2019-05-01"
     assert (series["flown"] > 0).sum() == season["adaptive"]["deployment_days"]
     assert (project / "plots/season/season.png").read_bytes()[:4] == b"\x89PNG"
 
