@@ -15,7 +15,6 @@ from torch import nn
 
 from pasture.gp.forecast import GPForecaster
 from pasture.prediction.baselines import Baseline
-from pasture.prediction.calibration import spread_scales, standardised_errors
 from pasture.prediction.mc_dropout import forecast_field
 from pasture.evaluation.metrics import MetricAccumulator
 from pasture.prediction.sequences import FeatureEncoder, frame_offsets, sequence_starts
@@ -121,20 +120,6 @@ def crop_ensemble_forecasts(ensemble: FrameEnsemble, heights: np.ndarray,
         mean = np.maximum(frames[alpha - 1][None] + change[:, None, None], 0.0)
         std = np.broadcast_to(spread[:, None, None], mean.shape)
         yield Forecast(int(start), frames[alpha:], mean, std)
-
-
-def spread_calibration(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
-                       days_of_year: np.ndarray, starts: np.ndarray, samples: int, chunk: int,
-                       tiling: Tiling | None, seed: int, max_pixels: int, level: float,
-                       rng: np.random.Generator) -> np.ndarray:
-    """Per-lead spread factors that make the central `level` interval of MC forecasts from
-    `starts` (validation sequences) cover `level` of their errors; `max_pixels` sampled."""
-    per_forecast = max(1, max_pixels // max(len(starts), 1))
-    errors = [standardised_errors(f.mean_mm[None], f.std_mm[None], f.truth_mm[None],
-                                  per_forecast, rng)
-              for f in model_forecasts(module, encoder, heights, days_of_year, starts, samples,
-                                       chunk, tiling, seed)]
-    return spread_scales(errors, level)
 
 
 def score_forecasts_from_inputs(
