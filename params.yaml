@@ -52,7 +52,8 @@ height:
 
 synthesize:
   seed: 20240521
-  grid: {rows: 100, cols: 100, extent_x_m: 10.0, extent_y_m: 10.0}   # rows run along x
+  grid: {rows: 50, cols: 50, extent_x_m: 10.0, extent_y_m: 10.0}     # rows run along x; 0.2 m
+                                  # cells (the paper: 100 x 100, the paper profile)
   bases:                          # the paper's seven bases (centre and length-scale in metres)
     - {centre_m: [5.0, 5.0], length_scale_m: 1.25, amplitude: 4.167, multiplier: 1.2}
     - {centre_m: [3.0, 4.0], length_scale_m: 1.25, amplitude: 4.167, multiplier: 1.8}
@@ -93,7 +94,8 @@ train:
     dropout: 0.1
     climatology_anchor: true      # residual from the shifted-climatology forecast
     level_branch: 128             # field-level MLP beside the convolutions; 0: none (paper)
-    loop: {max_epochs: 14, batches_per_epoch: 16, validation_batches: 4}   # 10x slower/sequence
+    loop: {crop: 12, batch_size: 32, max_epochs: 14, batches_per_epoch: 16,
+           validation_batches: 4}   # 10x slower/sequence: smaller windows and batches
   simvp:
     patch: 4
     hidden: 64
@@ -102,14 +104,16 @@ train:
     dropout: 0.1
     climatology_anchor: true
     level_branch: 128
-    loop: {}
+    loop: {batches_per_epoch: 25, patience: 5}
 
 evaluate:
   mc_samples: 6                   # K stochastic passes per forecast (paper 500)
   mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
                                   # 205 forecasts over 3 test years (a ConvLSTM MC forecast
-                                  # costs ~3 s at K = 6 on 2 cores: bench/evaluate_batching.py)
+                                  # costs ~0.4 s at K = 6 on 2 cores: bench/evaluate_batching.py)
+  gp_every_forecasts: 3           # the GP forecasters forecast from every 3rd of those origins
+                                  # (an exact posterior on the field: ~0.6 s a kernel)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
   calibration: {level: 0.9, forecast_every_days: 20, max_pixels: 200000}   # validation years
   bootstrap_draws: 1000           # intervals and paired tests (blocks of overlapping forecasts)
@@ -211,7 +215,7 @@ gp:                               # the paper's second comparison: a Gaussian pr
                                   # shifted_climatology: the last map moved by its change
   points: 1000                    # training pixels drawn across the alpha input maps (paper 1,000)
   fit:                            # hyperparameters maximise the summed exact marginal likelihood
-    forecasts: 4                  # of this many validation-year windows (one pixel draw each)
+    forecasts: 2                  # of this many validation-year windows (one pixel draw each)
     max_iterations: 200           # L-BFGS-B; not converging is reported in metrics/gp_fit.json
     seed: 3
   comparison:                     # forecaster {dl, gp} x placement, each updated by its own

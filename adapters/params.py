@@ -332,6 +332,8 @@ class EvaluateParams(Section):
     mc_samples: int = Field(ge=2, description="K stochastic passes (paper: 500)")
     mc_chunk: int = Field(ge=1, description="passes batched together (memory)")
     forecast_every_days: int = Field(ge=1, description="test forecast start spacing")
+    gp_every_forecasts: int = Field(ge=1, description="the GP forecasters' share of the test "
+                                    "forecasts: every n-th")
     tiling: TilingParams | None
     calibration: CalibrationParams
     bootstrap_draws: int = Field(ge=100, description="moving-block bootstrap resamples")

@@ -3,6 +3,8 @@
 # default profile on purpose: validation years for early stopping (never the test years), training
 # statistics only, and the climatology conditioning (set sequences.condition: none and
 # climatology_anchor: false for the heights-only input of the paper).
+synthesize:
+  grid: {rows: 100, cols: 100, extent_x_m: 10.0, extent_y_m: 10.0}   # the paper's 0.1 m cells
 train:
   loop:
     crop: 32                      # the paper's 32 x 32 tiles

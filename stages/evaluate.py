@@ -1,6 +1,8 @@
 """Stage `evaluate`: every trained model (with MC dropout uncertainty, raw and calibrated, and
 without), every baseline and every fitted GP forecaster (`gp_<kernel>`, with its own posterior
-spread) on the test years, per delta and lead time.
+spread) on the test years, per delta and lead time. The GP forecasters, whose exact posterior on
+the field is the dearest forecast, forecast from every `evaluate.gp_every_forecasts`-th test
+origin; their entries give their own `n_forecasts`.
 
 Spread calibration is fitted on validation-year forecasts only. Writes metrics/evaluate.json
 (and its headline), the paper's figures, RMSE-by-lead series for `dvc plots`, and one MLflow
@@ -136,12 +138,14 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         # its own sample stream, so the models' calibration and figures draw as before
         samples_for[name] = FigureSamples(map_start, per_forecast,
                                           np.random.default_rng((settings.seed, delta)))
+        gp_starts = test_starts[::settings.gp_every_forecasts]
         for forecast in gp_forecasts(forecaster, climatology, maps.heights, days_of_year,
-                                     test_starts, alpha, delta, settings.seed):
+                                     gp_starts, alpha, delta, settings.seed):
             accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
                                forecast.std_mm[None], [year_of[forecast.start]])
             samples_for[name].add(forecast, forecast.std_mm, per_forecast)
-        scores[name], scored[name] = accumulator.summary(), accumulator
+        scores[name] = accumulator.summary() | {"n_forecasts": int(len(gp_starts))}
+        scored[name] = accumulator
     progress.advance()
     best = min(params.train.models, key=lambda name: scores[name]["rmse"])
     scores["summary"] = headline_intervals(

@@ -21,7 +21,7 @@ def test_committed_params_are_valid_and_complete(defaults):
     params = load_params(REPO_ROOT / "params.yaml")
     # every section a DVC stage declares is present in the file, not only in the schema
     assert set(defaults) == set(Params.model_fields)
-    assert params.synthesize.grid.rows == 100
+    assert (params.synthesize.grid.rows, params.synthesize.grid.cols) == (50, 50)
     assert len(params.synthesize.bases) == 7
 
 
@@ -178,3 +178,5 @@ def test_the_paper_profile_loads_as_params():
     paper = load_profile(REPO_ROOT / "profiles/paper.yaml", REPO_ROOT / "params.yaml")
     assert paper.evaluate.mc_samples == 500
     assert paper.train.convlstm_unet.channels == [32, 64, 128]
+    assert (paper.synthesize.grid.rows, paper.synthesize.grid.cols) == (100, 100)  # 0.1 m
+    assert paper.synthesize.grid.extent_x_m == 10.0

@@ -100,7 +100,8 @@ def trained_like(name: str, dropout: float) -> nn.Module:
     shape = SequenceShape(input_channels=1, future_channels=0, input_steps=3, output_steps=2)
     model = build_model(name, shape, SMALL[name] | {"dropout": dropout})
     with torch.no_grad():  # a non-zero head, so dropout changes the output
-        model.head.weight.normal_(0, 0.5)
+        head = model.head[-1] if isinstance(model.head, nn.Sequential) else model.head
+        head.weight.normal_(0, 0.5)
     return model
 
 
@@ -183,3 +184,23 @@ def test_blended_spread_has_no_seams():
     blended, _ = tiling.blend(mean_windows + 0.01 * offsets, var_windows, rows, cols)
     steps = (blended - smooth_mean).diff(dim=-1).abs().max()
     assert float(steps) < 0.01 * 0.5
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_the_spread_of_a_uniform_field_is_uniform_away_from_its_edges(name):
+    """Channel dropout draws one mask per channel, so on a uniform field every interior pixel
+    sees the same passes: an architecture that treats every position alike (no strided
+    transposed convolution, no pixel shuffle) gives a flat spread map there, where the old
+    decoders printed a lattice into it (ConvLSTM: 2 x 2 dots, SimVP: 4 x 4 blocks)."""
+    torch.manual_seed(3)
+    model = trained_like(name, dropout=0.3)
+    with torch.no_grad():
+        for parameter in model.parameters():
+            parameter.normal_(0, 0.3)
+    inputs, future = torch.ones(1, 3, 1, 64, 64), torch.zeros(1, 2, 0)
+    _, variance = mc_forecast(model, inputs, future, samples=64, chunk=16,
+                              generator=torch.Generator().manual_seed(0))
+    spread = variance.sqrt()[0, :, 24:40, 24:40]
+    assert float(spread.mean()) > 1e-3
+    assert float((spread.amax(dim=(1, 2)) - spread.amin(dim=(1, 2))).max()) < 1e-4 * float(
+        spread.mean())

@@ -24,6 +24,7 @@ from pasture.prediction.layers import (
     broadcast_channels,
     conv_block,
     crop_to,
+    upsampler,
 )
 
 
@@ -77,10 +78,13 @@ class ConvLSTMCell(nn.Module):
         """Unroll `steps` steps from `state`; returns hidden states (B, T, C, H, W) and the last
         (h, c)."""
         terms = self.input_terms(sequence)
+        # unbind, not terms[:, t]: each slice's backward would write a zero tensor of the whole
+        # sequence, so the backward pass would cost O(steps^2)
+        per_step = [None] * steps if terms is None else terms.unbind(1)
         hidden, cell = state
         outputs = []
-        for t in range(steps):
-            hidden, cell = self.step(None if terms is None else terms[:, t], hidden, cell)
+        for term in per_step:
+            hidden, cell = self.step(term, hidden, cell)
             outputs.append(hidden)
         return torch.stack(outputs, dim=1), (hidden, cell)
 
@@ -122,7 +126,7 @@ class ConvLSTMUNet(nn.Module):
             for width in channels
         )
         self.upsamplers = nn.ModuleList(
-            nn.ConvTranspose2d(channels[level], channels[level - 1], 2, stride=2)
+            upsampler(channels[level], channels[level - 1])
             for level in range(len(channels) - 1, 0, -1)
         )
         self.merge_blocks = nn.ModuleList(

@@ -68,6 +68,16 @@ def conv_block(in_channels: int, out_channels: int, kernel: int = 3) -> nn.Seque
     )
 
 
+def upsampler(in_channels: int, out_channels: int, factor: int = 2) -> nn.Sequential:
+    """Bilinear upsampling then a 3 x 3 convolution. A strided transposed convolution gives each
+    position within a factor x factor block its own weights, and with dropout on its input the
+    MC spread shows that block lattice; interpolation first treats every position alike."""
+    return nn.Sequential(
+        nn.Upsample(scale_factor=factor, mode="bilinear", align_corners=False),
+        nn.Conv2d(in_channels, out_channels, 3, padding=1, padding_mode="replicate"),
+    )
+
+
 def broadcast_channels(values: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """(..., C) scalars per frame to (..., C, height, width) constant maps."""
     return values[..., None, None].expand(*values.shape, height, width)

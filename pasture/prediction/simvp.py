@@ -4,6 +4,11 @@ Patches of p x p pixels are folded into channels and the input frames stacked al
 temporal mixing happens in cheap convolutions at 1/p of the resolution (literature: such models
 match or beat ConvLSTMs on smooth physical fields at a fraction of the FLOPs). Channel dropout
 follows every layer but the last, for MC dropout, as in the paper's model.
+
+The decoder interpolates the features back to full resolution (bilinear) before a per-pixel head,
+rather than unfolding channels into patches (pixel shuffle): unfolding gives each position in a
+patch its own weights, so the MC spread showed p x p blocks. Per-pixel detail comes from the
+head, a per-pixel MLP over the interpolated features and that pixel's input frames.
 """
 
 from __future__ import annotations
@@ -70,9 +75,14 @@ class SimVP(nn.Module):
             *(MixingBlock(config.hidden, config.kernel, self.dropout) for _ in range(config.blocks))
         )
         self.refine = conv_block(config.hidden, config.hidden)
-        self.head = nn.Conv2d(config.hidden, config.output_steps * area, 1)
-        nn.init.zeros_(self.head.weight)  # start exactly at the anchor
-        nn.init.zeros_(self.head.bias)
+        self.head = nn.Sequential(   # per pixel: the features there and the input frames
+            nn.Conv2d(config.hidden + config.input_steps * config.input_channels,
+                      config.hidden, 1),
+            nn.GELU(),
+            nn.Conv2d(config.hidden, config.output_steps, 1),
+        )
+        nn.init.zeros_(self.head[-1].weight)  # start exactly at the anchor
+        nn.init.zeros_(self.head[-1].bias)
         self.level = (LevelBranch(config.input_steps, config.output_steps, config.input_channels,
                                   config.future_channels, config.level_branch, config.dropout)
                       if config.level_branch else None)
@@ -93,9 +103,10 @@ class SimVP(nn.Module):
                   future: torch.Tensor) -> torch.Tensor:
         features = self.mixing(self.dropout(stemmed))
         features = self.dropout(self.refine(features))
-        frames = F.pixel_shuffle(self.head(features), self.config.patch)
         height, width = inputs.shape[-2:]
-        change = frames[:, :, :height, :width]
+        upsampled = F.interpolate(features, scale_factor=self.config.patch, mode="bilinear",
+                                  align_corners=False)[..., :height, :width]
+        change = self.head(torch.cat([upsampled, inputs.flatten(1, 2)], dim=1))
         if self.level is not None:
             change = change + self.level(inputs, future)
         return anchor(inputs, future, self.config.climatology_anchor) + change
