@@ -111,7 +111,7 @@ evaluate:
   mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
                                   # 205 forecasts over 3 test years (a ConvLSTM MC forecast
-                                  # costs ~0.4 s at K = 6 on 2 cores: bench/evaluate_batching.py)
+                                  # costs ~0.7 s at K = 6 on 2 cores: bench/evaluate_batching.py)
   gp_every_forecasts: 3           # the GP forecasters forecast from every 3rd of those origins
                                   # (an exact posterior on the field: ~0.6 s a kernel)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
