@@ -22,11 +22,15 @@ run: $(INSTALLED)
 run-paper: $(INSTALLED)  # the paper's full sizes (profiles/paper.yaml) as a DVC experiment; GPU
 	dvc exp run $$(python -m flows.cli profile paper)
 
+# Test files are shared out whole between this many processes (pytest-xdist): the end-to-end
+# file, about half the suite's time, on one, the rest on the other. 0: one process.
+TEST_WORKERS ?= 2
+
 test: $(INSTALLED)
-	python -m pytest
+	python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 test-fast: $(INSTALLED)
-	python -m pytest -m "not slow"
+	python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not slow"
 
 flow: $(INSTALLED)
 	python -m flows.pipeline

@@ -123,8 +123,8 @@ evaluate:
 
 lidar:                            # simulated flights over test-year days
   origin: "07-01"                 # last flown day (MM-DD of the test year): a forecast origin
-  deltas: [1, 4]                  # fly the alpha input days of a forecast per stride (the paper's
-                                  # 15 worlds are delta 4; delta 1 it could not afford)
+  deltas: [4]                     # fly the alpha input days of a forecast per stride: the
+                                  # paper's 15 worlds are delta 4 ([1, 4] adds 11 flights)
   plants: 25000                   # 250 per m^2 on 10 m x 10 m, as the paper
   seed: 5                         # plant positions, yaw, species and blade shapes (all days)
   gap_fraction: 0.15              # canopy gap the blade widths are calibrated to (null: as given)
@@ -170,7 +170,7 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
   ground_sigmas: 4.0              # drop plot points this many perimeter sigmas near the ground
   max_las_scale_m: 0.001          # refuse LAS files quantised coarser than this
   percentiles: [50.0, 75.0, 90.0, 95.0, 99.0, 99.5, 99.9]
-  growth_deltas: [1, 4]           # growth between flights this many days apart
+  growth_deltas: [4, 8]           # growth between flights this many days apart
   prediction:                     # the trained models fed the flights' heightmaps
     mc_samples: 10
     mc_chunk: 4

@@ -34,9 +34,16 @@ from mlflow.pyfunc import PythonModel
 
 class PastureForecaster(PythonModel):
     def load_context(self, context: Any) -> None:
+        """The config now, each program on its first use: loading one costs seconds (the
+        ConvLSTM's unrolled graph), and most callers need only one of the two."""
         self.config = json.loads(Path(context.artifacts["config"]).read_text())
-        self.deterministic = torch.export.load(context.artifacts["deterministic"]).module()
-        self.stochastic = torch.export.load(context.artifacts["mc_dropout"]).module()
+        self.files = {mode: context.artifacts[mode] for mode in ("deterministic", "mc_dropout")}
+        self.programs: dict[str, torch.nn.Module] = {}
+
+    def program(self, mode: str) -> torch.nn.Module:
+        if mode not in self.programs:
+            self.programs[mode] = torch.export.load(self.files[mode]).module()
+        return self.programs[mode]
 
     def encode(self, heights_mm: np.ndarray,
                days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
@@ -69,7 +76,7 @@ class PastureForecaster(PythonModel):
         samples, chunk = int(options["samples"]), max(1, int(options["chunk"]))
         with torch.inference_mode():
             if samples == 0:
-                mean = self.deterministic(inputs, future)
+                mean = self.program("deterministic")(inputs, future)
                 variance = None
             else:
                 mean, variance = self.monte_carlo(inputs, future, samples, chunk,
@@ -88,12 +95,13 @@ class PastureForecaster(PythonModel):
             raise ValueError(f"MC dropout needs at least 2 samples, got {samples}")
         batch = inputs.shape[0]
         count, mean, m2 = 0, None, None
+        stochastic = self.program("mc_dropout")
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             done = 0
             while done < samples:
                 size = min(chunk, samples - done)
-                out = self.stochastic(inputs.repeat(size, 1, 1, 1, 1), future.repeat(size, 1, 1))
+                out = stochastic(inputs.repeat(size, 1, 1, 1, 1), future.repeat(size, 1, 1))
                 drawn = out.unflatten(0, (size, batch)).double()
                 batch_mean = drawn.mean(dim=0)
                 batch_m2 = torch.square(drawn - batch_mean).sum(dim=0)

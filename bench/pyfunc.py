@@ -2,8 +2,10 @@
 
 For each model of `train.models` at the default sizes (seeded weights; training does not change
 the cost) on a rows x cols field with alpha frames: seconds to export and register it
-(`register_forecaster`, a throw-away MLflow store), to load it with `mlflow.pyfunc.load_model`,
-and per forecast, deterministic and with K MC dropout passes, beside the project's
+(`register_forecaster`, a throw-away MLflow store), to load it with `mlflow.pyfunc.load_model`
+(the config only: each exported program loads on its first use, `first_deterministic_s` and
+`first_mc<K>_s`, against `eager_load_s`, loading both up front as the pyfunc first did), and
+per forecast after that, deterministic and with K MC dropout passes, beside the project's
 `forecast_from_inputs` on the same input (ratio = pyfunc / project; the largest difference of
 the means, mm). The last line is one JSON object of these figures.
 Run: `python bench/pyfunc.py [--samples 10] [--size 100]`.
@@ -71,9 +73,13 @@ def main() -> None:
             model, load_s = timed(lambda: mlflow.pyfunc.load_model(
                 f"models:/{registered}/{version}"))
             inputs = {"heights_mm": heights, "days_of_year": days}
+            mc_params = {"samples": samples, "chunk": params.evaluate.mc_chunk}
+            _, first_plain_s = timed(lambda: model.predict(inputs, params={"samples": 0}))
+            _, first_mc_s = timed(lambda: model.predict(inputs, params=mc_params))
+            _, eager_s = timed(lambda: [torch.export.load(path).module() for path in
+                                        model.unwrap_python_model().files.values()])
             plain, plain_s = timed(lambda: model.predict(inputs, params={"samples": 0}))
-            mc, mc_s = timed(lambda: model.predict(
-                inputs, params={"samples": samples, "chunk": params.evaluate.mc_chunk}))
+            mc, mc_s = timed(lambda: model.predict(inputs, params=mc_params))
             (own, _), own_plain_s = timed(lambda: forecast_from_inputs(
                 trained.module, encoder, heights[0], days[0], 0, 1, None))
             _, own_mc_s = timed(lambda: forecast_from_inputs(
@@ -81,12 +87,17 @@ def main() -> None:
                 None, torch.Generator().manual_seed(0)))
             figures[name] = {
                 "register_s": round(export_s, 2), "load_s": round(load_s, 2),
+                "first_deterministic_s": round(first_plain_s, 2),
+                f"first_mc{samples}_s": round(first_mc_s, 2), "eager_load_s": round(eager_s, 2),
                 "deterministic_s": round(plain_s, 3), "project_deterministic_s":
                 round(own_plain_s, 3), "deterministic_ratio": round(plain_s / own_plain_s, 2),
                 f"mc{samples}_s": round(mc_s, 3), f"project_mc{samples}_s": round(own_mc_s, 3),
                 "mc_ratio": round(mc_s / own_mc_s, 2),
                 "max_mean_difference_mm": float(np.abs(plain["mean_mm"][0] - own).max())}
-            print(f"{name}: register {export_s:.1f} s, load {load_s:.1f} s; deterministic "
+            print(f"{name}: register {export_s:.1f} s, load {load_s:.2f} s (both programs "
+                  f"up front: {eager_s:.1f} s; first deterministic forecast {first_plain_s:.1f} "
+                  f"s, first MC {first_mc_s:.1f} s)")
+            print(f"{name}: deterministic "
                   f"{plain_s:.3f} s (project {own_plain_s:.3f} s, x{plain_s / own_plain_s:.2f});"
                   f" K={samples} {mc_s:.2f} s (project {own_mc_s:.2f} s, "
                   f"x{mc_s / own_mc_s:.2f})")

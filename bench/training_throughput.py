@@ -17,6 +17,7 @@ import torch
 from adapters.params import load_params
 from pasture.prediction import convlstm
 from pasture.prediction.registry import MODELS, SequenceShape, build_model
+from pasture.prediction.sequences import FeatureEncoder
 
 
 def sliced_run(self, sequence, state, steps):
@@ -40,10 +41,11 @@ def naive_unroll():
         convlstm.ConvLSTMCell.run = project
 
 
-def sequences_per_second(model, batch: int, crop: int, alpha: int, steps: int) -> float:
-    inputs = torch.randn(batch, alpha, 2, crop, crop)
-    future = torch.randn(batch, alpha, 1)
-    targets = torch.randn(batch, alpha, crop, crop)
+def sequences_per_second(model, shape: SequenceShape, batch: int, crop: int,
+                         steps: int) -> float:
+    inputs = torch.randn(batch, shape.input_steps, shape.input_channels, crop, crop)
+    future = torch.randn(batch, shape.output_steps, shape.future_channels)
+    targets = torch.randn(batch, shape.output_steps, crop, crop)
     optimiser = torch.optim.AdamW(model.parameters(), lr=1e-3)
     model.train()
     for step in range(steps + 1):
@@ -64,18 +66,19 @@ def main() -> None:
     torch.set_num_threads(arguments.threads)
     params = load_params()
     alpha = params.sequences.alpha
-    shape = SequenceShape(2, 1, alpha, alpha)
+    encoder = FeatureEncoder(alpha, 1, 0.0, 1.0, (0.0,) * 365, params.sequences.condition)
+    shape = SequenceShape(encoder.input_channels, encoder.future_channels, alpha, alpha)
     for name in MODELS.names():
         loop = params.train.loop_for(name)
         torch.manual_seed(0)
         model = build_model(name, shape, params.train.hyperparameters(name))
-        rate = sequences_per_second(model, loop.batch_size, loop.crop, alpha, arguments.steps)
+        rate = sequences_per_second(model, shape, loop.batch_size, loop.crop, arguments.steps)
         line = (f"{name}: {rate:.1f} sequences/s (batch {loop.batch_size}, crop {loop.crop}, "
                 f"{loop.batches_per_epoch * loop.max_epochs * loop.batch_size} sequences at most "
                 f"= {loop.batches_per_epoch * loop.max_epochs * loop.batch_size / rate:.0f} s)")
         if name == "convlstm_unet":
             with naive_unroll():
-                naive = sequences_per_second(model, loop.batch_size, loop.crop, alpha,
+                naive = sequences_per_second(model, shape, loop.batch_size, loop.crop,
                                              arguments.steps)
             line += f"; sliced unroll {naive:.1f} sequences/s, ratio {rate / naive:.2f}"
         print(line, flush=True)

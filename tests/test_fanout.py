@@ -33,10 +33,10 @@ def test_map_items_runs_on_any_executor():
 
 
 @pytest.mark.slow
-def test_map_on_task_runner_runs_one_prefect_task_per_item(tmp_path):
+def test_map_on_task_runner_runs_one_prefect_task_per_item(tmp_path, prefect_api):
     env = project_environment(REPO_ROOT, tmp_path / "home")
     (tmp_path / "home").mkdir()
-    env["PREFECT_HOME"] = str(tmp_path / "prefect")
+    env |= {"PREFECT_HOME": str(tmp_path / "prefect"), "PREFECT_API_URL": prefect_api}
     code = ("from prefect.task_runners import ThreadPoolTaskRunner;"
             "from flows.fanout import map_on_task_runner;"
             "from tests.test_fanout import square_and_pid;"

@@ -56,8 +56,10 @@ def test_execution_order_rejects_cycles():
         execution_order({"a": ["b"], "b": ["a"]})
 
 
-def dvc_project(tmp_path: Path, dvc_yaml: str) -> tuple[Path, dict[str, str], Path]:
-    """A git + DVC project of three tiny stages, with its own Prefect home and an empty HOME."""
+def dvc_project(tmp_path: Path, dvc_yaml: str,
+                api: str | None = None) -> tuple[Path, dict[str, str], Path]:
+    """A git + DVC project of three tiny stages, with its own Prefect home and an empty HOME;
+    its flows report to the Prefect server at `api` (None: an ephemeral one, as `make flow`)."""
     project = tmp_path / "project"
     project.mkdir()
     (project / "stage.py").write_text(STAGE)
@@ -67,14 +69,16 @@ def dvc_project(tmp_path: Path, dvc_yaml: str) -> tuple[Path, dict[str, str], Pa
     env = project_environment(REPO_ROOT, home)
     env["PREFECT_HOME"] = str(tmp_path / "prefect")
     env["DVC_SITE_CACHE_DIR"] = str(tmp_path / "dvc-site")
+    if api is not None:
+        env["PREFECT_API_URL"] = api
     for command in (["git", "init", "-q"], [sys.executable, "-m", "dvc", "init", "-q"]):
         subprocess.run(command, cwd=project, env=env, check=True)
     return project, env, home
 
 
 @pytest.mark.slow
-def test_flow_runs_independent_stages_concurrently(tmp_path):
-    project, env, home = dvc_project(tmp_path, DVC_YAML)
+def test_flow_runs_independent_stages_concurrently(tmp_path, prefect_api):
+    project, env, home = dvc_project(tmp_path, DVC_YAML, prefect_api)
     var_tmp = os.stat("/var/tmp").st_mtime_ns
     run_flow = [sys.executable, "-c", "from flows.pipeline import pipeline; "
                 "print('ORDER', pipeline(root='.', parallel=2))"]
@@ -113,9 +117,9 @@ def test_a_failing_stage_fails_the_flow_and_skips_downstream(tmp_path):
 
 
 @pytest.mark.slow
-def test_parallel_one_runs_stages_one_at_a_time(tmp_path):
+def test_parallel_one_runs_stages_one_at_a_time(tmp_path, prefect_api):
     """CPU-bound stages (training) thrash when more run than there are cores to spare."""
-    project, env, home = dvc_project(tmp_path, DVC_YAML)
+    project, env, home = dvc_project(tmp_path, DVC_YAML, prefect_api)
     run_flow = [sys.executable, "-c", "from flows.pipeline import pipeline; "
                 "pipeline(root='.', parallel=1)"]
     result = subprocess.run(run_flow, cwd=project, env=env, capture_output=True, text=True,

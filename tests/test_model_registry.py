@@ -39,7 +39,8 @@ HYPERPARAMETERS = {
               "climatology_anchor": True, "level_branch": 8},
 }
 #: Runs in a fresh interpreter that cannot import the project: its packages are refused and
-#: its folder is off sys.path, as on a machine with only MLflow and torch installed.
+#: its folder is off sys.path, as on a machine with only MLflow and torch installed. Arguments:
+#: the project root, then a model URI, an input .npz and an output .npz per model.
 WITHOUT_PROJECT = """
 import importlib.abc, json, sys
 from pathlib import Path
@@ -51,17 +52,20 @@ class Refuse(importlib.abc.MetaPathFinder):
             raise ModuleNotFoundError(f"{name} is not installed here")
 sys.meta_path.insert(0, Refuse())
 import numpy as np, mlflow
-model = mlflow.pyfunc.load_model(sys.argv[2])
-data = np.load(sys.argv[3])
-inputs = {"heights_mm": data["heights_mm"], "days_of_year": data["days_of_year"]}
-plain = model.predict(inputs, params={"samples": 0})
-mc = model.predict(inputs, params={"samples": 6, "chunk": 4, "seed": 3})
-np.savez(sys.argv[4], mean=plain["mean_mm"], std=plain["std_mm"], mc_mean=mc["mean_mm"],
-         mc_std=mc["std_mm"])
+signatures = []
+for uri, inputs_file, outputs_file in zip(*[iter(sys.argv[2:])] * 3, strict=True):
+    model = mlflow.pyfunc.load_model(uri)
+    data = np.load(inputs_file)
+    inputs = {"heights_mm": data["heights_mm"], "days_of_year": data["days_of_year"]}
+    plain = model.predict(inputs, params={"samples": 0})
+    mc = model.predict(inputs, params={"samples": 6, "chunk": 4, "seed": 3})
+    np.savez(outputs_file, mean=plain["mean_mm"], std=plain["std_mm"], mc_mean=mc["mean_mm"],
+             mc_std=mc["std_mm"])
+    signatures.append(str(model.metadata.signature))
 mine = [m.__name__ for m in list(sys.modules.values())
         if any(str(getattr(m, "__file__", "") or "").startswith(str(repo / d))
                for d in ("pasture", "adapters", "stages", "flows"))]
-print(json.dumps({"project_modules": mine, "signature": str(model.metadata.signature)}))
+print(json.dumps({"project_modules": mine, "signatures": signatures}))
 """
 
 
@@ -113,7 +117,8 @@ def test_a_registered_model_forecasts_through_pyfunc_without_the_project(store, 
     assert result.returncode == 0, result.stderr[-3000:]
     info = json.loads(result.stdout.strip().splitlines()[-1])
     assert info["project_modules"] == []
-    assert "heights_mm" in info["signature"] and "samples" in info["signature"]
+    ((signature,),) = [info["signatures"]]
+    assert "heights_mm" in signature and "samples" in signature
     out = np.load(store / "outputs.npz")
     for b in range(2):
         mean, _ = forecast_from_inputs(trained.module, trained.encoder, batch[b],

@@ -10,7 +10,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import textwrap
@@ -325,12 +324,6 @@ def test_a_run_killed_at_any_step_and_run_again_ends_as_an_uninterrupted_run(pro
     assert (by_pasture == 1).all(), by_pasture        # each pasture's run logged once
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 def wait_for(check, timeout: float, what: str):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -342,31 +335,20 @@ def wait_for(check, timeout: float, what: str):
 
 
 @pytest.mark.slow
-def test_a_real_prefect_server_serves_the_monitor_on_a_cron_schedule(project, tmp_path):
+def test_a_real_prefect_server_serves_the_monitor_on_a_cron_schedule(project, tmp_path,
+                                                                   prefect_api):
     import httpx
 
     flight_file(inbox(project, "north"), FLIGHT_DAYS[0])
-    port = free_port()
-    api = f"http://127.0.0.1:{port}/api"
+    api = prefect_api
     home = tmp_path / "home"
     home.mkdir()
     env = project_environment(REPO_ROOT, home) | {
         "PREFECT_HOME": str(tmp_path / "prefect"), "PREFECT_API_URL": api,
         "MLFLOW_TRACKING_URI": os.environ["MLFLOW_TRACKING_URI"],
         "PASTURE_MLFLOW_ARTIFACT_ROOT": os.environ["PASTURE_MLFLOW_ARTIFACT_ROOT"]}
-    server = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host",
-                               "127.0.0.1", "--port", str(port)], env=env, cwd=tmp_path,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)
     served = None
     try:
-        def healthy() -> bool:
-            try:
-                return httpx.get(f"{api}/health", timeout=2).status_code == 200
-            except httpx.HTTPError:
-                return False
-
-        wait_for(healthy, 120, "the Prefect server")
         served = subprocess.Popen(
             [sys.executable, "-m", "flows.cli", "monitor", "serve", "--pasture", "north",
              "--cron", "0 6 * * *", "--root", str(project)], env=env, cwd=REPO_ROOT,
@@ -399,13 +381,12 @@ def test_a_real_prefect_server_serves_the_monitor_on_a_cron_schedule(project, tm
             "any_": ["monitor-north"]}}}, timeout=10).json()
         assert artifacts and "## Forecast" in artifacts[0]["data"]
     finally:
-        for process in (served, server):
-            if process is not None:
-                os.killpg(process.pid, signal.SIGTERM)
-                try:
-                    process.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    os.killpg(process.pid, signal.SIGKILL)
+        if served is not None:
+            os.killpg(served.pid, signal.SIGTERM)
+            try:
+                served.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(served.pid, signal.SIGKILL)
     with MonitorStore.open(project / "data" / "monitor" / "north") as store:
         assert store.last_flight_date() == FLIGHT_DAYS[0].isoformat()   # the run changed it
         assert store.forecast(FLIGHT_DAYS[0].isoformat()) is not None

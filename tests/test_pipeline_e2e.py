@@ -56,13 +56,15 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params["train"]["convlstm_unet"].update(channels=[4, 8], level_branch=8, loop={})
     params["train"]["simvp"].update(hidden=8, blocks=1, level_branch=8, loop={})
     params["evaluate"].update(mc_samples=3, mc_chunk=2, forecast_every_days=40,
-                              scatter_pixels=500, tiling={"tile": 16, "stride": 8, "pad": 8})
+                              bootstrap_draws=200, scatter_pixels=500,
+                              tiling={"tile": 16, "stride": 8, "pad": 8})
     params["evaluate"]["calibration"].update(forecast_every_days=60, max_pixels=1000)
     params["lidar"].update(origin="06-10", deltas=[1, 2], plants=3000, ring="mowed",
                            gap_fraction=0.5)
     params["plan"].update(trials=4, mc_samples=3, budget={"days": [2, 3], "per_day": [4, 9]},
                           budget_curve={"per_day": 4, "days": [1, 3], "instances": 2})
     params["lidar"]["sensor"].update(horizontal_beams=64, vertical_beams=4, grid_spacing_m=0.5)
+    params["season"].update(end="07-09", mc_samples=3)   # 70 days, 10 weeks
     params["gp"].update(points=60)
     params["gp"]["fit"].update(forecasts=2)
     params["gp"]["comparison"].update(trials=3, workers=1, dense_check={
@@ -266,6 +268,7 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
     project, env, home = project
     maps = open_heightmaps(project / "data/processed/heightmaps")
     days_of_year = calendar_days(maps.index["date"])
+    arguments, expected = [], []
     for delta in (1, 2):
         start = int(sequence_starts(maps.index, "test", 3, delta)[0])
         frames, days = sequence_frames(maps.heights, days_of_year, start, 3, delta)
@@ -273,24 +276,28 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
         np.savez(inputs, heights_mm=frames[None, :3], days_of_year=days[None])
         for model in ("convlstm_unet", "simvp"):
             outputs = project / f"outputs-{model}-{delta}.npz"
-            result = subprocess.run(
-                [sys.executable, "-c", WITHOUT_PROJECT, str(project),
-                 f"models:/pasture-{model}-delta{delta}/latest", str(inputs), str(outputs)],
-                cwd=project / "data", env=env, capture_output=True, text=True, timeout=300)
-            assert result.returncode == 0, result.stderr[-3000:]
-            assert json.loads(result.stdout.strip().splitlines()[-1])["project_modules"] == []
-            from adapters.model_store import load_trained
+            arguments += [f"models:/pasture-{model}-delta{delta}/latest", str(inputs),
+                          str(outputs)]
+            expected.append((model, delta, frames, days, outputs))
+    result = subprocess.run(   # one interpreter loads all four: its start-up is the dear part
+        [sys.executable, "-c", WITHOUT_PROJECT, str(project), *arguments],
+        cwd=project / "data", env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    info = json.loads(result.stdout.strip().splitlines()[-1])
+    assert info["project_modules"] == [] and len(info["signatures"]) == 4
+    from adapters.model_store import load_trained
 
-            trained = load_trained(project / f"data/models/{model}-delta{delta}")
-            mean, _ = forecast_from_inputs(trained.module, trained.encoder, frames[:3], days,
-                                           0, 1, None)
-            mc_mean, mc_std = forecast_from_inputs(trained.module, trained.encoder, frames[:3],
-                                                   days, 6, 4, None,
-                                                   torch.Generator().manual_seed(3))
-            got = np.load(outputs)
-            np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-4)   # mm
-            np.testing.assert_allclose(got["mc_mean"][0], mc_mean, rtol=FLOAT32, atol=1e-4)
-            np.testing.assert_allclose(got["mc_std"][0], mc_std, rtol=1e-4, atol=1e-5)
+    for model, delta, frames, days, outputs in expected:
+        trained = load_trained(project / f"data/models/{model}-delta{delta}")
+        mean, _ = forecast_from_inputs(trained.module, trained.encoder, frames[:3], days,
+                                       0, 1, None)
+        mc_mean, mc_std = forecast_from_inputs(trained.module, trained.encoder, frames[:3],
+                                               days, 6, 4, None,
+                                               torch.Generator().manual_seed(3))
+        got = np.load(outputs)
+        np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-4)   # mm
+        np.testing.assert_allclose(got["mc_mean"][0], mc_mean, rtol=FLOAT32, atol=1e-4)
+        np.testing.assert_allclose(got["mc_std"][0], mc_std, rtol=1e-4, atol=1e-5)
 
 
 def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
@@ -386,7 +393,7 @@ def test_a_killed_training_resumes_from_its_checkpoint(project):
     params_file = project / "params.yaml"
     original = params_file.read_text()
     params = yaml.safe_load(original)
-    params["train"]["loop"].update(max_epochs=4, batches_per_epoch=400)
+    params["train"]["loop"].update(max_epochs=4, batches_per_epoch=100)
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
     command = [sys.executable, "-m", "stages.train", "--delta", "1", "--model", "simvp"]
     curve = project / "plots/series/train/simvp-delta1.csv"
@@ -464,41 +471,19 @@ def line_perimeter_cloud() -> np.ndarray:
     return np.vstack([plot, line])
 
 
-def write_coarse_las(path: Path) -> None:
-    import laspy
-
-    header = laspy.LasHeader(point_format=0, version="1.2")
-    header.scales = np.full(3, 0.01)
-    header.offsets = np.zeros(3)
-    data = laspy.LasData(header)
-    points = np.random.default_rng(1).uniform(-1, 11, (300, 3))
-    data.x, data.y, data.z = points[:, 0], points[:, 1], points[:, 2]
-    data.write(str(path))
-
-
 def _write_bad(kind: str, folder: Path) -> str:
     from adapters.pointclouds import write_cloud
 
-    inside = np.column_stack([np.random.default_rng(0).uniform(1, 9, (500, 2)),
-                              np.full(500, 0.1)])
-    if kind == "no perimeter":
-        write_cloud(inside, folder / "inside-only.ply")
-        return "inside-only.ply: no perimeter points"
     if kind == "empty":
         write_cloud(np.empty((0, 3)), folder / "empty.las")
         return "empty.las: point cloud is empty"
-    if kind == "nan":
-        inside[7, 2] = np.nan
-        write_cloud(inside, folder / "holes.ply")
-        return "holes.ply: point cloud: 1 points have NaN or infinite coordinates"
-    if kind == "line":
-        write_cloud(line_perimeter_cloud(), folder / "line.laz")
-        return "line.laz: perimeter points: the points lie on one line"
-    write_coarse_las(folder / "coarse.las")
-    return "coarse.las: LAS scale 0.01 m is coarser than the 0.001 m allowed"
+    write_cloud(line_perimeter_cloud(), folder / "line.laz")
+    return "line.laz: perimeter points: the points lie on one line"
 
 
-@pytest.mark.parametrize("kind", ["no perimeter", "empty", "nan", "line", "coarse"])
+# one refusal by the reader and one by the ground fit: each kind's message is a unit test
+# (test_perception_processing, test_pointclouds); here the stage's exit and untouched outputs
+@pytest.mark.parametrize("kind", ["empty", "line"])
 def test_a_bad_cloud_stops_perceive_naming_the_file_and_writes_nothing(project, kind):
     project, env, home = project
     bad = project / f"bad-{kind.replace(' ', '-')}"
@@ -641,8 +626,8 @@ def test_the_season_compares_every_schedule_over_the_test_year(project):
                 "measurements"} <= set(entry), name
         assert 0 < entry["nowcast_rmse_mm"] < 200 and 0 < entry["forecast7_rmse_mm"] < 300
     assert season["every_7_days"]["phases"] == 7
-    assert season["every_7_days"]["deployment_days"] == pytest.approx(153 / 7, abs=1)
-    assert season["adaptive"]["deployment_days"] <= 153 // 7
+    assert season["every_7_days"]["deployment_days"] == pytest.approx(70 / 7, abs=1)
+    assert season["adaptive"]["deployment_days"] <= 70 // 7
     assert season["adaptive"]["measurements"] == 16 * season["adaptive"]["deployment_days"]
     headline = json.loads((project / "metrics/headline/season.json").read_text())
     assert headline["rmse_mm"] == season["adaptive"]["nowcast_rmse_mm"]
@@ -650,7 +635,8 @@ def test_the_season_compares_every_schedule_over_the_test_year(project):
                                                    - season["adaptive"]["deployment_days"],
                                                    abs=1e-3)
     series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
-    assert len(series) == 153 and series["date"].iloc[0] == "2019-05-01"
+    assert len(series) == 70 and series["date"].iloc[0] == "2019-05-01"
+    assert series["date"].iloc[-1] == "2019-07-09"
     assert (series["flown"] > 0).sum() == season["adaptive"]["deployment_days"]
     assert (project / "plots/season/season.png").read_bytes()[:4] == b"\x89PNG"
 
