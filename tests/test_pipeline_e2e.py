@@ -64,6 +64,7 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     params["plan"].update(trials=4, mc_samples=3, budget={"days": [2, 3], "per_day": [4, 9]},
                           budget_curve={"per_day": 4, "days": [1, 3], "instances": 2})
     params["lidar"]["sensor"].update(horizontal_beams=64, vertical_beams=4, grid_spacing_m=0.5)
+    params["perceive"]["growth_deltas"] = [1, 4]     # the flights above: June 6, 8, 9 and 10
     params["season"].update(end="07-09", mc_samples=3)   # 70 days, 10 weeks
     params["gp"].update(points=60)
     params["gp"]["fit"].update(forecasts=2)
