@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -55,7 +56,7 @@ def copy_working_tree(destination: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def prefect_api(tmp_path_factory) -> str:
+def prefect_api(tmp_path_factory) -> Iterator[str]:
     """The API URL of one real Prefect server (`prefect server start`) that the tests running
     flows share: each flow run would otherwise start and stop an ephemeral server of its own
     (20-40 s). The server's home, database included, is a temporary folder."""

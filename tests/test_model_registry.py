@@ -117,7 +117,7 @@ def test_a_registered_model_forecasts_through_pyfunc_without_the_project(store, 
     assert result.returncode == 0, result.stderr[-3000:]
     info = json.loads(result.stdout.strip().splitlines()[-1])
     assert info["project_modules"] == []
-    ((signature,),) = [info["signatures"]]
+    (signature,) = info["signatures"]
     assert "heights_mm" in signature and "samples" in signature
     out = np.load(store / "outputs.npz")
     for b in range(2):

@@ -487,7 +487,7 @@ def _write_bad(kind: str, folder: Path) -> str:
 @pytest.mark.parametrize("kind", ["empty", "line"])
 def test_a_bad_cloud_stops_perceive_naming_the_file_and_writes_nothing(project, kind):
     project, env, home = project
-    bad = project / f"bad-{kind.replace(' ', '-')}"
+    bad = project / f"bad-{kind}"
     bad.mkdir()
     message = _write_bad(kind, bad)
     outputs = [project / "metrics/perception.json",
