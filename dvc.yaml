@@ -149,6 +149,7 @@ stages:
     cmd: python -m stages.train --delta ${item.delta} --model ${item.model}
     deps:
       - data/processed/heightmaps
+      - data/interim/yield.parquet
       - pasture
       - adapters/__init__.py
       - adapters/catalog.py
@@ -163,6 +164,7 @@ stages:
       - stages/__init__.py
       - stages/train.py
     params:
+      - height
       - sequences
       - train.loop
       - train.${item.model}

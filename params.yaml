@@ -70,8 +70,12 @@ synthesize:
 sequences:                        # shared by train and evaluate
   alpha: 15                       # input frames = predicted frames (paper 15)
   deltas: [1, 4]                  # strides in days (paper 1 and 4); one train stage per delta
-  condition: climatology          # climatology: add the training years' day-of-year mean height
-                                  # as a channel; none: heights only, as the paper
+  condition: crop_ensemble        # every model's conditioning (train.<model>.condition may
+                                  # choose its own): climatology adds the training years'
+                                  # day-of-year mean height as a channel; crop_ensemble also
+                                  # gives each predicted frame the crop-model ensemble's forecast
+                                  # from the last input map (mean and spread); none: heights
+                                  # only, as the paper
 
 train:
   models: [convlstm_unet, simvp]  # one train stage per model and delta

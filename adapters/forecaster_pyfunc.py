@@ -5,7 +5,8 @@ on `mlflow.pyfunc.load_model`: it imports only numpy, torch and mlflow, never `p
 network travels as two `torch.export` programs (dropout off, and dropout on for Monte Carlo
 passes) for the field shape it was trained on, and `forecaster.json` carries what turns maps in
 millimetres into the network's tensors and back (normalisation, day-of-year climatology,
-conditioning, alpha, delta). Why `torch.export` rather than `code_paths` or pickling: the
+conditioning and the crop-model ensemble's member growth where the model takes it, alpha,
+delta). Why `torch.export` rather than `code_paths` or pickling: the
 exported graph is the model, so a version keeps loading after the project's code has moved on,
 and no copy of the project's packages lands on a user's `sys.path`.
 
@@ -17,8 +18,8 @@ Params: `samples` Monte Carlo dropout passes (0: one deterministic pass, `std_mm
 `chunk` passes batched together, `seed` of the dropout masks. `std_mm` is the raw MC spread:
 the pipeline's `evaluate` stage records its per-lead calibration on the model version (tag
 `spread_scale`). This encoding and the moment update repeat the project's own
-(`pasture.prediction.sequences.FeatureEncoder`, `pasture.prediction.mc_dropout`) because this
-file must not import the project; a test checks that both give the same forecast.
+(`pasture.prediction.sequences.FeatureEncoder` and `CropPrior`, `pasture.prediction.mc_dropout`)
+because this file must not import the project; a test checks that both give the same forecast.
 """
 
 from __future__ import annotations
@@ -31,6 +32,26 @@ import mlflow
 import numpy as np
 import torch
 from mlflow.pyfunc import PythonModel
+
+def crop_ensemble(prior: dict, origin_mm: np.ndarray, origin_day: np.ndarray,
+                  leads: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The crop-model ensemble's mean and std of field-mean height `leads` days after each
+    origin (`pasture.prediction.sequences.CropPrior.forecast`)."""
+    growth = np.asarray(prior["growth_kg_ha"])
+    dry_matter, height = np.asarray(prior["dry_matter_kg_ha"]), np.asarray(prior["height_mm"])
+    mowing = np.zeros(366, dtype=bool)
+    mowing[prior["mowing_days"]] = True
+    state = np.repeat(np.interp(origin_mm, height, dry_matter)[:, None], len(growth), axis=1)
+    mean, std = np.empty((len(state), len(leads))), np.empty((len(state), len(leads)))
+    for lead in range(1, int(leads.max()) + 1):
+        state = np.maximum(state + growth[:, origin_day + lead - 2].T, 0.0)
+        cut = mowing[(origin_day - 1 + lead) % 365 + 1][:, None]
+        state = np.where(cut, np.minimum(state, prior["residual_kg_ha"]), state)
+        for column in np.flatnonzero(leads == lead):
+            member_heights = np.interp(state, dry_matter, height)
+            mean[:, column], std[:, column] = member_heights.mean(1), member_heights.std(1)
+    return mean, std
+
 
 class PastureForecaster(PythonModel):
     def load_context(self, context: Any) -> None:
@@ -49,13 +70,22 @@ class PastureForecaster(PythonModel):
                days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         config, alpha = self.config, self.config["alpha"]
         mean, std = config["mean_mm"], config["std_mm"]
-        heights = (np.asarray(heights_mm, dtype=np.float64) - mean) / std
+        frames_mm = np.asarray(heights_mm, dtype=np.float64)
+        heights = (frames_mm - mean) / std
         channels = [heights]
         future = np.zeros((days_of_year.shape[0], alpha, 0))
-        if config["condition"] == "climatology":
-            climatology = (np.asarray(config["climatology_mm"])[days_of_year - 1] - mean) / std
+        if config["condition"] != "none":
+            climatology_mm = np.asarray(config["climatology_mm"])[days_of_year - 1]
+            climatology = (climatology_mm - mean) / std
             channels.append(np.broadcast_to(climatology[:, :alpha, None, None], heights.shape))
             future = climatology[:, alpha:, None]
+        if config["condition"] == "crop_ensemble":
+            origin_mm = frames_mm[:, -1].mean(axis=(1, 2))
+            ensemble_mean, spread = crop_ensemble(config["prior"], origin_mm,
+                                                  days_of_year[:, alpha - 1],
+                                                  config["delta"] * np.arange(1, alpha + 1))
+            level = climatology_mm[:, alpha - 1, None] + ensemble_mean - origin_mm[:, None]
+            future = np.stack([(level - mean) / std, spread / std], axis=2)
         inputs = np.stack(channels, axis=2)
         return (torch.from_numpy(inputs.astype(np.float32)),
                 torch.from_numpy(future.astype(np.float32)))

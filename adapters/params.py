@@ -19,7 +19,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from adapters.catalog import PARAMS_FILE
-from pasture.history.height import HEIGHT_RELATIONS
+from pasture.history.height import HEIGHT_RELATIONS, HeightRelation
 from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
 from pasture.history.weather import Repair
 from pasture.perception.processing import GROUND_FITS
@@ -197,6 +197,10 @@ class HeightParams(Section):
             )
         return self
 
+    def build_relation(self) -> HeightRelation:
+        """The chosen height relation with its coefficients."""
+        return HEIGHT_RELATIONS.get(self.relation)(**getattr(self, self.relation).model_dump())
+
 
 # --- synthesize ---------------------------------------------------------------------------------
 class GridParams(Section):
@@ -234,10 +238,14 @@ class SynthesizeParams(Section):
 
 
 # --- prediction ---------------------------------------------------------------------------------
+Condition = Literal["climatology", "crop_ensemble", "none"]
+
+
 class SequenceParams(Section):
     alpha: int = Field(ge=1, le=120, description="input frames = output frames")
     deltas: list[int] = Field(min_length=1, description="strides (days)")
-    condition: Literal["climatology", "none"]
+    condition: Condition = Field(description="every model's conditioning unless its own "
+                                 "train.<model>.condition says otherwise")
 
     @field_validator("deltas")
     @classmethod
@@ -279,6 +287,7 @@ class ConvLSTMUNetParams(Section):
     decoder_layers: int = Field(ge=1)
     dropout: float = Field(ge=0, lt=1)
     climatology_anchor: bool
+    condition: Condition | None = None
     level_branch: int = Field(ge=0, description="field-level MLP width; 0: none")
     loop: LoopOverrides
 
@@ -290,6 +299,7 @@ class SimVPParams(Section):
     kernel: int = Field(ge=1)
     dropout: float = Field(ge=0, lt=1)
     climatology_anchor: bool
+    condition: Condition | None = None
     level_branch: int = Field(ge=0, description="field-level MLP width; 0: none")
     loop: LoopOverrides
 
@@ -301,8 +311,13 @@ class TrainParams(Section):
     simvp: SimVPParams
 
     def hyperparameters(self, model: str) -> dict[str, object]:
-        """The architecture's keyword arguments (`train.<model>` without its `loop`)."""
-        return getattr(self, model).model_dump(exclude={"loop"})
+        """The architecture's keyword arguments (`train.<model>` without its `loop` and
+        `condition`)."""
+        return getattr(self, model).model_dump(exclude={"loop", "condition"})
+
+    def condition_for(self, model: str, default: str) -> str:
+        """The model's own `condition`, else `default` (sequences.condition)."""
+        return getattr(self, model).condition or default
 
     def loop_for(self, model: str) -> LoopParams:
         """train.loop with the model's own overrides applied."""
@@ -674,12 +689,13 @@ class Params(Section):
     tracking: TrackingParams
 
     @model_validator(mode="after")
-    def _anchor_needs_climatology(self) -> Params:
+    def _anchor_needs_a_condition(self) -> Params:
         for model in self.train.models:
             if (getattr(self.train, model).climatology_anchor
-                    and self.sequences.condition != "climatology"):
-                raise ValueError(f"train.{model}.climatology_anchor needs "
-                                 "sequences.condition: climatology")
+                    and self.train.condition_for(model, self.sequences.condition) == "none"):
+                raise ValueError(f"train.{model}.climatology_anchor needs a condition: "
+                                 f"climatology or crop_ensemble (sequences.condition or "
+                                 f"train.{model}.condition)")
         return self
 
     @model_validator(mode="after")

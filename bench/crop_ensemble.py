@@ -25,7 +25,6 @@ from adapters.params import load_params
 from adapters.pcse import load_pcse
 from adapters.tables import parquet_metadata
 from pasture.history.ensemble import GrowthYears
-from pasture.history.height import get_height_relation
 from pasture.history.lingra import simulate_site
 from pasture.prediction.sequences import calendar_days
 
@@ -51,8 +50,7 @@ def main() -> None:
     site_yields = yields[yields["site"] == site]
     leads = params.sequences.alpha * max(params.sequences.deltas)
     config = params.height
-    relation = get_height_relation(config.relation)(
-        **getattr(config, config.relation).model_dump())
+    relation = config.build_relation()
     started = time.perf_counter()
     growth = GrowthYears.from_yields(site_yields)
     years = pd.to_datetime(site_yields["date"]).dt.year.to_numpy()

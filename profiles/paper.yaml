@@ -1,7 +1,7 @@
 # The paper's full sizes, for a GPU machine: `make run-paper` runs `dvc exp run` with every value
 # below set on top of params.yaml (`pasture profile paper` prints the -S arguments). Kept from the
 # default profile on purpose: validation years for early stopping (never the test years), training
-# statistics only, and the climatology conditioning (set sequences.condition: none and
+# statistics only, and the crop-ensemble conditioning (set sequences.condition: none and
 # climatology_anchor: false for the heights-only input of the paper).
 synthesize:
   grid: {rows: 100, cols: 100, extent_x_m: 10.0, extent_y_m: 10.0}   # the paper's 0.1 m cells

@@ -20,7 +20,6 @@ from adapters.stage import run
 from adapters.tables import staged_outputs, write_json, write_parquet
 from pasture.errors import InputError
 from pasture.history.ensemble import GrowthYears
-from pasture.history.height import get_height_relation
 from pasture.prediction.sequences import calendar_days
 
 #: Leads (days) whose errors metrics/crop_ensemble.json reports.
@@ -82,8 +81,7 @@ def main(params: Params) -> None:
     yields = pd.read_parquet(catalog.YIELDS)
     history = pd.read_parquet(catalog.HEIGHT_HISTORY)
     config = params.height
-    relation = get_height_relation(config.relation)(
-        **getattr(config, config.relation).model_dump())
+    relation = config.build_relation()
     leads = params.sequences.alpha * max(params.sequences.deltas)
     growth = {site: GrowthYears.from_yields(site_yields)
               for site, site_yields in yields.groupby("site", sort=True)}

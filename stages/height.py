@@ -12,7 +12,6 @@ from adapters.tables import staged_outputs, write_json, write_parquet
 from pasture.errors import InputError
 from pasture.history.height import (
     day_of_year_statistics,
-    get_height_relation,
     height_history,
     season_summary,
     split_years,
@@ -22,8 +21,7 @@ from pasture.history.height import (
 def main(params: Params) -> None:
     config = params.height
     yields = pd.read_parquet(catalog.YIELDS)
-    relation = get_height_relation(config.relation)(
-        **getattr(config, config.relation).model_dump())
+    relation = config.build_relation()
     try:
         split = split_years(
             yields["year"].unique(), config.split.validation_years, config.split.test_years

@@ -15,6 +15,7 @@ import json
 import sys
 
 import numpy as np
+import pandas as pd
 import torch
 
 from adapters import catalog
@@ -24,8 +25,10 @@ from adapters.params import Params, ParamsError
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_csv, write_json
 from adapters.tracking import dataset_hash, declared_lineage, stage_run
+from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import (
+    CropPrior,
     FeatureEncoder,
     SequenceSampler,
     calendar_days,
@@ -48,6 +51,15 @@ def parse_arguments(argv: list[str], params: Params) -> tuple[int, str]:
     return arguments.delta, arguments.model
 
 
+def member_prior(index: pd.DataFrame, horizon_days: int, params: Params) -> CropPrior:
+    """The crop ensemble of the training years (every site's) as the encoder's prior."""
+    years = pd.to_datetime(index.loc[index["split"] == "train", "date"]).dt.year.unique()
+    growth = [GrowthYears.from_yields(site_yields)
+              for _, site_yields in pd.read_parquet(catalog.YIELDS).groupby("site", sort=True)]
+    return crop_prior(growth, sorted(int(year) for year in years), horizon_days,
+                      params.height.build_relation())
+
+
 def main(params: Params, argv: list[str] | None = None) -> None:
     delta, name = parse_arguments(sys.argv[1:] if argv is None else argv, params)
     loop, sequences = params.train.loop_for(name), params.sequences
@@ -55,7 +67,10 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     index = maps.index
     days_of_year = calendar_days(index["date"])
-    encoder = FeatureEncoder.fit(maps.heights, index, sequences.alpha, delta, sequences.condition)
+    condition = params.train.condition_for(name, sequences.condition)
+    encoder = FeatureEncoder.fit(maps.heights, index, sequences.alpha, delta, condition,
+                                 member_prior(index, sequences.alpha * delta, params)
+                                 if condition == "crop_ensemble" else None)
     samplers = {
         split: SequenceSampler(maps.heights, days_of_year,
                                sequence_starts(index, split, sequences.alpha, delta), encoder,
@@ -71,6 +86,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
                             if key not in ("crop", "threads")})
     data_hash = dataset_hash(catalog.LOCK_FILE, catalog.HEIGHTMAPS)
     logged = {"model": name, "delta": delta, "sequences": sequences.model_dump(),
+              "condition": condition,
               "loop": loop.model_dump(), "hyperparameters": hyperparameters}
     fingerprint = hashlib.sha256(
         json.dumps({**logged, "data": data_hash}, sort_keys=True).encode()).hexdigest()

@@ -15,8 +15,11 @@ from pasture.evaluation.bootstrap import (
 )
 from pasture.evaluation.forecasts import FrameEnsemble, crop_ensemble_forecasts
 from pasture.evaluation.metrics import MetricAccumulator, rank_correlation
-from pasture.history.ensemble import GrowthYears
+from pasture.history.ensemble import GrowthYears, crop_prior
+from pasture.history.height import AgPastureHeight
 from pasture.prediction.calibration import CalibrationFit, spread_scales, standardised_errors
+from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.sequences import FeatureEncoder
 
 
 def yields_table(daily_growth: dict[int, float], mowing=((5, 15),), residual=1000.0,
@@ -81,6 +84,68 @@ def test_the_ensemble_forecast_moves_the_last_map_by_its_change():
     assert forecast.truth_mm.shape == (2, 3, 4) and np.all(forecast.std_mm == 2.0)
     with pytest.raises(ValueError, match="reaches 8 days"):
         ensemble.change(0, alpha=3, delta=3)
+
+
+def test_the_prior_from_the_growth_models_own_state_is_the_crop_ensemble_forecast():
+    table = yields_table({2000: 10.0, 2001: 20.0, 2002: 30.0, 2003: 15.0})
+    years = GrowthYears.from_yields(table)
+    relation = AgPastureHeight(25.0, 600.0, 10000.0, 2.8)
+    prior = crop_prior([years], [2000, 2001, 2002], 40, relation)
+    assert prior.growth_kg_ha.shape == (3, 365 + 40) and prior.mowing_days == (135,)
+    origins = np.array([100, 130, 300])
+    state = 500.0 + origins * 15.0                            # 2003's own green DM those days
+    state = np.where(origins >= 135, 1000.0 + (origins - 135) * 15.0, state)
+    leads = np.array([1, 5, 40])
+    mean, std = prior.forecast(relation(state), origins, leads)
+    expected, spread = years.forecast(np.full(3, 2003), origins, 40,
+                                      lambda year: np.array([2000, 2001, 2002]), relation)
+    np.testing.assert_allclose(mean, expected[:, leads - 1], atol=1e-3)
+    np.testing.assert_allclose(std, spread[:, leads - 1], atol=1e-3)
+    with pytest.raises(ValueError, match="leads must lie in 1..40"):
+        prior.forecast(relation(state), origins, np.array([41]))
+
+
+def test_the_prior_leaves_out_members_without_growth_to_the_horizon():
+    years = GrowthYears.from_yields(yields_table({2000: 10.0, 2001: 20.0}, mowing=()))
+    prior = crop_prior([years], [2000, 2001], 10, lambda dm: dm)
+    assert len(prior.growth_kg_ha) == 1                       # 2001's weather ends on day 365
+    assert prior.mowing_days == () and prior.residual_kg_ha == 0.0
+    with pytest.raises(ValueError, match="no member year of \\[2001\\] has growth to a 10-day"):
+        crop_prior([years], [2001], 10, lambda dm: dm)
+
+
+def crop_encoder(prior, delta: int = 2) -> FeatureEncoder:
+    climatology = tuple(60.0 + 30.0 * np.sin(np.arange(365) / 58.0))
+    return FeatureEncoder(3, delta, 80.0, 25.0, climatology, "crop_ensemble", prior)
+
+
+def test_a_crop_ensemble_encoder_anchors_on_the_crop_ensemble_forecast():
+    years = GrowthYears.from_yields(yields_table({2000: 10.0, 2001: 20.0, 2002: 30.0}))
+    relation = AgPastureHeight(25.0, 600.0, 10000.0, 2.8)
+    encoder = crop_encoder(crop_prior([years], [2000, 2001, 2002], 6, relation))
+    rng = np.random.default_rng(0)
+    frames = 60.0 + 20.0 * rng.random((2, 3, 8, 8))
+    days = np.array([[90, 92, 94, 96, 98, 100], [200, 202, 204, 206, 208, 210]])
+    inputs, future = encoder.encode(frames, days)
+    assert inputs.shape == (2, 3, 2, 8, 8) and future.shape == (2, 3, 2)
+    origin = frames[:, -1].mean(axis=(1, 2))
+    mean, spread = encoder.prior.forecast(origin, days[:, 2], np.array([2, 4, 6]))
+    np.testing.assert_allclose(future[..., 1].numpy(), spread / 25.0, rtol=1e-5)
+    # an untrained anchored model (zero head, no level branch) forecasts the last map moved by
+    # the ensemble's mean change from the map's own level: the crop_ensemble forecast
+    for name, extra in (("simvp", {"patch": 2, "hidden": 8, "blocks": 1, "kernel": 3}),
+                        ("convlstm_unet", {"channels": [4, 8], "encoder_layers": 1,
+                                           "decoder_layers": 1})):
+        model = build_model(name, SequenceShape(2, 2, 3, 3),
+                            extra | {"dropout": 0.0, "climatology_anchor": True,
+                                     "level_branch": 0}).eval()
+        forecast = encoder.to_mm(model(inputs, future).detach().double().numpy())
+        expected = frames[:, -1][:, None] + (mean - origin[:, None])[:, :, None, None]
+        np.testing.assert_allclose(forecast, expected, atol=1e-3)
+    again = FeatureEncoder.from_dict(encoder.as_dict())
+    np.testing.assert_array_equal(again.encode(frames, days)[1].numpy(), future.numpy())
+    with pytest.raises(ValueError, match="needed by, and only by, condition 'crop_ensemble'"):
+        crop_encoder(None)
 
 
 def two_part_forecasts(count: int, rng: np.random.Generator, shape=(4, 20, 20)):

@@ -25,7 +25,7 @@ from adapters.model_store import load_trained, save_trained
 from adapters.tracking import configure_tracking
 from pasture.evaluation.forecasts import forecast_from_inputs
 from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder
+from pasture.prediction.sequences import CropPrior, FeatureEncoder
 from tests.conftest import REPO_ROOT
 
 ALPHA, ROWS, COLS = 3, 12, 10
@@ -69,9 +69,18 @@ print(json.dumps({"project_modules": mine, "signatures": signatures}))
 """
 
 
+#: The conditioning each model is registered with here: both encodings are checked.
+CONDITIONS = {"convlstm_unet": "climatology", "simvp": "crop_ensemble"}
+
+
 def trained_folder(tmp_path: Path, name: str, seed: int) -> Path:
     climatology = tuple(60.0 + 30.0 * np.sin(np.arange(365) / 58.0))
-    encoder = FeatureEncoder(ALPHA, 1, 80.0, 25.0, climatology, "climatology")
+    prior = None
+    if CONDITIONS[name] == "crop_ensemble":    # 4 members growing 0..60 kg/ha a day, cut on 190
+        dry_matter = np.linspace(0.0, 8000.0, 513)
+        prior = CropPrior(np.random.default_rng(seed).uniform(0.0, 60.0, (4, 365 + ALPHA)),
+                          (190,), 1500.0, dry_matter, 25.0 + dry_matter / 40.0)
+    encoder = FeatureEncoder(ALPHA, 1, 80.0, 25.0, climatology, CONDITIONS[name], prior)
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, ALPHA, ALPHA)
     torch.manual_seed(seed)
     module = build_model(name, shape, HYPERPARAMETERS[name])

@@ -18,17 +18,20 @@ correction of the rates measured no better on held-out years.
 Works on any yield table (`pasture.history.growth.YIELD_COLUMNS`), LINGRA's or APSIM's: the
 mowing days are the calendar days with a harvest in any member year and the residual is the
 median green dry matter left on them (no harvest column: no mowing is applied).
+
+`crop_prior` packs the training years' growth into the table a forecaster carries to condition
+on the same ensemble (`pasture.prediction.sequences.CropPrior`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from pasture.prediction.sequences import DAYS_IN_YEAR, calendar_days
+from pasture.prediction.sequences import DAYS_IN_YEAR, CropPrior, calendar_days
 
 
 @dataclass(frozen=True)
@@ -108,3 +111,28 @@ class GrowthYears:
                     count > 0, np.sqrt(np.square(spread).sum(axis=1) / np.maximum(count, 1)),
                     np.nan)
         return mean, std
+
+
+def crop_prior(growth: Sequence[GrowthYears], member_years: Sequence[int], horizon_days: int,
+               to_height: Callable[[np.ndarray], np.ndarray]) -> CropPrior:
+    """The members (each site's `member_years`, e.g. the training years) as a `CropPrior` that
+    reaches `horizon_days`: a member whose growth ends before its horizon is left out. The mowing
+    days are those of any site, the residual the sites' median."""
+    rows = []
+    for site in growth:
+        flat = site.growth.reshape(-1)
+        for year in member_years:
+            first = (int(year) - int(site.years[0])) * DAYS_IN_YEAR
+            member = flat[first:first + DAYS_IN_YEAR + horizon_days] if first >= 0 else []
+            if len(member) == DAYS_IN_YEAR + horizon_days and np.isfinite(member).all():
+                rows.append(member)
+    if not rows:
+        raise ValueError(f"no member year of {list(member_years)} has growth to a "
+                         f"{horizon_days}-day horizon")
+    mowed = [site for site in growth if len(site.mowing_days)]
+    top = max(float(np.nanmax(site.green_dm)) for site in growth) * 2.0 + 1.0
+    dry_matter = np.linspace(0.0, top, 2049)
+    return CropPrior(np.stack(rows), tuple(sorted({int(day) for site in mowed
+                                                    for day in site.mowing_days})),
+                     float(np.median([site.residual_kg_ha for site in mowed])) if mowed else 0.0,
+                     dry_matter, np.asarray(to_height(dry_matter), np.float64))

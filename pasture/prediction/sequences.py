@@ -71,13 +71,93 @@ def climatology_table(index: pd.DataFrame, split: str = "train") -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class CropPrior:
+    """The crop-model ensemble (`pasture.history.ensemble`) as a table a forecaster carries:
+    each member year's daily net growth, the mowing calendar and the height relation.
+
+    From any origin (a calendar day and the field-mean height seen that day) it carries the state
+    through every member as the `crop_ensemble` forecast does, but from the measured height
+    rather than the growth model's own state: the measurement is the better estimate of today's
+    sward, and a registered model then needs nothing but its input maps. Built by
+    `pasture.history.ensemble.crop_prior`; reaches `growth_kg_ha.shape[1] - 365` days ahead.
+    """
+
+    growth_kg_ha: np.ndarray      # (members, 365 + horizon): net growth during the day after
+                                  # calendar day d of the member year at column d - 1, running
+                                  # on into the next year
+    mowing_days: tuple[int, ...]  # calendar days (1..365) cut to the residual
+    residual_kg_ha: float
+    dry_matter_kg_ha: np.ndarray  # increasing grid of the height relation ...
+    height_mm: np.ndarray         # ... and its heights (non-decreasing)
+
+    def __post_init__(self) -> None:
+        if self.growth_kg_ha.ndim != 2 or len(self.growth_kg_ha) == 0:
+            raise ValueError("a crop prior needs at least one member's growth")
+        if not np.isfinite(self.growth_kg_ha).all():
+            raise ValueError("a crop prior's member growth must be finite to its horizon")
+        if np.any(np.diff(self.dry_matter_kg_ha) <= 0) or np.any(np.diff(self.height_mm) < 0):
+            raise ValueError("the height relation table must be increasing")
+
+    @property
+    def horizon_days(self) -> int:
+        return self.growth_kg_ha.shape[1] - DAYS_IN_YEAR
+
+    def forecast(self, origin_height_mm: np.ndarray, origin_day: np.ndarray,
+                 leads: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ensemble mean and std (mm) of field-mean height `leads` days (ascending, >= 1) after
+        each origin: (B, L) each. `origin_height_mm` (B,) is the height seen on the origin's
+        calendar day `origin_day` (B,, 1..365)."""
+        leads = np.asarray(leads, dtype=np.int64)
+        if leads.min() < 1 or leads.max() > self.horizon_days:
+            raise ValueError(f"leads must lie in 1..{self.horizon_days} days, got "
+                             f"{leads.min()}..{leads.max()}")
+        origin_day = np.asarray(origin_day, dtype=np.int64)
+        state = np.interp(np.asarray(origin_height_mm, np.float64), self.height_mm,
+                          self.dry_matter_kg_ha)
+        state = np.repeat(state[:, None], len(self.growth_kg_ha), axis=1)  # (B, members)
+        mowing = np.zeros(DAYS_IN_YEAR + 1, dtype=bool)
+        mowing[list(self.mowing_days)] = True
+        mean = np.empty((len(state), len(leads)))
+        std = np.empty_like(mean)
+        reported = {int(lead): column for column, lead in enumerate(leads)}
+        for lead in range(1, int(leads.max()) + 1):
+            state = np.maximum(state + self.growth_kg_ha[:, origin_day + lead - 2].T, 0.0)
+            cut = mowing[(origin_day - 1 + lead) % DAYS_IN_YEAR + 1][:, None]
+            state = np.where(cut, np.minimum(state, self.residual_kg_ha), state)
+            if lead in reported:
+                heights = np.interp(state, self.dry_matter_kg_ha, self.height_mm)
+                mean[:, reported[lead]] = heights.mean(axis=1)
+                std[:, reported[lead]] = heights.std(axis=1)
+        return mean, std
+
+    def as_dict(self) -> dict[str, object]:
+        return {"growth_kg_ha": self.growth_kg_ha.tolist(), "mowing_days": list(self.mowing_days),
+                "residual_kg_ha": self.residual_kg_ha,
+                "dry_matter_kg_ha": self.dry_matter_kg_ha.tolist(),
+                "height_mm": self.height_mm.tolist()}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, object]) -> CropPrior:
+        return cls(np.asarray(values["growth_kg_ha"], np.float64),
+                   tuple(int(day) for day in values["mowing_days"]),
+                   float(values["residual_kg_ha"]),
+                   np.asarray(values["dry_matter_kg_ha"], np.float64),
+                   np.asarray(values["height_mm"], np.float64))
+
+
+@dataclass(frozen=True)
 class FeatureEncoder:
     """Turns frames (mm) and days of year into model tensors and back.
 
-    `condition="climatology"` adds, for every frame, the training-years mean height on its day of
-    year as a constant channel (inputs) or value (future steps): the calendar knowledge a farmer
-    has (mowing dates, seasonal growth) that no 15-frame window shows. `"none"` is the paper's
-    heights-only input.
+    `condition` adds what no 15-frame window shows:
+    - `"climatology"`: for every frame, the training years' mean height on its day of year, as
+      a constant channel (inputs) or value (future steps): the calendar a farmer knows (mowing
+      dates, seasonal growth);
+    - `"crop_ensemble"`: the same input channel; each future step gets the crop-model
+      ensemble's forecast from the last input map (`prior`) instead, as the climatology on the
+      origin day plus the ensemble's mean change to that step (so a climatology anchor becomes
+      the crop-ensemble forecast), and the ensemble's spread;
+    - `"none"`: heights only, as the paper.
     """
 
     alpha: int
@@ -85,11 +165,16 @@ class FeatureEncoder:
     mean_mm: float
     std_mm: float
     climatology_mm: tuple[float, ...]
-    condition: str                       # "climatology" or "none"
+    condition: str                       # "climatology", "crop_ensemble" or "none"
+    prior: CropPrior | None = None       # needed by "crop_ensemble"
+
+    def __post_init__(self) -> None:
+        if (self.condition == "crop_ensemble") != (self.prior is not None):
+            raise ValueError("a crop prior is needed by, and only by, condition 'crop_ensemble'")
 
     @classmethod
     def fit(cls, heights: np.ndarray, index: pd.DataFrame, alpha: int, delta: int,
-            condition: str) -> FeatureEncoder:
+            condition: str, prior: CropPrior | None = None) -> FeatureEncoder:
         """Statistics from the training frames only."""
         train_frames = index.loc[index["split"] == "train", "frame"].to_numpy()
         if len(train_frames) == 0:
@@ -102,15 +187,16 @@ class FeatureEncoder:
             count += values.size
         mean = total / count
         std = float(np.sqrt(max(total_sq / count - mean**2, 1e-12)))
-        return cls(alpha, delta, float(mean), std, tuple(climatology_table(index)), condition)
+        return cls(alpha, delta, float(mean), std, tuple(climatology_table(index)), condition,
+                   prior)
 
     @property
     def input_channels(self) -> int:
-        return 2 if self.condition == "climatology" else 1
+        return 1 if self.condition == "none" else 2
 
     @property
     def future_channels(self) -> int:
-        return 1 if self.condition == "climatology" else 0
+        return {"none": 0, "climatology": 1, "crop_ensemble": 2}[self.condition]
 
     def normalise(self, heights_mm: np.ndarray) -> np.ndarray:
         return (heights_mm - self.mean_mm) / self.std_mm
@@ -122,13 +208,21 @@ class FeatureEncoder:
                days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """input frames (B, alpha, M, N) in mm and the calendar days (B, 2 alpha) of all frames to
         `inputs` (B, alpha, C, M, N) and `future` (B, alpha, C_f), float32."""
-        heights = self.normalise(np.asarray(input_frames_mm, dtype=np.float64))
+        frames_mm = np.asarray(input_frames_mm, dtype=np.float64)
+        heights = self.normalise(frames_mm)
         channels = [heights]
         future = np.zeros((*days_of_year.shape[:1], self.alpha, 0))
-        if self.condition == "climatology":
-            clim = self.normalise(np.asarray(self.climatology_mm)[days_of_year - 1])
+        if self.condition != "none":
+            clim_mm = np.asarray(self.climatology_mm)[days_of_year - 1]
+            clim = self.normalise(clim_mm)
             channels.append(np.broadcast_to(clim[:, : self.alpha, None, None], heights.shape))
             future = clim[:, self.alpha:, None]
+        if self.prior is not None:
+            origin_mm = frames_mm[:, -1].mean(axis=(1, 2))
+            mean, spread = self.prior.forecast(origin_mm, days_of_year[:, self.alpha - 1],
+                                               self.delta * np.arange(1, self.alpha + 1))
+            level = clim_mm[:, self.alpha - 1, None] + mean - origin_mm[:, None]
+            future = np.stack([self.normalise(level), spread / self.std_mm], axis=2)
         inputs = np.stack(channels, axis=2)
         return (torch.from_numpy(inputs.astype(np.float32)),
                 torch.from_numpy(future.astype(np.float32)))
@@ -136,13 +230,15 @@ class FeatureEncoder:
     def as_dict(self) -> dict[str, object]:
         return {"alpha": self.alpha, "delta": self.delta, "mean_mm": self.mean_mm,
                 "std_mm": self.std_mm, "climatology_mm": list(self.climatology_mm),
-                "condition": self.condition}
+                "condition": self.condition,
+                "prior": None if self.prior is None else self.prior.as_dict()}
 
     @classmethod
     def from_dict(cls, values: dict[str, object]) -> FeatureEncoder:
+        prior = values.get("prior")
         return cls(int(values["alpha"]), int(values["delta"]), float(values["mean_mm"]),
                    float(values["std_mm"]), tuple(float(v) for v in values["climatology_mm"]),
-                   str(values["condition"]))
+                   str(values["condition"]), None if prior is None else CropPrior.from_dict(prior))
 
 
 class SequenceSampler:
