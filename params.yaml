@@ -99,7 +99,8 @@ train:
     climatology_anchor: true      # residual from the shifted-climatology forecast
     level_branch: 128             # field-level MLP beside the convolutions; 0: none (paper)
     loop: {crop: 12, batch_size: 32, max_epochs: 14, batches_per_epoch: 16,
-           validation_batches: 4}   # 10x slower/sequence: smaller windows and batches
+           validation_batches: 4, patience: 5}   # 10x slower/sequence: smaller windows
+                                                  # and batches
   simvp:
     patch: 4
     hidden: 64

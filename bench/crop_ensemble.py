@@ -5,7 +5,9 @@ Prints (1) pcse's LINGRA speed in simulated days per second on the project's wea
 (2) the seconds the ensemble takes for every day of every year as origin, every training
 year as member and the longest horizon of `sequences`, and (3) the seconds the naive way would
 take (each origin and member simulated from 1 January to the horizon's end, at the measured
-speed), with the ratio. Needs `data/interim/yield.parquet` and `data/interim/weather.parquet`
+speed), with the ratio, and (4) what the prior adds to a training batch: encoding 64 windows
+of 15 frames with `crop_ensemble` conditioning against `climatology`, milliseconds a batch at
+the longest stride. Needs `data/interim/yield.parquet` and `data/interim/weather.parquet`
 (`dvc repro growth`).
 Run: `python bench/crop_ensemble.py [--years 2]`.
 """
@@ -24,9 +26,9 @@ from adapters import catalog
 from adapters.params import load_params
 from adapters.pcse import load_pcse
 from adapters.tables import parquet_metadata
-from pasture.history.ensemble import GrowthYears
+from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.history.lingra import simulate_site
-from pasture.prediction.sequences import calendar_days
+from pasture.prediction.sequences import FeatureEncoder, calendar_days
 
 
 def main() -> None:
@@ -67,6 +69,24 @@ def main() -> None:
           f"{ensemble_seconds:.2f} s")
     print(f"naive (LINGRA from 1 January per origin and member): {naive_seconds:,.0f} s "
           f"(x{naive_seconds / ensemble_seconds:,.0f} the ensemble's time)")
+    alpha, delta = params.sequences.alpha, max(params.sequences.deltas)
+    prior = crop_prior([growth], members.tolist(), alpha * delta, relation)
+    climatology = tuple(float(h) for h in relation(np.full(365, 2500.0)))
+    rng = np.random.default_rng(0)
+    windows = 60.0 + 40.0 * rng.random((64, alpha, 16, 16))
+    days = rng.integers(1, 366 - 2 * alpha * delta, 64)[:, None] + delta * np.arange(2 * alpha)
+    per_batch = {}
+    for condition in ("climatology", "crop_ensemble"):
+        encoder = FeatureEncoder(alpha, delta, 80.0, 40.0, climatology, condition,
+                                 prior if condition == "crop_ensemble" else None)
+        started = time.perf_counter()
+        for _ in range(50):
+            encoder.encode(windows, days)
+        per_batch[condition] = (time.perf_counter() - started) / 50 * 1000
+    print(f"training batch encode (64 x {alpha} frames of 16 x 16, delta {delta}): "
+          f"crop_ensemble {per_batch['crop_ensemble']:.1f} ms, climatology "
+          f"{per_batch['climatology']:.1f} ms "
+          f"(x{per_batch['crop_ensemble'] / per_batch['climatology']:.2f})")
 
 
 if __name__ == "__main__":

@@ -67,6 +67,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     index = maps.index
     days_of_year = calendar_days(index["date"])
+    years = pd.to_datetime(index["date"]).dt.year.to_numpy()
     condition = params.train.condition_for(name, sequences.condition)
     encoder = FeatureEncoder.fit(maps.heights, index, sequences.alpha, delta, condition,
                                  member_prior(index, sequences.alpha * delta, params)
@@ -74,7 +75,7 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     samplers = {
         split: SequenceSampler(maps.heights, days_of_year,
                                sequence_starts(index, split, sequences.alpha, delta), encoder,
-                               loop.crop)
+                               loop.crop, years if split == "train" else None)
         for split in ("train", "validation")
     }
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, sequences.alpha,

@@ -19,7 +19,7 @@ from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.history.height import AgPastureHeight
 from pasture.prediction.calibration import CalibrationFit, spread_scales, standardised_errors
 from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder
+from pasture.prediction.sequences import FeatureEncoder, SequenceSampler
 
 
 def yields_table(daily_growth: dict[int, float], mowing=((5, 15),), residual=1000.0,
@@ -103,6 +103,16 @@ def test_the_prior_from_the_growth_models_own_state_is_the_crop_ensemble_forecas
     np.testing.assert_allclose(std, spread[:, leads - 1], atol=1e-3)
     with pytest.raises(ValueError, match="leads must lie in 1..40"):
         prior.forecast(relation(state), origins, np.array([41]))
+    # a training origin in a member's own year leaves that member out
+    assert prior.member_years == (2000, 2001, 2002)
+    own, own_spread = prior.forecast(relation(state), origins, leads, np.array([2001] * 3))
+    others, other_spread = years.forecast(np.full(3, 2003), origins, 40,
+                                          lambda year: np.array([2000, 2002]), relation)
+    np.testing.assert_allclose(own, others[:, leads - 1], atol=1e-3)
+    np.testing.assert_allclose(own_spread, other_spread[:, leads - 1], atol=1e-3)
+    single = crop_prior([years], [2000], 40, relation)
+    with pytest.raises(ValueError, match="the crop prior's only member year"):
+        single.forecast(relation(state), origins, leads, np.array([2000] * 3))
 
 
 def test_the_prior_leaves_out_members_without_growth_to_the_horizon():
@@ -144,8 +154,29 @@ def test_a_crop_ensemble_encoder_anchors_on_the_crop_ensemble_forecast():
         np.testing.assert_allclose(forecast, expected, atol=1e-3)
     again = FeatureEncoder.from_dict(encoder.as_dict())
     np.testing.assert_array_equal(again.encode(frames, days)[1].numpy(), future.numpy())
+    # a training sequence's own year is no member of its prior; other years leave it as it is
+    own_year = encoder.encode(frames, days, np.array([2001, 1999]))[1].numpy()
+    assert not np.allclose(own_year[0], future[0].numpy()) and np.array_equal(
+        own_year[1], future[1].numpy())
     with pytest.raises(ValueError, match="needed by, and only by, condition 'crop_ensemble'"):
         crop_encoder(None)
+
+
+def test_a_training_window_gets_the_whole_fields_prior_without_its_own_year():
+    years = GrowthYears.from_yields(yields_table({2000: 10.0, 2001: 20.0, 2002: 30.0}))
+    relation = AgPastureHeight(25.0, 600.0, 10000.0, 2.8)
+    encoder = crop_encoder(crop_prior([years], [2000, 2001, 2002], 6, relation), delta=1)
+    rng = np.random.default_rng(1)
+    heights = 60.0 + 40.0 * rng.random((12, 8, 8))
+    days = np.arange(100, 112)
+    frame_years = np.full(12, 2001)
+    sampler = SequenceSampler(heights, days, np.array([2]), encoder, crop=3, years=frame_years)
+    inputs, future, targets = sampler.batch(np.random.default_rng(0), 4)
+    assert inputs.shape == (4, 3, 2, 3, 3) and targets.shape == (4, 3, 3, 3)
+    whole = encoder.encode(heights[None, 2:5], days[None, 2:8], np.array([2001]))[1]
+    np.testing.assert_allclose(future.numpy(), np.repeat(whole.numpy(), 4, axis=0), rtol=1e-6)
+    assert not np.allclose(encoder.encode(heights[None, 2:5], days[None, 2:8])[1].numpy(),
+                           whole.numpy())
 
 
 def two_part_forecasts(count: int, rng: np.random.Generator, shape=(4, 20, 20)):

@@ -79,7 +79,8 @@ def trained_folder(tmp_path: Path, name: str, seed: int) -> Path:
     if CONDITIONS[name] == "crop_ensemble":    # 4 members growing 0..60 kg/ha a day, cut on 190
         dry_matter = np.linspace(0.0, 8000.0, 513)
         prior = CropPrior(np.random.default_rng(seed).uniform(0.0, 60.0, (4, 365 + ALPHA)),
-                          (190,), 1500.0, dry_matter, 25.0 + dry_matter / 40.0)
+                          (2001, 2002, 2003, 2004), (190,), 1500.0, dry_matter,
+                          25.0 + dry_matter / 40.0)
     encoder = FeatureEncoder(ALPHA, 1, 80.0, 25.0, climatology, CONDITIONS[name], prior)
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, ALPHA, ALPHA)
     torch.manual_seed(seed)

@@ -118,7 +118,7 @@ def crop_prior(growth: Sequence[GrowthYears], member_years: Sequence[int], horiz
     """The members (each site's `member_years`, e.g. the training years) as a `CropPrior` that
     reaches `horizon_days`: a member whose growth ends before its horizon is left out. The mowing
     days are those of any site, the residual the sites' median."""
-    rows = []
+    rows, years = [], []
     for site in growth:
         flat = site.growth.reshape(-1)
         for year in member_years:
@@ -126,13 +126,14 @@ def crop_prior(growth: Sequence[GrowthYears], member_years: Sequence[int], horiz
             member = flat[first:first + DAYS_IN_YEAR + horizon_days] if first >= 0 else []
             if len(member) == DAYS_IN_YEAR + horizon_days and np.isfinite(member).all():
                 rows.append(member)
+                years.append(int(year))
     if not rows:
         raise ValueError(f"no member year of {list(member_years)} has growth to a "
                          f"{horizon_days}-day horizon")
     mowed = [site for site in growth if len(site.mowing_days)]
     top = max(float(np.nanmax(site.green_dm)) for site in growth) * 2.0 + 1.0
     dry_matter = np.linspace(0.0, top, 2049)
-    return CropPrior(np.stack(rows), tuple(sorted({int(day) for site in mowed
+    return CropPrior(np.stack(rows), tuple(years), tuple(sorted({int(day) for site in mowed
                                                     for day in site.mowing_days})),
                      float(np.median([site.residual_kg_ha for site in mowed])) if mowed else 0.0,
                      dry_matter, np.asarray(to_height(dry_matter), np.float64))

@@ -85,6 +85,7 @@ class CropPrior:
     growth_kg_ha: np.ndarray      # (members, 365 + horizon): net growth during the day after
                                   # calendar day d of the member year at column d - 1, running
                                   # on into the next year
+    member_years: tuple[int, ...] # each member's weather year
     mowing_days: tuple[int, ...]  # calendar days (1..365) cut to the residual
     residual_kg_ha: float
     dry_matter_kg_ha: np.ndarray  # increasing grid of the height relation ...
@@ -93,6 +94,8 @@ class CropPrior:
     def __post_init__(self) -> None:
         if self.growth_kg_ha.ndim != 2 or len(self.growth_kg_ha) == 0:
             raise ValueError("a crop prior needs at least one member's growth")
+        if len(self.member_years) != len(self.growth_kg_ha):
+            raise ValueError("a crop prior needs one weather year per member")
         if not np.isfinite(self.growth_kg_ha).all():
             raise ValueError("a crop prior's member growth must be finite to its horizon")
         if np.any(np.diff(self.dry_matter_kg_ha) <= 0) or np.any(np.diff(self.height_mm) < 0):
@@ -103,10 +106,12 @@ class CropPrior:
         return self.growth_kg_ha.shape[1] - DAYS_IN_YEAR
 
     def forecast(self, origin_height_mm: np.ndarray, origin_day: np.ndarray,
-                 leads: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                 leads: np.ndarray, origin_year: np.ndarray | None = None,
+                 ) -> tuple[np.ndarray, np.ndarray]:
         """Ensemble mean and std (mm) of field-mean height `leads` days (ascending, >= 1) after
         each origin: (B, L) each. `origin_height_mm` (B,) is the height seen on the origin's
-        calendar day `origin_day` (B,, 1..365)."""
+        calendar day `origin_day` (B,, 1..365). An origin in a member's own year
+        (`origin_year`, training sequences) leaves that member out: its weather is the truth."""
         leads = np.asarray(leads, dtype=np.int64)
         if leads.min() < 1 or leads.max() > self.horizon_days:
             raise ValueError(f"leads must lie in 1..{self.horizon_days} days, got "
@@ -117,6 +122,13 @@ class CropPrior:
         state = np.repeat(state[:, None], len(self.growth_kg_ha), axis=1)  # (B, members)
         mowing = np.zeros(DAYS_IN_YEAR + 1, dtype=bool)
         mowing[list(self.mowing_days)] = True
+        weight = np.ones(state.shape)
+        if origin_year is not None:
+            weight = (np.asarray(origin_year)[:, None]
+                      != np.asarray(self.member_years)[None, :]).astype(np.float64)
+            if not weight.any(axis=1).all():
+                raise ValueError("an origin's year is the crop prior's only member year")
+        weight /= weight.sum(axis=1, keepdims=True)
         mean = np.empty((len(state), len(leads)))
         std = np.empty_like(mean)
         reported = {int(lead): column for column, lead in enumerate(leads)}
@@ -126,12 +138,15 @@ class CropPrior:
             state = np.where(cut, np.minimum(state, self.residual_kg_ha), state)
             if lead in reported:
                 heights = np.interp(state, self.dry_matter_kg_ha, self.height_mm)
-                mean[:, reported[lead]] = heights.mean(axis=1)
-                std[:, reported[lead]] = heights.std(axis=1)
+                centre = (weight * heights).sum(axis=1)
+                mean[:, reported[lead]] = centre
+                std[:, reported[lead]] = np.sqrt(
+                    (weight * np.square(heights - centre[:, None])).sum(axis=1))
         return mean, std
 
     def as_dict(self) -> dict[str, object]:
-        return {"growth_kg_ha": self.growth_kg_ha.tolist(), "mowing_days": list(self.mowing_days),
+        return {"growth_kg_ha": self.growth_kg_ha.tolist(),
+                "member_years": list(self.member_years), "mowing_days": list(self.mowing_days),
                 "residual_kg_ha": self.residual_kg_ha,
                 "dry_matter_kg_ha": self.dry_matter_kg_ha.tolist(),
                 "height_mm": self.height_mm.tolist()}
@@ -139,6 +154,7 @@ class CropPrior:
     @classmethod
     def from_dict(cls, values: dict[str, object]) -> CropPrior:
         return cls(np.asarray(values["growth_kg_ha"], np.float64),
+                   tuple(int(year) for year in values["member_years"]),
                    tuple(int(day) for day in values["mowing_days"]),
                    float(values["residual_kg_ha"]),
                    np.asarray(values["dry_matter_kg_ha"], np.float64),
@@ -204,10 +220,14 @@ class FeatureEncoder:
     def to_mm(self, values: np.ndarray) -> np.ndarray:
         return values * self.std_mm + self.mean_mm
 
-    def encode(self, input_frames_mm: np.ndarray,
-               days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, input_frames_mm: np.ndarray, days_of_year: np.ndarray,
+               origin_year: np.ndarray | None = None, origin_mm: np.ndarray | None = None,
+               ) -> tuple[torch.Tensor, torch.Tensor]:
         """input frames (B, alpha, M, N) in mm and the calendar days (B, 2 alpha) of all frames to
-        `inputs` (B, alpha, C, M, N) and `future` (B, alpha, C_f), float32."""
+        `inputs` (B, alpha, C, M, N) and `future` (B, alpha, C_f), float32. For training
+        windows only: `origin_year` (B,), whose member the crop prior leaves out, and
+        `origin_mm` (B,), the whole field's mean height on the last input day (default: the
+        frames' own), so a window gets the field's prior as a whole field does."""
         frames_mm = np.asarray(input_frames_mm, dtype=np.float64)
         heights = self.normalise(frames_mm)
         channels = [heights]
@@ -218,9 +238,11 @@ class FeatureEncoder:
             channels.append(np.broadcast_to(clim[:, : self.alpha, None, None], heights.shape))
             future = clim[:, self.alpha:, None]
         if self.prior is not None:
-            origin_mm = frames_mm[:, -1].mean(axis=(1, 2))
+            if origin_mm is None:
+                origin_mm = frames_mm[:, -1].mean(axis=(1, 2))
             mean, spread = self.prior.forecast(origin_mm, days_of_year[:, self.alpha - 1],
-                                               self.delta * np.arange(1, self.alpha + 1))
+                                               self.delta * np.arange(1, self.alpha + 1),
+                                               origin_year)
             level = clim_mm[:, self.alpha - 1, None] + mean - origin_mm[:, None]
             future = np.stack([self.normalise(level), spread / self.std_mm], axis=2)
         inputs = np.stack(channels, axis=2)
@@ -245,11 +267,14 @@ class SequenceSampler:
     """Random (or fixed) sequences, optionally cropped to square windows, as model tensors."""
 
     def __init__(self, heights: np.ndarray, days_of_year: np.ndarray, starts: np.ndarray,
-                 encoder: FeatureEncoder, crop: int | None) -> None:
+                 encoder: FeatureEncoder, crop: int | None,
+                 years: np.ndarray | None = None) -> None:
+        """`years`: the calendar year of every frame, where a sequence's own year must be left
+        out of the crop prior's members (the training split)."""
         if len(starts) == 0:
             raise ValueError("no complete sequences in this split for the chosen alpha and delta")
         self.heights, self.days_of_year, self.starts = heights, days_of_year, starts
-        self.encoder, self.crop = encoder, crop
+        self.encoder, self.crop, self.years = encoder, crop, years
         self.offsets = frame_offsets(encoder.alpha, encoder.delta)
 
     def batch(self, rng: np.random.Generator,
@@ -266,12 +291,18 @@ class SequenceSampler:
             self.heights[frame_row][:, top:top + crop_r, left:left + crop_c]
             for frame_row, top, left in zip(frames, tops, lefts, strict=True)
         ])
-        return self.tensors(windows, self.days_of_year[frames])
+        origins = frames[:, self.encoder.alpha - 1]
+        origin_mm = np.array([np.asarray(self.heights[origin], np.float64).mean()
+                              for origin in origins])
+        origin_year = None if self.years is None else self.years[origins]
+        return self.tensors(windows, self.days_of_year[frames], origin_year, origin_mm)
 
-    def tensors(self, windows_mm: np.ndarray,
-                days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def tensors(self, windows_mm: np.ndarray, days_of_year: np.ndarray,
+                origin_year: np.ndarray | None = None, origin_mm: np.ndarray | None = None,
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         alpha = self.encoder.alpha
-        inputs, future = self.encoder.encode(windows_mm[:, :alpha], days_of_year)
+        inputs, future = self.encoder.encode(windows_mm[:, :alpha], days_of_year, origin_year,
+                                             origin_mm)
         targets = torch.from_numpy(
             self.encoder.normalise(windows_mm[:, alpha:].astype(np.float64)).astype(np.float32))
         return inputs, future, targets
