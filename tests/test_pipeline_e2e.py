@@ -332,7 +332,10 @@ def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
     # DVC rewrote dvc.lock and the metrics before the later runs: the code is still the commit
     assert tags["mlflow.source.git.commit"] == commit and tags["code_changed"] == "false"
     assert tags["dvc.stage"] == "train@2-simvp"
-    assert info["inputs"] == {"data/processed/heightmaps": maps_md5}
+    yields_md5 = next(out["md5"] for out in lock["stages"]["growth"]["outs"]
+                      if out["path"] == "data/interim/yield.parquet")
+    assert info["inputs"] == {"data/processed/heightmaps": maps_md5,
+                              "data/interim/yield.parquet": yields_md5}
     assert info["params"]["sequences.alpha"] == "3" and info["params"]["train.simvp.hidden"] == "8"
     assert info["span_ms"] > 1000                   # opened before the epochs, not after
     assert info["kind"]["mlflow.experimentKind"] == "custom_model_development"

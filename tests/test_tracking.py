@@ -74,8 +74,9 @@ def test_the_lineage_of_a_stage_is_what_dvc_yaml_declares():
     assert set(sections) == {"perceive", "sequences", "train.models", "tracking"}
     inputs, sections = declared_lineage("train", params, REPO_ROOT / "dvc.yaml",
                                         item={"model": "simvp", "delta": 4})
-    assert inputs == [Path("data/processed/heightmaps")]
+    assert inputs == [Path("data/processed/heightmaps"), Path("data/interim/yield.parquet")]
     assert sections["train.simvp"] == params["train"]["simvp"] and "train.loop" in sections
+    assert sections["height"] == params["height"]      # the crop prior's height relation
 
 
 def test_a_stage_run_spans_its_work_and_logs_its_inputs(tmp_path, monkeypatch):
