@@ -275,6 +275,7 @@ stages:
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
+      - adapters/fanout.py
       - adapters/params.py
       - adapters/pointclouds.py
       - adapters/stage.py

@@ -106,10 +106,11 @@ train:
     hidden: 64
     blocks: 4
     kernel: 5
-    dropout: 0.1
+    dropout: 0.2                  # full-field validation RMSE at delta 1 / 4: 13.22 / 21.17 mm
+                                  # (0.1: 13.14 / 21.56; delta 4 overfits after 2 epochs)
     climatology_anchor: true
     level_branch: 128
-    loop: {batches_per_epoch: 25, patience: 5}
+    loop: {patience: 5}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1)
 
 evaluate:
   mc_samples: 6                   # K stochastic passes per forecast (paper 500)
@@ -139,8 +140,10 @@ lidar:                            # simulated flights over test-year days
   tilt_deg: 0.0
   sensor:                         # mode paper: the authors' sensor; mode vlp16: a VLP-16 mounted
     mode: paper                   # pushbroom on a lawnmower path (channels, rotation_hz,
-    horizontal_beams: 512         # azimuth_step_deg, speed_m_s, height_m, lane_spacing_m,
-    vertical_beams: 8             # overshoot_m, noise_m 0.015, ranges)
+    horizontal_beams: 256         # azimuth_step_deg, speed_m_s, height_m, lane_spacing_m,
+    vertical_beams: 8             # overshoot_m, noise_m 0.015, ranges); the paper's 512
+                                  # beams across (paper profile) double the points, not the
+                                  # heightmap's accuracy (~1,100 returns a 0.2 m cell at 512)
     half_fov_deg: 15.0
     grid_spacing_m: 0.3
     height_m: 2.0
@@ -149,6 +152,8 @@ lidar:                            # simulated flights over test-year days
     max_range_m: 100.0
     drop_probability: 0.0
   format: laz                     # laz | las | ply
+  workers: 2                      # flights simulated at once (a plain process pool; each
+                                  # builds and casts its own mesh on one core)
 
 perceive:                         # every LAS/LAZ/PLY in input_dir; your own flights too
   input_dir: data/lidar
@@ -184,7 +189,7 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
 plan:                             # Monte Carlo trials of deployment policies (the paper's set-up)
   model: simvp                    # trained model whose MC-dropout forecast is planned on
   delta: 1                        # its stride; the horizon is its alpha frames
-  trials: 50
+  trials: 25                      # the paper: 50 (paper profile)
   seed: 21
   mc_samples: 10
   policies: [intermittent, intermittent_submodular, heuristic, random, lawnmower]
@@ -247,7 +252,7 @@ season:                           # the closed-loop season (stage `season`): sch
   schedules: [adaptive, heuristic, every_7_days, every_14_days]
   policy: intermittent_submodular # adaptive's planner over each horizon
   robot_noise_mm: 4.0             # each robot's measurement noise
-  mc_samples: 10                  # MC dropout passes of each day's forecast (all schedules
+  mc_samples: 6                   # MC dropout passes of each day's forecast (all schedules
   mc_chunk: 2                     # and phases in one batch), this many passes at a time
   level_share: 0.5                # share of the forecast's error that is one level over the
                                   # field (kriging: the rest decays over plan.update.length_m)

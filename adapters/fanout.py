@@ -8,6 +8,7 @@ data. A Prefect task-runner variant for flows is `flows.fanout.map_on_task_runne
 
 from __future__ import annotations
 
+import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import TypeVar
@@ -18,9 +19,11 @@ Result = TypeVar("Result")
 
 def map_items(function: Callable[[Item], Result], items: Iterable[Item], workers: int = 1,
               executor: Executor | None = None,
-              done: Callable[[], None] | None = None) -> list[Result]:
+              done: Callable[[], None] | None = None, spawn: bool = False) -> list[Result]:
     """`function(item)` for every item, in the items' order; `done()` after each result
-    (in order), e.g. a progress line."""
+    (in order), e.g. a progress line. `spawn`: the local pool starts fresh interpreters rather
+    than forking this one, where this process has started native thread pools (open3d's ray
+    casting) that a forked worker would inherit locked and hang on."""
     def reported(results: Iterable[Result]) -> list[Result]:
         collected = []
         for result in results:
@@ -33,5 +36,6 @@ def map_items(function: Callable[[Item], Result], items: Iterable[Item], workers
         return reported(executor.map(function, items))
     if workers <= 1:
         return reported(function(item) for item in items)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    context = multiprocessing.get_context("spawn") if spawn else None
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         return reported(pool.map(function, items))

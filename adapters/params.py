@@ -415,6 +415,7 @@ class LidarParams(Section):
     tilt_deg: float = Field(ge=0, lt=30)
     sensor: PaperSensorParams | Vlp16SensorParams = Field(discriminator="mode")
     format: Literal["laz", "las", "ply"]
+    workers: int = Field(ge=1, description="flight processes (1: in the stage's own)")
 
     @field_validator("deltas")
     @classmethod

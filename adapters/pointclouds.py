@@ -15,7 +15,9 @@ import datetime
 import multiprocessing
 import re
 import struct
-from concurrent.futures import ProcessPoolExecutor, TimeoutError
+import time
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor, TimeoutError
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -137,11 +139,33 @@ class BoundedReader:
             self._pool = None
 
     def read(self, path: Path, max_scale_m: float, max_points: int) -> Cloud:
+        return self._collect(path, self._submit(path, max_scale_m, max_points))
+
+    def read_ahead(self, paths: list[Path], max_scale_m: float,
+                   max_points: int) -> Iterator[tuple[Path, Cloud]]:
+        """Each file's cloud in order, the next file read while the caller works on this one
+        (the worker then runs beside the caller: two cores busy). Each file keeps its own
+        `timeout_s`, counted from when the worker could start on it."""
+        pending = [(path, self._submit(path, max_scale_m, max_points)) for path in paths[:1]]
+        for position in range(len(paths)):
+            path, (future, submitted) = pending.pop()
+            cloud = self._collect(path, (future, submitted))
+            if position + 1 < len(paths):
+                following = paths[position + 1]
+                pending.append((following, self._submit(following, max_scale_m, max_points)))
+            yield path, cloud
+
+    def _submit(self, path: Path, max_scale_m: float,
+                max_points: int) -> tuple[Future, float]:
         if self._pool is None:
             self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
-        future = self._pool.submit(_read_in_worker, path, max_scale_m, max_points)
+        return (self._pool.submit(_read_in_worker, path, max_scale_m, max_points),
+                time.monotonic())
+
+    def _collect(self, path: Path, submitted: tuple[Future, float]) -> Cloud:
+        future, since = submitted
         try:
-            result = future.result(timeout=self.timeout_s)
+            result = future.result(timeout=max(0.0, since + self.timeout_s - time.monotonic()))
         except TimeoutError:
             self._kill()
             raise InputError(str(path), f"reading took more than {self.timeout_s:g} s "

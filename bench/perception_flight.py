@@ -1,7 +1,7 @@
 """Scene build and `paper`-mode flight over the full 25,000-plant 10 m plot.
 
 Prints seconds and peak memory for building the grass mesh and its ray-casting BVH, for the
-flight (34 x 34 poses x 4,096 beams), the canopy gap fraction, and heightmap errors of the
+flight (34 x 34 poses x the default sensor's beams), the canopy gap fraction, and heightmap errors of the
 processed cloud per statistic against the field. Baseline in the same process: casting the same
 rays at the bare ground plane alone (the cost of the rays without the grass).
 Then a `vlp16` flight (pushbroom, lawnmower lanes 1 m apart at 1 m/s) over the same mesh.
@@ -73,8 +73,6 @@ def main() -> None:
         error = (result.processed_m - field) * 1000
         print(f"paper {statistic!s:>5}: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
               f"{error.mean():6.2f} mm, processing {time.perf_counter() - started:.2f} s")
-
-
     cloth = heightmap_from_cloud(cloud, grid, "max", **(PROCESSING | {"fit": "cloth"}))
     error = (cloth.processed_m - field) * 1000
     print(f"paper   max, cloth ground: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "

@@ -33,8 +33,11 @@ evaluate:
   calibration: {level: 0.9, forecast_every_days: 2, max_pixels: 1000000}
 perceive:
   prediction: {mc_samples: 500, mc_chunk: 50}
+lidar:
+  sensor: {horizontal_beams: 512} # the authors' 512 x 8 beams
 plan:
   model: convlstm_unet            # the paper's network plans
+  trials: 50
   mc_samples: 500
 gp:
   comparison:

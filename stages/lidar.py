@@ -13,18 +13,22 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from adapters import catalog
+from adapters.fanout import map_items
 from adapters.params import Params
 from adapters.pointclouds import write_cloud
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_parquet
 from adapters.tracking import StageRun
 from pasture.errors import InputError
-from pasture.perception.lidar import get_sensor
+from pasture.perception.lidar import Sensor, get_sensor
 from pasture.perception.simulation import SimulatedPasture
 
 
@@ -48,6 +52,28 @@ def flight_days(index: pd.DataFrame, origin: str, deltas: list[int], alpha: int)
     return rows.sort_values("date")
 
 
+@dataclass(frozen=True)
+class FlightJob:
+    """One flight for a worker process: its own generator (seeded by the day) keeps the clouds
+    the same whatever the number of workers."""
+    scene: SimulatedPasture
+    field_m: np.ndarray
+    sensor: Sensor
+    seed: tuple[int, int]
+    path: Path
+    acquired: date
+
+
+def fly_and_write(job: FlightJob) -> tuple[dict[str, object], float]:
+    """Fly the day, write its cloud; the flight's table row and the seconds the flight took."""
+    started = time.perf_counter()
+    flown = job.scene.fly(job.field_m, job.sensor, np.random.default_rng(job.seed))
+    seconds = time.perf_counter() - started
+    write_cloud(flown.points, job.path, acquired=job.acquired)
+    return {"points": len(flown.points), "gap_fraction": flown.gap_fraction,
+            "triangles": flown.triangles}, seconds
+
+
 def main(params: Params, tracked: StageRun) -> None:
     settings = params.lidar
     maps = open_heightmaps(catalog.HEIGHTMAPS)
@@ -66,23 +92,20 @@ def main(params: Params, tracked: StageRun) -> None:
             field_of(int(days["frame"].iloc[-1])))
     except ValueError as exc:
         raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
-    rng = np.random.default_rng(settings.seed)
-    rows, seconds = [], []
     progress = Progress(len(days), "lidar (flights)")
     with staged_outputs() as outputs:
         folder = outputs.path(catalog.LIDAR)
         folder.mkdir()
-        for day in days.itertuples():
-            started = time.perf_counter()
-            flown = scene.fly(field_of(int(day.frame)), sensor, rng)
-            cloud = flown.points
-            seconds.append(time.perf_counter() - started)
-            name = f"{pd.Timestamp(day.date).date()}.{settings.format}"
-            write_cloud(cloud, folder / name, acquired=pd.Timestamp(day.date).date())
-            rows.append({"file": name, "date": pd.Timestamp(day.date), "frame": int(day.frame),
-                         "points": len(cloud), "gap_fraction": flown.gap_fraction,
-                         "triangles": flown.triangles})
-            progress.advance()
+        jobs = [FlightJob(scene, field_of(int(day.frame)), sensor,
+                          (settings.seed, int(day.frame)),
+                          folder / f"{pd.Timestamp(day.date).date()}.{settings.format}",
+                          pd.Timestamp(day.date).date())
+                for day in days.itertuples()]
+        flown = map_items(fly_and_write, jobs, settings.workers, done=progress.advance,
+                          spawn=True)   # the calibration above ran open3d here
+        seconds = [seconds for _, seconds in flown]
+        rows = [{"file": job.path.name, "date": pd.Timestamp(day.date), "frame": int(day.frame)}
+                | row for job, day, (row, _) in zip(jobs, days.itertuples(), flown, strict=True)]
         write_parquet(pd.DataFrame(rows), folder / catalog.FLIGHTS_TABLE)
     print(f"lidar: {len(rows)} flights, {np.mean(seconds):.2f} s each", file=sys.stderr)
     tracked.log_metrics({"flights": len(rows), "seconds_per_flight": float(np.mean(seconds)),

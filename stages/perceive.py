@@ -66,14 +66,14 @@ def main(params: Params, tracked: StageRun) -> None:
     gates = settings.quality.build()
     processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
     middle = len(files) // 2
-    truths, rows, percentile_rows, tilts, seconds = [], [], [], [], []
+    truths, rows, percentile_rows, tilts = [], [], [], []
     quality: dict[str, dict[str, object]] = {}
     placed: Georeference | None = None
     progress = Progress(len(files), "perceive (clouds)")
     with BoundedReader(settings.read_timeout_s) as reader:
-        for position, path in enumerate(files):
-            started = time.perf_counter()
-            cloud = reader.read(path, settings.max_las_scale_m, settings.max_points)
+        began = time.perf_counter()
+        clouds = reader.read_ahead(files, settings.max_las_scale_m, settings.max_points)
+        for position, (path, cloud) in enumerate(clouds):
             georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path))
             if placed is not None and not georeference.same_place(placed):
                 raise InputError(str(path), "its CRS differs from the first flight's; every flight "
@@ -93,7 +93,6 @@ def main(params: Params, tracked: StageRun) -> None:
                                  "perceive.on_bad_flight: flag keeps it)")
             quality[path.name] = asdict(flight.quality) | {"passed": not flight.failures,
                                                            "failed": flight.failures}
-            seconds.append(time.perf_counter() - started)
             tilts.append(flight.quality.tilt_deg)
             for name, result in flight.maps.items():
                 processed[name].append(result.processed_m * 1000)
@@ -110,6 +109,7 @@ def main(params: Params, tracked: StageRun) -> None:
                          "date": flights.loc[path.name, "date"] if known else pd.NaT,
                          "points": len(flight.points), "quality_passed": not flight.failures})
             progress.advance()
+        seconds_per_cloud = (time.perf_counter() - began) / len(files)   # reading overlapped
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]
     by_statistic = {name: heightmap_errors([processed[name][i] for i in scored],
@@ -172,8 +172,8 @@ def main(params: Params, tracked: StageRun) -> None:
         if scored:
             percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
                                      plots / "percentile_tables.png")
-    print(f"perceive: {np.mean(seconds):.2f} s per cloud", file=sys.stderr)
-    tracked.log_metrics(flat_metrics(metrics) | {"seconds_per_cloud": float(np.mean(seconds))})
+    print(f"perceive: {seconds_per_cloud:.2f} s per cloud", file=sys.stderr)
+    tracked.log_metrics(flat_metrics(metrics) | {"seconds_per_cloud": seconds_per_cloud})
     tracked.log_artifacts([catalog.PERCEPTION_METRICS,
                            *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
 

@@ -99,7 +99,7 @@ def test_ray_casting_matches_hand_computed_hits():
 
 
 def test_the_paper_flight_and_its_noise():
-    sensor = paper_sensor()
+    sensor = paper_sensor(horizontal_beams=512)       # the authors' (the paper profile)
     assert beam_directions(sensor).shape == (512 * 8, 3)
     assert len(grid_poses(sensor, 10.0, 10.0)) == 34 * 34
     flat = paper_sensor(horizontal_beams=64, vertical_beams=4, grid_spacing_m=1.0, noise_m=0.004)
@@ -199,3 +199,31 @@ def test_blade_widths_calibrate_to_the_canopy_gap_fraction_asked_for():
     with pytest.raises(ValueError, match="out of reach"):
         calibrate_gap_fraction(field, 2.0, 2.0, plant_layout(2, 2.0, 2.0, 5, seed=1),
                                DEFAULT_SPECIES, 0.1)
+
+
+def test_flights_are_the_same_clouds_whatever_the_number_of_workers(tmp_path):
+    import datetime
+
+    from adapters.fanout import map_items
+    from pasture.perception.simulation import SimulatedPasture
+    from stages.lidar import FlightJob, fly_and_write
+
+    field = np.full((10, 10), 0.08)       # calibrated: open3d has run in this process
+    scene = SimulatedPasture.build(400, 2.0, 2.0, 3, "bare", 0.5, 0.0, 0.03, 0.3, field)
+    sensor = paper_sensor(horizontal_beams=16, vertical_beams=2, grid_spacing_m=0.5)
+
+    def flights(workers: int) -> list[tuple[dict, float]]:
+        folder = tmp_path / f"workers{workers}"
+        folder.mkdir()
+        jobs = [FlightJob(scene, field * scale, sensor, (3, day), folder / f"{day}.laz",
+                          datetime.date(2020, 6, day)) for day, scale in ((1, 1.0), (2, 1.5))]
+        return map_items(fly_and_write, jobs, workers, spawn=True)
+
+    alone, pooled = flights(1), flights(2)
+    assert [row for row, _ in alone] == [row for row, _ in pooled]
+    assert alone[0][0]["points"] > 0 and alone[0][0]["triangles"] > 0
+    for day in (1, 2):
+        assert ((tmp_path / "workers1" / f"{day}.laz").read_bytes()
+                == (tmp_path / "workers2" / f"{day}.laz").read_bytes())
+    assert ((tmp_path / "workers1" / "1.laz").read_bytes()
+            != (tmp_path / "workers1" / "2.laz").read_bytes())   # each day its own flight

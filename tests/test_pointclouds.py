@@ -208,3 +208,24 @@ def test_the_bounded_reader_reads_like_read_cloud_and_stops_a_slow_file(tmp_path
         with pytest.raises(InputError, match=r"plane.laz: reading took more than 0.001 s "
                                              r"\(perceive.read_timeout_s\)"):
             reader.read(path, 0.01, BIG)
+
+
+def test_reading_ahead_gives_every_cloud_in_order_and_names_the_file_that_fails(tmp_path):
+    from adapters.pointclouds import BoundedReader
+
+    rng = np.random.default_rng(4)
+    day = datetime.date(2020, 6, 1)
+    paths = []
+    for count in (500, 700, 900):
+        paths.append(tmp_path / f"{count}.laz")
+        write_cloud(rng.uniform(0, 5, (count, 3)), paths[-1], acquired=day)
+    with BoundedReader(timeout_s=120) as reader:
+        read_ahead = list(reader.read_ahead(paths, 0.001, BIG))
+        assert [path for path, _ in read_ahead] == paths
+        for path, cloud in read_ahead:
+            np.testing.assert_array_equal(cloud.points, read(path, 0.001).points)
+        coarse = DATA / "las" / "plane.laz"            # quantised to 0.01 m: refused
+        clouds = reader.read_ahead([paths[0], coarse, paths[1]], 0.001, BIG)
+        assert next(clouds)[0] == paths[0]
+        with pytest.raises(InputError, match="plane.laz: LAS scale 0.01 m is coarser"):
+            next(clouds)
