@@ -147,12 +147,20 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         scores[name] = accumulator.summary() | {"n_forecasts": int(len(gp_starts))}
         scored[name] = accumulator
     progress.advance()
+    totals = {name: accumulator.forecast_totals() for name, accumulator in scored.items()}
+
+    def intervals(model: str) -> dict[str, object]:
+        return headline_intervals(
+            totals, origin_year, model, list(BASELINES.names()), [CROP_ENSEMBLE],
+            block=-(-alpha * delta // settings.forecast_every_days),
+            draws=settings.bootstrap_draws, rng=np.random.default_rng((settings.seed, delta, 2)))
+
+    for name in params.train.models:       # every model's skill and paired tests, not only
+        tested = intervals(name)             # the champion's
+        scores[name]["against_baselines"] = {key: tested[key] for key in (
+            "best_baseline", "skill", "skill_ci", "p_value")}
     best = min(params.train.models, key=lambda name: scores[name]["rmse"])
-    scores["summary"] = headline_intervals(
-        {name: accumulator.forecast_totals() for name, accumulator in scored.items()},
-        origin_year, best, list(BASELINES.names()), [CROP_ENSEMBLE],
-        block=-(-alpha * delta // settings.forecast_every_days), draws=settings.bootstrap_draws,
-        rng=np.random.default_rng((settings.seed, delta, 2)))
+    scores["summary"] = intervals(best)
     curves = {name: accumulator.calibration_curves() for name, accumulator in scored.items()
               if accumulator.with_uncertainty}
     return (scores | {"n_forecasts": int(len(test_starts)),

@@ -239,6 +239,14 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
             assert low <= summary[key] <= high, key
         assert set(summary["p_value"]) == {summary["best_baseline"], "crop_ensemble"}
         assert all(0 < p <= 1 for p in summary["p_value"].values())
+        for name in ("convlstm_unet", "simvp"):         # each model tested, not only the best
+            tested = delta_scores[name]["against_baselines"]
+            assert set(tested["p_value"]) == {tested["best_baseline"], "crop_ensemble"}
+            assert tested["skill_ci"][0] <= tested["skill"] <= tested["skill_ci"][1]
+            rmse_best = delta_scores[tested["best_baseline"]]["rmse"]
+            assert tested["skill"] == pytest.approx(1 - delta_scores[name]["rmse"] / rmse_best)
+        champion = delta_scores[summary["model"]]["against_baselines"]
+        assert (champion["skill"], champion["p_value"]) == (summary["skill"], summary["p_value"])
     headline = json.loads((project / "metrics/headline/evaluate.json").read_text())
     low, high = headline["ranges_90"]["rmse_mm"]
     assert low <= headline["rmse_mm"] <= high
