@@ -146,13 +146,11 @@ class BoundedReader:
         """Each file's cloud in order, the next file read while the caller works on this one
         (the worker then runs beside the caller: two cores busy). Each file keeps its own
         `timeout_s`, counted from when the worker could start on it."""
-        pending = [(path, self._submit(path, max_scale_m, max_points)) for path in paths[:1]]
-        for position in range(len(paths)):
-            path, (future, submitted) = pending.pop()
-            cloud = self._collect(path, (future, submitted))
+        upcoming = self._submit(paths[0], max_scale_m, max_points) if paths else None
+        for position, path in enumerate(paths):
+            cloud = self._collect(path, upcoming)
             if position + 1 < len(paths):
-                following = paths[position + 1]
-                pending.append((following, self._submit(following, max_scale_m, max_points)))
+                upcoming = self._submit(paths[position + 1], max_scale_m, max_points)
             yield path, cloud
 
     def _submit(self, path: Path, max_scale_m: float,

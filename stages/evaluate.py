@@ -155,12 +155,12 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
             block=-(-alpha * delta // settings.forecast_every_days),
             draws=settings.bootstrap_draws, rng=np.random.default_rng((settings.seed, delta, 2)))
 
-    for name in params.train.models:       # every model's skill and paired tests, not only
-        tested = intervals(name)             # the champion's
-        scores[name]["against_baselines"] = {key: tested[key] for key in (
+    tested = {name: intervals(name) for name in params.train.models}   # every model's, not
+    for name, tests in tested.items():                                  # only the champion's
+        scores[name]["against_baselines"] = {key: tests[key] for key in (
             "best_baseline", "skill", "skill_ci", "p_value")}
     best = min(params.train.models, key=lambda name: scores[name]["rmse"])
-    scores["summary"] = intervals(best)
+    scores["summary"] = tested[best]
     curves = {name: accumulator.calibration_curves() for name, accumulator in scored.items()
               if accumulator.with_uncertainty}
     return (scores | {"n_forecasts": int(len(test_starts)),

@@ -208,7 +208,7 @@ def test_flights_are_the_same_clouds_whatever_the_number_of_workers(tmp_path):
     from pasture.perception.simulation import SimulatedPasture
     from stages.lidar import FlightJob, fly_and_write
 
-    field = np.full((10, 10), 0.08)       # calibrated: open3d has run in this process
+    field = np.full((10, 10), 0.08)       # calibrated, as the stage's scene is
     scene = SimulatedPasture.build(400, 2.0, 2.0, 3, "bare", 0.5, 0.0, 0.03, 0.3, field)
     sensor = paper_sensor(horizontal_beams=16, vertical_beams=2, grid_spacing_m=0.5)
 
