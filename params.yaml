@@ -83,7 +83,10 @@ train:
     seed: 7
     crop: 16                      # training window side in px (paper tiles: 32)
     max_epochs: 40
-    patience: 10                  # early stopping on the validation years (paper 10)
+    patience: 10                  # early stopping on the validation years (paper 10); the
+                                  # models below stop after 3 epochs without a better one: at
+                                  # 5, each better epoch came at most 3 after the one before
+                                  # (plots/series/train), so the same epochs win
     batch_size: 64
     batches_per_epoch: 50
     validation_batches: 8
@@ -99,7 +102,7 @@ train:
     climatology_anchor: true      # residual from the shifted-climatology forecast
     level_branch: 128             # field-level MLP beside the convolutions; 0: none (paper)
     loop: {crop: 12, batch_size: 32, max_epochs: 14, batches_per_epoch: 16,
-           validation_batches: 4, patience: 5}   # 10x slower/sequence: smaller windows
+           validation_batches: 4, patience: 3}   # 10x slower/sequence: smaller windows
                                                   # and batches
   simvp:
     patch: 4
@@ -110,7 +113,7 @@ train:
                                   # (0.1: 13.14 / 21.56; delta 4 overfits after 2 epochs)
     climatology_anchor: true
     level_branch: 128
-    loop: {patience: 5}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1)
+    loop: {patience: 3}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1)
 
 evaluate:
   mc_samples: 6                   # K stochastic passes per forecast (paper 500)
@@ -118,8 +121,10 @@ evaluate:
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
                                   # 205 forecasts over 3 test years (a ConvLSTM MC forecast
                                   # costs ~0.7 s at K = 6 on 2 cores: bench/evaluate_batching.py)
-  gp_every_forecasts: 3           # the GP forecasters forecast from every 3rd of those origins
-                                  # (an exact posterior on the field: ~0.6 s a kernel)
+  gp_every_forecasts: 6           # the GP forecasters forecast from every 6th of those origins
+                                  # (an exact posterior on the field: 0.6 s product, 1.1 s
+                                  # paper; 18 a kernel and stride, 6 a test year: their RMSE
+                                  # is 20-45 mm against the models' 13-22, far past noise)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
   calibration: {level: 0.9, forecast_every_days: 20, max_pixels: 200000}   # validation years
   bootstrap_draws: 1000           # intervals and paired tests (blocks of overlapping forecasts)

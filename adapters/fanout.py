@@ -19,23 +19,32 @@ Result = TypeVar("Result")
 
 def map_items(function: Callable[[Item], Result], items: Iterable[Item], workers: int = 1,
               executor: Executor | None = None,
-              done: Callable[[], None] | None = None, spawn: bool = False) -> list[Result]:
+              done: Callable[[], None] | None = None, spawn: bool = False,
+              cost: Callable[[Item], float] | None = None) -> list[Result]:
     """`function(item)` for every item, in the items' order; `done()` after each result
     (in order), e.g. a progress line. `spawn`: the local pool starts fresh interpreters rather
     than forking this one, where this process has started native thread pools (open3d's ray
-    casting) that a forked worker would inherit locked and hang on."""
+    casting) that a forked worker would inherit locked and hang on. `cost`: an item's expected
+    work; on a pool the dearest go out first (longest-processing-time order), so the last
+    worker left is not the one that drew the largest item late."""
+    items = list(items)
+    order = list(range(len(items)))
+    if cost is not None and (executor is not None or workers > 1):
+        order.sort(key=lambda position: -cost(items[position]))
+
     def reported(results: Iterable[Result]) -> list[Result]:
-        collected = []
-        for result in results:
-            collected.append(result)
+        collected: list[Result | None] = [None] * len(items)
+        for position, result in zip(order, results, strict=True):
+            collected[position] = result
             if done is not None:
                 done()
-        return collected
+        return collected  # type: ignore[return-value]
 
+    queued = [items[position] for position in order]
     if executor is not None:
-        return reported(executor.map(function, items))
+        return reported(executor.map(function, queued))
     if workers <= 1:
-        return reported(function(item) for item in items)
+        return reported(function(item) for item in queued)
     context = multiprocessing.get_context("spawn") if spawn else None
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        return reported(pool.map(function, items))
+        return reported(pool.map(function, queued))

@@ -3,8 +3,9 @@
 MLflow stores this file inside every registered forecast model ("models from code") and runs it
 on `mlflow.pyfunc.load_model`: it imports only numpy, torch and mlflow, never `pasture`. The
 network travels as two `torch.export` programs (dropout off, and dropout on for Monte Carlo
-passes) for the field shape it was trained on, and `forecaster.json` carries what turns maps in
-millimetres into the network's tensors and back (normalisation, day-of-year climatology,
+passes) for the field shape it was trained on and a fixed number of rows a call (a batch runs
+in slices), and `forecaster.json` carries what turns maps in millimetres into the network's
+tensors and back (normalisation, day-of-year climatology,
 conditioning and the crop-model ensemble's member growth where the model takes it, alpha,
 delta). Why `torch.export` rather than `code_paths` or pickling: the
 exported graph is the model, so a version keeps loading after the project's code has moved on,
@@ -66,6 +67,14 @@ class PastureForecaster(PythonModel):
             self.programs[mode] = torch.export.load(self.files[mode]).module()
         return self.programs[mode]
 
+    def call(self, program: torch.nn.Module, inputs: torch.Tensor,
+             future: torch.Tensor) -> torch.Tensor:
+        """`program` over a batch of any size, in slices of the rows it was exported for
+        (versions exported with a free batch size have no `export_batch`: one call)."""
+        rows = self.config.get("export_batch") or len(inputs)
+        return torch.cat([program(inputs[first:first + rows], future[first:first + rows])
+                          for first in range(0, len(inputs), rows)])
+
     def encode(self, heights_mm: np.ndarray,
                days_of_year: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         config, alpha = self.config, self.config["alpha"]
@@ -106,7 +115,7 @@ class PastureForecaster(PythonModel):
         samples, chunk = int(options["samples"]), max(1, int(options["chunk"]))
         with torch.inference_mode():
             if samples == 0:
-                mean = self.program("deterministic")(inputs, future)
+                mean = self.call(self.program("deterministic"), inputs, future)
                 variance = None
             else:
                 mean, variance = self.monte_carlo(inputs, future, samples, chunk,
@@ -131,7 +140,8 @@ class PastureForecaster(PythonModel):
             done = 0
             while done < samples:
                 size = min(chunk, samples - done)
-                out = stochastic(inputs.repeat(size, 1, 1, 1, 1), future.repeat(size, 1, 1))
+                out = self.call(stochastic, inputs.repeat(size, 1, 1, 1, 1),
+                                future.repeat(size, 1, 1))
                 drawn = out.unflatten(0, (size, batch)).double()
                 batch_mean = drawn.mean(dim=0)
                 batch_m2 = torch.square(drawn - batch_mean).sum(dim=0)

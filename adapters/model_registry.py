@@ -40,14 +40,17 @@ def registered_name(model: str, delta: int) -> str:
     return f"pasture-{model}-delta{delta}"
 
 
+#: Forecasts per call of an exported program; the pyfunc runs a larger batch in slices. The
+#: shape is fixed because a free batch size triples the ConvLSTM's export time (17 s against
+#: 6 s) and slows its loading by half, and the field shape is fixed anyway (patch padding and
+#: ceil pooling make the graph depend on it).
+EXPORT_BATCH = 1
+
+
 def _export(module: torch.nn.Module, inputs: torch.Tensor, future: torch.Tensor,
             path: Path) -> None:
-    """`module` as a torch.export program with a free batch size (the field shape fixed:
-    patch padding and ceil pooling make the graph depend on it)."""
-    batch = torch.export.Dim("batch", min=1, max=65536)
-    program = torch.export.export(module, (inputs, future), strict=False,
-                                  dynamic_shapes=({0: batch}, {0: batch}))
-    torch.export.save(program, path)
+    """`module` as a torch.export program for `inputs` and `future` of EXPORT_BATCH rows."""
+    torch.export.save(torch.export.export(module, (inputs, future), strict=False), path)
 
 
 def register_forecaster(trained: TrainedModel, folder: Path, example_mm: np.ndarray,
@@ -62,8 +65,8 @@ def register_forecaster(trained: TrainedModel, folder: Path, example_mm: np.ndar
     encoder, module = trained.encoder, trained.module
     name = registered_name(trained.name, encoder.delta)
     alpha, (rows, cols) = encoder.alpha, example_mm.shape[-2:]
-    pair = np.concatenate([example_mm, example_mm])               # batch 2: kept dynamic
-    inputs, future = encoder.encode(pair, np.concatenate([example_days, example_days]))
+    inputs, future = encoder.encode(example_mm[:1].repeat(EXPORT_BATCH, axis=0),
+                                    example_days[:1].repeat(EXPORT_BATCH, axis=0))
     with tempfile.TemporaryDirectory() as scratch:
         files = {"deterministic": Path(scratch) / "deterministic.pt2",
                  "mc_dropout": Path(scratch) / "mc_dropout.pt2",
@@ -75,7 +78,8 @@ def register_forecaster(trained: TrainedModel, folder: Path, example_mm: np.ndar
         module.eval()
         files["config"].write_text(json.dumps(
             {**encoder.as_dict(), "model": trained.name, "rows": int(rows), "cols": int(cols),
-             "architecture": trained.description, "predict_defaults": PREDICT_DEFAULTS},
+             "architecture": trained.description, "predict_defaults": PREDICT_DEFAULTS,
+             "export_batch": EXPORT_BATCH},
             indent=1, sort_keys=True))
         field = (-1, alpha, int(rows), int(cols))
         signature = ModelSignature(

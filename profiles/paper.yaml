@@ -25,6 +25,7 @@ train:
     hidden: 256
     blocks: 8
     dropout: 0.4
+    loop: {}                      # no per-model shortening
 evaluate:
   mc_samples: 500
   mc_chunk: 50

@@ -56,6 +56,11 @@ class PipelineJob:
     keep_maps: bool = False
 
 
+def picks(job: PipelineJob) -> int:
+    """A trial's plan size, which its cost grows with: the pool starts the largest first."""
+    return job.draw.days * job.draw.per_day
+
+
 def run_job(job: PipelineJob) -> PipelineResult:
     world = worker_world(catalog.TRAINED_MODEL(model=job.model, delta=job.settings.trial.delta),
                          catalog.HEIGHTMAPS)
@@ -157,7 +162,8 @@ def main(params: Params, tracked: StageRun) -> None:
             for d in draws]
     started = time.perf_counter()
     progress = Progress(len(jobs), "gp trials")
-    results = map_items(run_job, jobs, comparison.workers, done=progress.advance)
+    results = map_items(run_job, jobs, comparison.workers, done=progress.advance,
+                        cost=picks)
     timings = {"seconds_all_trials": time.perf_counter() - started}
     table = pd.DataFrame([row for result in results for row in result.rows])
     metrics: dict[str, object] = {"trials": len(draws), "kernel": comparison.kernel,

@@ -52,6 +52,11 @@ class TrialJob:
     keep_maps: bool = False
 
 
+def picks(job: TrialJob) -> int:
+    """A trial's plan size, which its cost grows with: the pool starts the largest first."""
+    return job.draw.days * job.draw.per_day
+
+
 def run_job(job: TrialJob) -> TrialResult:
     world = worker_world(catalog.TRAINED_MODEL(model=job.model, delta=job.settings.delta),
                          catalog.HEIGHTMAPS)
@@ -96,7 +101,7 @@ def main(params: Params, tracked: StageRun) -> None:
              for d in draws[:settings.budget_curve.instances]
              for days in settings.budget_curve.days]
     started = time.perf_counter()
-    results = map_items(run_job, jobs, settings.workers)
+    results = map_items(run_job, jobs, settings.workers, cost=picks)
     timings = {"seconds_all_trials": time.perf_counter() - started}
     trials, curve_results = results[:len(draws)], results[len(draws):]
     timings |= largest_plan_seconds(params, trials[0].mean_mm, trials[0].std_mm,

@@ -32,6 +32,22 @@ def test_map_items_runs_on_any_executor():
         assert [v for v, _ in map_items(square_and_pid, [3, 1], executor=executor)] == [9, 1]
 
 
+def test_map_items_sends_the_dearest_items_first_and_returns_them_in_order():
+    sent: list[int] = []
+
+    def record(item: int) -> int:
+        sent.append(item)
+        return item * 10
+
+    with ThreadPoolExecutor(1) as executor:          # one worker: it runs them as sent
+        results = map_items(record, [2, 7, 1, 5], executor=executor, cost=float)
+    assert sent == [7, 5, 2, 1]
+    assert results == [20, 70, 10, 50]
+    sent.clear()
+    assert map_items(record, [2, 7, 1], cost=float) == [20, 70, 10]   # in-process: as given
+    assert sent == [2, 7, 1]
+
+
 @pytest.mark.slow
 def test_map_on_task_runner_runs_one_prefect_task_per_item(tmp_path, prefect_api):
     env = project_environment(REPO_ROOT, tmp_path / "home")

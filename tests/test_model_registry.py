@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from adapters.model_registry import (
+    EXPORT_BATCH,
     ScoredVersion,
     champion,
     champion_uri,
@@ -135,14 +136,24 @@ def test_a_registered_model_forecasts_through_pyfunc_without_the_project(store, 
                                        batch_days[b], 0, 1, None)
         np.testing.assert_allclose(out["mean"][b], mean, rtol=FLOAT32, atol=0)
         assert np.isnan(out["std"][b]).all()
-    # MC dropout of the batch: the project's batched passes with a generator seeded alike
-    from pasture.prediction.mc_dropout import mc_forecast
+    # MC dropout of the batch: the project's module, dropout on, over the rows in the order the
+    # pyfunc calls its program (passes of 4 then 2, EXPORT_BATCH rows a call), seeded alike
+    from pasture.prediction.mc_dropout import RunningMoments, stochastic_mode
 
     inputs, future = trained.encoder.encode(batch, batch_days)
-    mc_mean, mc_variance = mc_forecast(trained.module, inputs, future, 6, 4,
-                                       torch.Generator().manual_seed(3))
-    expected_mean = np.maximum(trained.encoder.to_mm(mc_mean.double().numpy()), 0.0)
-    expected_std = np.sqrt(mc_variance.double().numpy()) * trained.encoder.std_mm
+    stochastic_mode(trained.module)
+    moments = RunningMoments()
+    with torch.random.fork_rng(devices=[]), torch.inference_mode():
+        torch.manual_seed(3)
+        for size in (4, 2):
+            rows, rows_future = inputs.repeat(size, 1, 1, 1, 1), future.repeat(size, 1, 1)
+            passes = torch.cat([trained.module(rows[first:first + EXPORT_BATCH],
+                                               rows_future[first:first + EXPORT_BATCH])
+                                for first in range(0, len(rows), EXPORT_BATCH)])
+            moments.update(passes.unflatten(0, (size, len(batch))).float())
+    expected_mean = np.maximum(trained.encoder.to_mm(moments.mean.float().double().numpy()),
+                               0.0)
+    expected_std = np.sqrt(moments.variance.float().double().numpy()) * trained.encoder.std_mm
     np.testing.assert_allclose(out["mc_mean"], expected_mean, rtol=FLOAT32, atol=0)
     np.testing.assert_allclose(out["mc_std"], expected_std, rtol=1e-4, atol=1e-5)
     assert (out["mc_std"] > 0).mean() > 0.9

@@ -2,6 +2,7 @@
 # Create .venv (when missing) and install the project with everything it needs.
 # Called by `make setup`; the Makefile has already exported the variables of hermetic.env.
 set -euo pipefail
+UV_VERSION=0.13.15
 cd "$(dirname "$0")/.."
 repo=$(pwd)
 
@@ -21,9 +22,19 @@ command -v "$python" >/dev/null || python=python3
 if [ ! -x .venv/bin/python ]; then
     "$python" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --upgrade pip
-# torch==2.13.0 is pinned in pyproject.toml: on this machine pip takes its CPU wheel from disk.
-.venv/bin/python -m pip install --quiet -e ".[dev]"
+# uv installs the ~250 packages in seconds where pip takes minutes; pip is the fallback where
+# uv cannot be had. uv reads no pip.conf, so pip's local wheel folders are handed to it.
+# torch==2.13.0 is pinned in pyproject.toml: on this machine its CPU wheel lies in /opt/wheels.
+if .venv/bin/python -m pip install --quiet "uv==$UV_VERSION"; then
+    links=()
+    for folder in ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null); do
+        [ -d "$folder" ] && links+=(--find-links "$folder")
+    done
+    .venv/bin/python -m uv pip install --quiet --python .venv/bin/python "${links[@]}" -e ".[dev]"
+else
+    echo "uv $UV_VERSION is not available: installing with pip (a few minutes)" >&2
+    .venv/bin/python -m pip install --quiet -e ".[dev]"
+fi
 
 # `source .venv/bin/activate` also brings the hermetic environment (a block kept at its end).
 marker="# pasture hermetic environment"
