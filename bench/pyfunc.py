@@ -2,7 +2,8 @@
 
 For each model of `train.models` at the default sizes (seeded weights; training does not change
 the cost) on a rows x cols field with alpha frames: seconds to export and register it
-(`register_forecaster`, a throw-away MLflow store), to load it with `mlflow.pyfunc.load_model`
+(`register_forecaster`, a throw-away MLflow store; and the export alone with a free batch
+size against the fixed one it uses), to load it with `mlflow.pyfunc.load_model`
 (the config only: each exported program loads on its first use, `first_deterministic_s` and
 `first_mc<K>_s`, against `eager_load_s`, loading both up front as the pyfunc first did), and
 per forecast after that, deterministic and with K MC dropout passes, beside the project's
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from adapters.model_registry import register_forecaster
+from adapters.model_registry import EXPORT_BATCH, register_forecaster
 from adapters.model_store import load_trained, save_trained
 from adapters.params import load_params
 from adapters.tracking import configure_tracking
@@ -36,6 +37,21 @@ def timed(function):
     started = time.perf_counter()
     value = function()
     return value, time.perf_counter() - started
+
+
+def export_seconds(module: torch.nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
+                   days: np.ndarray) -> tuple[float, float]:
+    """Seconds to export the deterministic program with a free batch size (as versions were
+    first registered) and for the fixed EXPORT_BATCH rows `register_forecaster` now uses."""
+    inputs, future = encoder.encode(heights[:1].repeat(EXPORT_BATCH, axis=0),
+                                    days[:1].repeat(EXPORT_BATCH, axis=0))
+    module.eval()
+    batch = torch.export.Dim("batch", min=1, max=65536)
+    pair = (torch.cat([inputs, inputs]), torch.cat([future, future]))
+    _, free_s = timed(lambda: torch.export.export(module, pair, strict=False,
+                                                  dynamic_shapes=({0: batch}, {0: batch})))
+    _, fixed_s = timed(lambda: torch.export.export(module, (inputs, future), strict=False))
+    return free_s, fixed_s
 
 
 def main() -> None:
@@ -67,6 +83,7 @@ def main() -> None:
             folder = Path(scratch) / name
             save_trained(folder, name, shape, hyper, encoder, module.state_dict(), {})
             trained = load_trained(folder)
+            export_free_s, export_fixed_s = export_seconds(trained.module, encoder, heights, days)
             with mlflow.start_run():
                 (registered, version), export_s = timed(
                     lambda: register_forecaster(trained, folder, heights, days))
@@ -87,6 +104,9 @@ def main() -> None:
                 None, torch.Generator().manual_seed(0)))
             figures[name] = {
                 "register_s": round(export_s, 2), "load_s": round(load_s, 2),
+                "export_free_batch_s": round(export_free_s, 2),
+                "export_fixed_batch_s": round(export_fixed_s, 2),
+                "export_ratio": round(export_free_s / export_fixed_s, 2),
                 "first_deterministic_s": round(first_plain_s, 2),
                 f"first_mc{samples}_s": round(first_mc_s, 2), "eager_load_s": round(eager_s, 2),
                 "deterministic_s": round(plain_s, 3), "project_deterministic_s":
@@ -97,6 +117,9 @@ def main() -> None:
             print(f"{name}: register {export_s:.1f} s, load {load_s:.2f} s (both programs "
                   f"up front: {eager_s:.1f} s; first deterministic forecast {first_plain_s:.1f} "
                   f"s, first MC {first_mc_s:.1f} s)")
+            print(f"{name}: export with a free batch size {export_free_s:.1f} s, with the "
+                  f"fixed one registered {export_fixed_s:.1f} s "
+                  f"(x{export_free_s / export_fixed_s:.2f})")
             print(f"{name}: deterministic "
                   f"{plain_s:.3f} s (project {own_plain_s:.3f} s, x{plain_s / own_plain_s:.2f});"
                   f" K={samples} {mc_s:.2f} s (project {own_mc_s:.2f} s, "

@@ -23,14 +23,17 @@ if [ ! -x .venv/bin/python ]; then
     "$python" -m venv .venv
 fi
 # uv installs the ~250 packages in seconds where pip takes minutes; pip is the fallback where
-# uv cannot be had. uv reads no pip.conf, so pip's local wheel folders are handed to it.
+# uv cannot be had. uv reads no pip.conf, so pip's local wheel folders are handed to it, and it
+# writes no .pyc files unless told (pip does): without them every process compiles torch and
+# mlflow from source where PYTHONDONTWRITEBYTECODE is set, about 10 s a stage.
 # torch==2.13.0 is pinned in pyproject.toml: on this machine its CPU wheel lies in /opt/wheels.
 if .venv/bin/python -m pip install --quiet "uv==$UV_VERSION"; then
     links=()
     for folder in ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null); do
         [ -d "$folder" ] && links+=(--find-links "$folder")
     done
-    .venv/bin/python -m uv pip install --quiet --python .venv/bin/python "${links[@]}" -e ".[dev]"
+    .venv/bin/python -m uv pip install --quiet --compile-bytecode --python .venv/bin/python \
+        "${links[@]}" -e ".[dev]"
 else
     echo "uv $UV_VERSION is not available: installing with pip (a few minutes)" >&2
     .venv/bin/python -m pip install --quiet -e ".[dev]"
