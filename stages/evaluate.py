@@ -2,7 +2,8 @@
 without), every baseline and every fitted GP forecaster (`gp_<kernel>`, with its own posterior
 spread) on the test years, per delta and lead time. The GP forecasters, whose exact posterior on
 the field is the dearest forecast, forecast from every `evaluate.gp_every_forecasts`-th test
-origin; their entries give their own `n_forecasts`.
+origin; their entries give their own `n_forecasts`, and each model's `on_gp_origins` its
+per-lead scores on those same origins, for tables that set the two side by side.
 
 Spread calibration is fitted on validation-year forecasts only. Writes metrics/evaluate.json
 (and its headline), the paper's figures, RMSE-by-lead series for `dvc plots`, and one MLflow
@@ -79,6 +80,8 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
     def field_spread(start: int) -> np.ndarray:
         return ensemble.change(start, alpha, delta)[1]
 
+    gp_starts = test_starts[::settings.gp_every_forecasts]
+    on_gp_origins = set(gp_starts.tolist())
     progress = Progress(len(params.train.models) * 2 + 1, f"evaluate delta {delta} (models)")
     for name in params.train.models:
         trained = load_trained(catalog.TRAINED_MODEL(model=name, delta=delta))
@@ -96,6 +99,7 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         progress.advance()
         raw = MetricAccumulator(alpha, with_uncertainty=True)
         calibrated = MetricAccumulator(alpha, with_uncertainty=True)
+        beside_gp = MetricAccumulator(alpha, with_uncertainty=False)
         samples_for[name] = FigureSamples(map_start, per_forecast, rng)
         for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
                                         days_of_year, test_starts, settings.mc_samples,
@@ -105,6 +109,8 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
             raw.update(forecast.mean_mm[None], forecast.truth_mm[None], forecast.std_mm[None],
                        year)
             calibrated.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None], year)
+            if forecast.start in on_gp_origins:
+                beside_gp.update(forecast.mean_mm[None], forecast.truth_mm[None], labels=year)
             samples_for[name].add(forecast, std, per_forecast)
         deterministic = MetricAccumulator(alpha, with_uncertainty=False)
         for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
@@ -112,8 +118,10 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
             deterministic.update(forecast.mean_mm[None], forecast.truth_mm[None],
                                  labels=[year_of[forecast.start]])
         progress.advance()
-        scores[name] = calibrated.summary() | {"calibration": calibration.as_dict(),
-                                               "spread_scale": [float(s) for s in scales]}
+        scores[name] = calibrated.summary() | {
+            "calibration": calibration.as_dict(), "spread_scale": [float(s) for s in scales],
+            "on_gp_origins": {"by_lead": beside_gp.summary()["by_lead"],
+                              "n_forecasts": int(len(gp_starts))}}
         scored |= {name: calibrated, f"{name}_uncalibrated": raw,
                    f"{name}_no_ue": deterministic}
         scores[f"{name}_uncalibrated"] = raw.summary()
@@ -138,7 +146,6 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         # its own sample stream, so the models' calibration and figures draw as before
         samples_for[name] = FigureSamples(map_start, per_forecast,
                                           np.random.default_rng((settings.seed, delta)))
-        gp_starts = test_starts[::settings.gp_every_forecasts]
         for forecast in gp_forecasts(forecaster, climatology, maps.heights, days_of_year,
                                      gp_starts, alpha, delta, settings.seed):
             accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],

@@ -72,15 +72,18 @@ def steps(alpha: int) -> list[int]:
 
 
 def prediction_table(params: Params) -> dict[str, dict[str, dict[str, float]]]:
-    """Steps 5 and 15 of every DL model and GP at the plan's stride, from evaluate's scores."""
+    """Steps 5 and 15 of every DL model and GP at the plan's stride, from evaluate's scores,
+    all on the GP's origins (the models' `on_gp_origins`), so they share the truth."""
     scores = json.loads(catalog.EVALUATE_METRICS.read_text())[f"delta_{params.plan.delta}"]
-    models = [*params.train.models, *(f"gp_{k}" for k in params.gp.kernels)]
+    by_lead = {model: scores[model]["on_gp_origins"]["by_lead"]
+               for model in params.train.models}
+    by_lead |= {f"gp_{k}": scores[f"gp_{k}"]["by_lead"] for k in params.gp.kernels}
     table = {}
     for step in steps(params.sequences.alpha):
         table[f"alpha_{step}"] = {
-            model: {name: scores[model]["by_lead"][name][step - 1]
+            model: {name: leads[name][step - 1]
                     for name in ("rmse", "mae", "mape", "truth_mean", "prediction_mean")}
-            for model in models}
+            for model, leads in by_lead.items()}
     return table
 
 
@@ -90,8 +93,9 @@ def markdown_tables(metrics: dict, params: Params) -> str:
     gp = f"gp_{params.gp.comparison.kernel}"
     lines = ["# The paper's second comparison, reproduced", "",
              f"Prediction at forecast steps 5 and 15 (test years, stride "
-             f"{params.plan.delta}; DL = {dl}, GP = {gp}): mean true and predicted height, and "
-             "the paper's error (their difference); our RMSE beside it.", "",
+             f"{params.plan.delta}; DL = {dl}, GP = {gp}; both from the GP's forecast origins, "
+             "evaluate.gp_every_forecasts): mean true and predicted height, and the paper's "
+             "error (their difference); our RMSE beside it.", "",
              "| step | source | truth | DL | DL error | DL RMSE | GP | GP error | GP RMSE |",
              "|---|---|---|---|---|---|---|---|---|"]
     for key, rows in metrics["prediction"].items():

@@ -225,6 +225,10 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
             assert set(entry["coverage_90_by_year"]) == {"2019", "2020"}
         for name in ("convlstm_unet", "simvp"):
             assert len(delta_scores[name]["spread_scale"]) == 3
+            beside_gp = delta_scores[name]["on_gp_origins"]
+            assert beside_gp["n_forecasts"] == delta_scores["gp_paper"]["n_forecasts"]
+            assert beside_gp["by_lead"]["truth_mean"] == pytest.approx(
+                delta_scores["gp_paper"]["by_lead"]["truth_mean"])
             assert set(delta_scores[name]["calibration"]) == {
                 "pixel", "field", "field_floor_mm", "coverage"}
         assert delta_scores["crop_ensemble"]["spatial_skill"] == 0.0   # a flat spread map
@@ -573,6 +577,9 @@ def test_the_gp_comparison_crosses_forecasters_and_placements_on_the_plan_trials
     assert set(metrics["prediction"]) == {"alpha_3"}          # steps 5 and 15 beyond alpha 3
     assert set(metrics["prediction"]["alpha_3"]) == {"convlstm_unet", "simvp", "gp_paper",
                                                      "gp_product"}
+    # the table's models and GPs forecast from the same origins, so they share the truth
+    truths = {row["truth_mean"] for row in metrics["prediction"]["alpha_3"].values()}
+    assert len(truths) == 1, truths
     placements = ("no_deployment", "intermittent", "intermittent_submodular",
                   "mutual_information", "heuristic")
     assert set(metrics["pipeline"]) == {f"{f}+{p}" for f in ("dl", "gp") for p in placements}
