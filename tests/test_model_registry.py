@@ -22,7 +22,7 @@ from adapters.model_registry import (
     scored_version,
     set_champion,
 )
-from adapters.model_store import load_trained, save_trained
+from adapters.model_store import TrainedModel, load_trained, save_trained
 from adapters.tracking import configure_tracking
 from pasture.evaluation.forecasts import forecast_from_inputs
 from pasture.prediction.registry import SequenceShape, build_model
@@ -95,6 +95,29 @@ def trained_folder(tmp_path: Path, name: str, seed: int) -> Path:
     return folder
 
 
+def pyfunc_order_mc(trained: TrainedModel, heights_mm: np.ndarray, days: np.ndarray,
+                    samples: int, chunk: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std (mm) of the project's module, dropout on, over the rows in the order the
+    pyfunc calls its exported program (passes of `chunk`, EXPORT_BATCH rows a call), torch's
+    generator seeded with `seed` as the pyfunc seeds it: the masks are the same draws."""
+    from pasture.prediction.mc_dropout import RunningMoments, stochastic_mode
+
+    inputs, future = trained.encoder.encode(heights_mm, days)
+    stochastic_mode(trained.module)
+    moments = RunningMoments()
+    with torch.random.fork_rng(devices=[]), torch.inference_mode():
+        torch.manual_seed(seed)
+        for done in range(0, samples, chunk):
+            size = min(chunk, samples - done)
+            rows, rows_future = inputs.repeat(size, 1, 1, 1, 1), future.repeat(size, 1, 1)
+            passes = torch.cat([trained.module(rows[first:first + EXPORT_BATCH],
+                                               rows_future[first:first + EXPORT_BATCH])
+                                for first in range(0, len(rows), EXPORT_BATCH)])
+            moments.update(passes.unflatten(0, (size, len(heights_mm))).float())
+    mean_mm = np.maximum(trained.encoder.to_mm(moments.mean.float().double().numpy()), 0.0)
+    return mean_mm, np.sqrt(moments.variance.float().double().numpy()) * trained.encoder.std_mm
+
+
 @pytest.fixture
 def store(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlflow.db")
@@ -136,24 +159,8 @@ def test_a_registered_model_forecasts_through_pyfunc_without_the_project(store, 
                                        batch_days[b], 0, 1, None)
         np.testing.assert_allclose(out["mean"][b], mean, rtol=FLOAT32, atol=0)
         assert np.isnan(out["std"][b]).all()
-    # MC dropout of the batch: the project's module, dropout on, over the rows in the order the
-    # pyfunc calls its program (passes of 4 then 2, EXPORT_BATCH rows a call), seeded alike
-    from pasture.prediction.mc_dropout import RunningMoments, stochastic_mode
-
-    inputs, future = trained.encoder.encode(batch, batch_days)
-    stochastic_mode(trained.module)
-    moments = RunningMoments()
-    with torch.random.fork_rng(devices=[]), torch.inference_mode():
-        torch.manual_seed(3)
-        for size in (4, 2):
-            rows, rows_future = inputs.repeat(size, 1, 1, 1, 1), future.repeat(size, 1, 1)
-            passes = torch.cat([trained.module(rows[first:first + EXPORT_BATCH],
-                                               rows_future[first:first + EXPORT_BATCH])
-                                for first in range(0, len(rows), EXPORT_BATCH)])
-            moments.update(passes.unflatten(0, (size, len(batch))).float())
-    expected_mean = np.maximum(trained.encoder.to_mm(moments.mean.float().double().numpy()),
-                               0.0)
-    expected_std = np.sqrt(moments.variance.float().double().numpy()) * trained.encoder.std_mm
+    # MC dropout of the batch: the project's module over the rows as the pyfunc runs them
+    expected_mean, expected_std = pyfunc_order_mc(trained, batch, batch_days, 6, 4, seed=3)
     np.testing.assert_allclose(out["mc_mean"], expected_mean, rtol=FLOAT32, atol=0)
     np.testing.assert_allclose(out["mc_std"], expected_std, rtol=1e-4, atol=1e-5)
     assert (out["mc_std"] > 0).mean() > 0.9

@@ -276,7 +276,7 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
     project and forecasts a real test sequence as the project does (MC dropout included)."""
     from pasture.evaluation.forecasts import forecast_from_inputs, sequence_frames
     from pasture.prediction.sequences import calendar_days, sequence_starts
-    from tests.test_model_registry import FLOAT32, WITHOUT_PROJECT
+    from tests.test_model_registry import FLOAT32, WITHOUT_PROJECT, pyfunc_order_mc
 
     project, env, home = project
     maps = open_heightmaps(project / "data/processed/heightmaps")
@@ -304,13 +304,11 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
         trained = load_trained(project / f"data/models/{model}-delta{delta}")
         mean, _ = forecast_from_inputs(trained.module, trained.encoder, frames[:3], days,
                                        0, 1, None)
-        mc_mean, mc_std = forecast_from_inputs(trained.module, trained.encoder, frames[:3],
-                                               days, 6, 4, None,
-                                               torch.Generator().manual_seed(3))
+        mc_mean, mc_std = pyfunc_order_mc(trained, frames[None, :3], days[None], 6, 4, 3)
         got = np.load(outputs)
         np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-4)   # mm
-        np.testing.assert_allclose(got["mc_mean"][0], mc_mean, rtol=FLOAT32, atol=1e-4)
-        np.testing.assert_allclose(got["mc_std"][0], mc_std, rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(got["mc_mean"][0], mc_mean[0], rtol=FLOAT32, atol=1e-4)
+        np.testing.assert_allclose(got["mc_std"][0], mc_std[0], rtol=1e-4, atol=1e-5)
 
 
 def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
