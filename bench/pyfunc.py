@@ -30,7 +30,7 @@ from adapters.params import load_params
 from adapters.tracking import configure_tracking
 from pasture.evaluation.forecasts import forecast_from_inputs
 from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder
+from pasture.prediction.sequences import CropPrior, FeatureEncoder
 
 
 def timed(function):
@@ -69,7 +69,13 @@ def main() -> None:
     heights = 80.0 + 30.0 * rng.random((1, alpha, size, size))
     days = np.arange(150, 150 + 2 * alpha)[None]
     climatology = tuple(60.0 + 30.0 * np.sin(np.arange(365) / 58.0))
-    encoder = FeatureEncoder(alpha, 1, 80.0, 25.0, climatology, params.sequences.condition)
+    prior = None
+    if params.sequences.condition == "crop_ensemble":   # 4 members growing 0..60 kg/ha a day
+        dry_matter = np.linspace(0.0, 8000.0, 513)
+        prior = CropPrior(rng.uniform(0.0, 60.0, (4, 365 + alpha)), (2001, 2002, 2003, 2004),
+                          (190,), 1500.0, dry_matter, 25.0 + dry_matter / 40.0)
+    encoder = FeatureEncoder(alpha, 1, 80.0, 25.0, climatology, params.sequences.condition,
+                             prior)
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, alpha, alpha)
     figures = {}
     with tempfile.TemporaryDirectory() as scratch:
