@@ -27,7 +27,7 @@ fi
 # writes no .pyc files unless told (pip does): without them every process compiles torch and
 # mlflow from source where PYTHONDONTWRITEBYTECODE is set, about 10 s a stage.
 # torch==2.13.0 is pinned in pyproject.toml: on this machine its CPU wheel lies in /opt/wheels.
-if .venv/bin/python -m pip install --quiet "uv==$UV_VERSION"; then
+if .venv/bin/python -m pip install -qq "uv==$UV_VERSION"; then   # -qq: errors only
     links=()
     for folder in ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null); do
         [ -d "$folder" ] && links+=(--find-links "$folder")
