@@ -22,10 +22,11 @@ command -v "$python" >/dev/null || python=python3
 if [ ! -x .venv/bin/python ]; then
     "$python" -m venv .venv
 fi
-# uv installs the ~250 packages in seconds where pip takes minutes; pip is the fallback where
-# uv cannot be had. uv reads no pip.conf, so pip's local wheel folders are handed to it, and it
-# writes no .pyc files unless told (pip does): without them every process compiles torch and
-# mlflow from source where PYTHONDONTWRITEBYTECODE is set, about 10 s a stage.
+# uv installs the ~250 packages in about a minute, .pyc files included, where pip takes about
+# five; pip is the fallback where uv cannot be had. uv reads no pip.conf, so pip's local wheel
+# folders are handed to it, and it writes no .pyc files unless told (pip does): without them
+# every process compiles torch and mlflow from source where PYTHONDONTWRITEBYTECODE is set,
+# about 10 s a stage.
 # torch==2.13.0 is pinned in pyproject.toml: on this machine its CPU wheel lies in /opt/wheels.
 if .venv/bin/python -m pip install -qq "uv==$UV_VERSION"; then   # -qq: errors only
     links=()
