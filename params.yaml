@@ -126,7 +126,12 @@ evaluate:
                                   # paper; 18 a kernel and stride, 6 a test year: their RMSE
                                   # is 20-45 mm against the models' 13-22, far past noise)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
-  calibration: {level: 0.9, forecast_every_days: 20, max_pixels: 200000}   # validation years
+  calibration:                    # fitted on validation-year forecasts
+    level: 0.9
+    forecast_every_days: 20
+    max_pixels: 200000
+    pattern_every_days: 3         # training sequences that measure each pixel's spread
+                                  # against the field mean (pasture/prediction/calibration.py)
   bootstrap_draws: 1000           # intervals and paired tests (blocks of overlapping forecasts)
   map_leads: [5, 15]
   scatter_pixels: 20000

@@ -341,6 +341,8 @@ class CalibrationParams(Section):
     level: float = Field(gt=0, lt=1, description="interval matched on validation")
     forecast_every_days: int = Field(ge=1)
     max_pixels: int = Field(ge=100, description="pixels sampled per delta")
+    pattern_every_days: int = Field(ge=1, description="training sequence spacing of the "
+                                    "field's pattern spread")
 
 
 class EvaluateParams(Section):

@@ -44,9 +44,19 @@ from pasture.evaluation.forecasts import (
     model_forecasts,
 )
 from pasture.evaluation.metrics import RELIABILITY_LEVELS, MetricAccumulator
-from pasture.prediction.calibration import CalibrationFit, spread_scales, standardised_errors
+from pasture.prediction.calibration import (
+    CalibrationFit,
+    pattern_spread,
+    spread_scales,
+    standardised_errors,
+)
 from pasture.prediction.baselines import BASELINES, get_baseline
-from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
+from pasture.prediction.sequences import (
+    calendar_days,
+    climatology_table,
+    frame_offsets,
+    sequence_starts,
+)
 from pasture.prediction.tiling import Tiling
 
 #: The crop-model ensemble's name among the forecasters.
@@ -71,6 +81,10 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         test_starts + (alpha - 1) * delta]
     year_of = dict(zip(test_starts.tolist(), origin_year.tolist(), strict=True))
     pixels = settings.calibration.max_pixels // len(validation_starts)
+    pattern = pattern_spread(
+        maps.heights, sequence_starts(index, "train", alpha, delta)[
+            ::settings.calibration.pattern_every_days],
+        (alpha - 1) * delta, frame_offsets(alpha, delta)[alpha:])
     map_start = int(test_starts[len(test_starts) // 2])
     per_forecast = max(1, settings.scatter_pixels // len(test_starts))
     scores: dict[str, object] = {}
@@ -85,7 +99,7 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
     progress = Progress(len(params.train.models) * 2 + 1, f"evaluate delta {delta} (models)")
     for name in params.train.models:
         trained = load_trained(catalog.TRAINED_MODEL(model=name, delta=delta))
-        fit = CalibrationFit(max(1, pixels), rng)
+        fit = CalibrationFit(max(1, pixels), pattern, rng)
         single: list[np.ndarray] = []
         for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
                                         days_of_year, validation_starts, settings.mc_samples,
@@ -138,7 +152,8 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         scores[name], scored[name] = accumulator.summary(), accumulator
     scores[CROP_ENSEMBLE], scored[CROP_ENSEMBLE], samples_for[CROP_ENSEMBLE] = score_crop_ensemble(
         ensemble, maps.heights, days_of_year, validation_starts, test_starts, year_of, alpha,
-        delta, settings.calibration.level, max(1, pixels), map_start, per_forecast, rng)
+        delta, settings.calibration.level, CalibrationFit(max(1, pixels), pattern, rng),
+        map_start, per_forecast, rng)
     for kernel in params.gp.kernels:
         forecaster = load_gp(catalog.GP_FIT(kernel=kernel, delta=delta))
         name = f"gp_{kernel}"
@@ -178,22 +193,20 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
 def score_crop_ensemble(ensemble: FrameEnsemble, heights: np.ndarray, days_of_year: np.ndarray,
                         validation_starts: np.ndarray, test_starts: np.ndarray,
                         year_of: dict[int, int], alpha: int, delta: int, level: float,
-                        pixels: int, map_start: int, per_forecast: int,
+                        fit: CalibrationFit, map_start: int, per_forecast: int,
                         rng: np.random.Generator,
                         ) -> tuple[dict[str, object], MetricAccumulator, FigureSamples]:
-    """The crop-model ensemble as a forecaster with spread: its field-level spread plus a
-    per-lead pixel part, both calibrated on the validation years as the models' are."""
-    fit = CalibrationFit(pixels, rng)
+    """The crop-model ensemble as a forecaster with spread: its field-level spread plus the
+    field's pattern spread, both calibrated on the validation years as the models' are."""
     for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, validation_starts,
                                             alpha, delta):
-        fit.add(forecast.truth_mm - forecast.mean_mm, np.ones(forecast.mean_mm.shape),
-                forecast.std_mm[:, 0, 0])
+        fit.add(forecast.truth_mm - forecast.mean_mm, None, forecast.std_mm[:, 0, 0])
     calibration = fit.fit(level)
     accumulator = MetricAccumulator(alpha, with_uncertainty=True)
     samples = FigureSamples(map_start, per_forecast, rng)
     for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, test_starts,
                                             alpha, delta):
-        std = calibration.std(np.ones(forecast.mean_mm.shape), forecast.std_mm[:, 0, 0])
+        std = calibration.std(None, forecast.std_mm[:, 0, 0])
         accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None],
                            [year_of[forecast.start]])
         samples.add(forecast, std, per_forecast)

@@ -17,7 +17,12 @@ from pasture.evaluation.forecasts import FrameEnsemble, crop_ensemble_forecasts
 from pasture.evaluation.metrics import MetricAccumulator, rank_correlation
 from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.history.height import AgPastureHeight
-from pasture.prediction.calibration import CalibrationFit, spread_scales, standardised_errors
+from pasture.prediction.calibration import (
+    CalibrationFit,
+    pattern_spread,
+    spread_scales,
+    standardised_errors,
+)
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder, SequenceSampler
 
@@ -192,7 +197,7 @@ def two_part_forecasts(count: int, rng: np.random.Generator, shape=(4, 20, 20)):
 
 def test_the_two_part_calibration_holds_where_one_factor_per_lead_does_not():
     rng = np.random.default_rng(0)
-    fit = CalibrationFit(100, rng)
+    fit = CalibrationFit(100, np.zeros((4, 20, 20)), rng)   # a field without a pattern
     single = []
     for error, pixel_std, field_std in two_part_forecasts(400, rng):
         fit.add(error, pixel_std, field_std)
@@ -201,6 +206,7 @@ def test_the_two_part_calibration_holds_where_one_factor_per_lead_does_not():
     calibration = fit.fit(0.9)
     assert calibration.pixel == pytest.approx(np.full(4, 2.0), rel=0.05)
     assert calibration.field == pytest.approx(np.full(4, 3.0), rel=0.15)
+    assert calibration.pattern == pytest.approx(np.zeros(4))
     scales = spread_scales(single, 0.9)
     # held out: the quiet forecasts (small ensemble spread) and the wild ones apart
     quiet, wild = MetricAccumulator(4, True), MetricAccumulator(4, True)
@@ -219,13 +225,56 @@ def test_the_two_part_calibration_holds_where_one_factor_per_lead_does_not():
 
 def test_a_flat_ensemble_spread_calibrates_to_a_constant_field_part():
     rng = np.random.default_rng(3)
-    fit = CalibrationFit(50, rng)
+    fit = CalibrationFit(50, np.zeros((2, 8, 8)), rng)
     for _ in range(200):
         error = 4.0 * rng.standard_normal(2)[:, None, None] + rng.standard_normal((2, 8, 8))
         fit.add(error, np.ones((2, 8, 8)), np.zeros(2))
     calibration = fit.fit(0.9)
     assert calibration.field_floor_mm == pytest.approx(np.full(2, 4.0), rel=0.15)
     assert calibration.pixel == pytest.approx(np.ones(2), rel=0.05)
+
+
+def test_pattern_spread_is_each_pixels_rms_change_against_the_field_mean():
+    heights = np.zeros((6, 1, 4))
+    heights[[2, 5], 0, 0] = [4.0, -8.0]   # one pixel moves by 4 then -8 between the frames
+    spread = pattern_spread(heights, np.array([0, 3]), 1, np.array([2]), chunk=1)
+    # changes (4, 0, 0, 0) and (-8, 0, 0, 0): minus their means, 3/4 and -1/4 of each
+    expected = np.sqrt(np.array([3.0, 1.0, 1.0, 1.0]) ** 2 / 16 * (16 + 64) / 2)
+    np.testing.assert_allclose(spread[0, 0], expected)
+    with pytest.raises(ValueError, match="no sequences"):
+        pattern_spread(heights, np.array([], dtype=int), 1, np.array([2]))
+
+
+def test_the_pattern_part_ranks_pixels_by_their_error_where_mc_spread_cannot():
+    """Residuals 1.5 x a fixed pattern (large on the left half) and a flat MC map: the fit
+    puts the pixel part on the pattern, and the calibrated map then ranks pixels by their
+    errors (spatial skill > 0) where the MC map alone scores 0."""
+    rng = np.random.default_rng(5)
+    pattern = np.ones((3, 10, 10))
+    pattern[:, :5] = 4.0
+    fit = CalibrationFit(60, pattern, rng)
+
+    def forecasts(count: int, rng: np.random.Generator):
+        for _ in range(count):
+            error = (2.0 * rng.standard_normal(3))[:, None, None] + (
+                1.5 * pattern * rng.standard_normal(pattern.shape))
+            yield error, np.full(pattern.shape, 2.0), np.full(3, 1.0)
+
+    for error, pixel_std, field_std in forecasts(300, rng):
+        fit.add(error, pixel_std, field_std)
+    calibration = fit.fit(0.9)
+    assert calibration.pattern == pytest.approx(np.full(3, 1.5), rel=0.1)
+    assert calibration.pixel == pytest.approx(np.zeros(3), abs=0.3)
+    held_out, flat = MetricAccumulator(3, True), MetricAccumulator(3, True)
+    for error, pixel_std, field_std in forecasts(100, np.random.default_rng(6)):
+        zero = np.zeros((1, *error.shape))
+        held_out.update(zero, error[None], calibration.std(pixel_std, field_std)[None])
+        flat.update(zero, error[None], pixel_std[None])
+    assert held_out.summary()["spatial_skill"] > 0.3
+    assert flat.summary()["spatial_skill"] == 0.0
+    assert 0.87 <= held_out.summary()["coverage_90"] <= 0.93
+    with pytest.raises(ValueError, match="pattern spread"):
+        fit.add(np.zeros((3, 5, 5)), None, np.ones(3))
 
 
 def test_block_resamples_keep_each_years_count_and_runs_of_consecutive_forecasts():

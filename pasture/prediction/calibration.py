@@ -6,11 +6,15 @@ frames of heights cannot show), the rest varies from pixel to pixel. One factor 
 to pixel coverage on validation years (`spread_scales`, kept for consumers that have no
 field-level spread) then fails out of sample. `SpreadCalibration` models the two parts apart:
 
-    std^2 = k_l^2 (a_l^2 pixel_std^2 + b_l^2 field_std^2 + c_l^2)
+    std^2 = k_l^2 (a_l^2 pixel_std^2 + e_l^2 pattern_l^2 + b_l^2 field_std^2 + c_l^2)
 
-per lead l: the pixel part scales the model's own spread map to the within-forecast residuals
-(error minus its field mean); the field part regresses the forecasts' squared field-mean errors
-on the crop-model ensemble's variance (`field_std`: weather uncertainty, small right after a
+per lead l. The pixel part explains the within-forecast residuals (error minus its field mean)
+by the model's own spread map and by the field's `pattern_spread`: how far each pixel's height
+moves against the field mean over that lead in the training years (large where the sward's
+patches wax and wane, small where it stays even). MC dropout alone gives a nearly flat map that
+ranks pixels no better than chance, so the pattern is what lets the planner's spread map say
+*where* the errors will be. The field part regresses the forecasts' squared field-mean errors on
+the crop-model ensemble's variance (`field_std`: weather uncertainty, small right after a
 mowing, large in spring) plus a constant; k_l then sets the central `level` interval's coverage
 on the validation pixels, as a single factor would.
 """
@@ -20,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import nnls
 from scipy.stats import norm
 
 
@@ -44,6 +49,27 @@ def standardised_errors(mean: np.ndarray, std: np.ndarray, truth: np.ndarray,
     return flat
 
 
+def pattern_spread(heights: np.ndarray, starts: np.ndarray, last_input: int,
+                   target_offsets: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """RMS over `starts` of each pixel's height change, less the field's mean change, from frame
+    start + `last_input` to the frames start + `target_offsets` (leads,): (leads, M, N) in the
+    heights' unit. `heights` (frames, M, N) may be a memory map; it is read `chunk` starts at a
+    time."""
+    starts = np.asarray(starts, np.int64)
+    if len(starts) == 0:
+        raise ValueError("no sequences to measure the field's pattern spread on")
+    offsets = np.asarray(target_offsets, np.int64)
+    total = np.zeros((len(offsets), *heights.shape[1:]))
+    for first in range(0, len(starts), chunk):
+        batch = starts[first:first + chunk]
+        origin = np.asarray(heights[batch + last_input], np.float64)
+        targets = np.asarray(heights[(batch[:, None] + offsets).reshape(-1)], np.float64)
+        change = targets.reshape(len(batch), len(offsets), *origin.shape[1:]) - origin[:, None]
+        change -= change.mean(axis=(2, 3), keepdims=True)
+        total += np.square(change).sum(axis=0)
+    return np.sqrt(total / len(starts))
+
+
 def _check_level(level: float) -> None:
     if not 0.0 < level < 1.0:
         raise ValueError(f"calibration level must be in (0, 1), got {level}")
@@ -54,62 +80,101 @@ class SpreadCalibration:
     """Per-lead coefficients of the two-part spread (module docstring)."""
 
     pixel: np.ndarray        # a_l
+    pattern: np.ndarray      # e_l
     field: np.ndarray        # b_l
     field_floor_mm: np.ndarray   # c_l
     coverage: np.ndarray     # k_l
+    pattern_mm: np.ndarray   # pattern_l (leads, M, N), the field's `pattern_spread`
 
-    def std(self, pixel_std: np.ndarray, field_std: np.ndarray) -> np.ndarray:
-        """Calibrated std (leads, M, N) from a forecast's spread map (leads, M, N) and its
-        field-level spread (leads,)."""
-        field = (np.square(self.field * np.asarray(field_std, np.float64))
-                 + np.square(self.field_floor_mm))[:, None, None]
-        pixel = np.square(self.pixel[:, None, None] * np.asarray(pixel_std, np.float64))
-        return self.coverage[:, None, None] * np.sqrt(pixel + field)
+    def std(self, pixel_std: np.ndarray | None, field_std: np.ndarray) -> np.ndarray:
+        """Calibrated std (leads, M, N) from a forecast's spread map (leads, M, N; None for a
+        forecaster without one) and its field-level spread (leads,)."""
+        shape = self.pattern_mm.shape
+        pixel_std = (np.zeros(shape) if pixel_std is None
+                     else np.broadcast_to(np.asarray(pixel_std, np.float64), shape))
+        return self.sampled_std(pixel_std.reshape(shape[0], -1),
+                                self.pattern_mm.reshape(shape[0], -1),
+                                field_std).reshape(shape)
+
+    def sampled_std(self, pixel_std: np.ndarray, pattern_mm: np.ndarray,
+                    field_std: np.ndarray) -> np.ndarray:
+        """`std` on sampled pixels: spread and pattern (leads, P), field spread (leads,)."""
+        field = np.square(self.field * np.asarray(field_std, np.float64)) + np.square(
+            self.field_floor_mm)
+        return self.coverage[:, None] * np.sqrt(
+            np.square(self.pixel[:, None] * pixel_std)
+            + np.square(self.pattern[:, None] * pattern_mm) + field[:, None])
 
     def as_dict(self) -> dict[str, list[float]]:
-        return {"pixel": self.pixel.tolist(), "field": self.field.tolist(),
-                "field_floor_mm": self.field_floor_mm.tolist(),
+        return {"pixel": self.pixel.tolist(), "pattern": self.pattern.tolist(),
+                "field": self.field.tolist(), "field_floor_mm": self.field_floor_mm.tolist(),
                 "coverage": self.coverage.tolist()}
 
 
 class CalibrationFit:
     """Collects validation forecasts one at a time, then `fit`s a `SpreadCalibration`."""
 
-    def __init__(self, pixels_per_forecast: int, rng: np.random.Generator) -> None:
+    def __init__(self, pixels_per_forecast: int, pattern_mm: np.ndarray,
+                 rng: np.random.Generator) -> None:
+        """`pattern_mm` (leads, M, N): the field's `pattern_spread` at this stride."""
         self.pixels_per_forecast, self.rng = pixels_per_forecast, rng
-        self.forecasts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.pattern_mm = np.asarray(pattern_mm, np.float64)
+        self.forecasts: list[tuple[np.ndarray, ...]] = []
 
-    def add(self, error: np.ndarray, pixel_std: np.ndarray, field_std: np.ndarray) -> None:
-        """One forecast's error (leads, M, N), spread map and field-level spread (leads,); its
-        field-mean error from every pixel, the rest from `pixels_per_forecast` of them."""
+    def add(self, error: np.ndarray, pixel_std: np.ndarray | None,
+            field_std: np.ndarray) -> None:
+        """One forecast's error (leads, M, N), spread map (None: the forecaster has none) and
+        field-level spread (leads,); its field-mean error from every pixel, the rest from
+        `pixels_per_forecast` of them."""
         error = np.asarray(error, np.float64)
+        if error.shape != self.pattern_mm.shape:
+            raise ValueError(f"a forecast of shape {error.shape} against a pattern spread of "
+                             f"{self.pattern_mm.shape}")
         level = error.mean(axis=(1, 2))
-        residual = (error - level[:, None, None]).reshape(len(error), -1)
-        pixel_std = np.broadcast_to(np.asarray(pixel_std, np.float64),
-                                    error.shape).reshape(len(error), -1)
+        leads = len(error)
+        residual = (error - level[:, None, None]).reshape(leads, -1)
+        pixel_std = (np.zeros_like(error) if pixel_std is None
+                     else np.broadcast_to(np.asarray(pixel_std, np.float64), error.shape))
+        pixel_std, pattern = pixel_std.reshape(leads, -1), self.pattern_mm.reshape(leads, -1)
         if residual.shape[1] > self.pixels_per_forecast:
             chosen = self.rng.choice(residual.shape[1], self.pixels_per_forecast, replace=False)
-            residual, pixel_std = residual[:, chosen], pixel_std[:, chosen]
-        self.forecasts.append((level, residual, pixel_std, np.asarray(field_std, np.float64)))
+            residual, pixel_std, pattern = (residual[:, chosen], pixel_std[:, chosen],
+                                            pattern[:, chosen])
+        self.forecasts.append((level, residual, pixel_std, pattern,
+                               np.asarray(field_std, np.float64)))
 
     def fit(self, level: float) -> SpreadCalibration:
         _check_level(level)
         if not self.forecasts:
             raise ValueError("no validation forecasts to calibrate on")
         levels = np.stack([f[0] for f in self.forecasts])              # (F, leads)
-        field_var = np.square(np.stack([f[3] for f in self.forecasts]))
-        residual_ratio = np.concatenate(
-            [np.square(f[1] / np.maximum(f[2], 1e-6)) for f in self.forecasts], axis=1)
-        pixel = np.sqrt(residual_ratio.mean(axis=1))
+        field_var = np.square(np.stack([f[4] for f in self.forecasts]))
+        residual, pixel_std, pattern = (np.concatenate([f[k] for f in self.forecasts], axis=1)
+                                        for k in (1, 2, 3))
+        pixel, pattern_scale = _pixel_regression(residual, pixel_std, pattern)
         field, floor = _variance_regression(np.square(levels), field_var)
-        partial = SpreadCalibration(pixel, field, floor, np.ones_like(pixel))
+        partial = SpreadCalibration(pixel, pattern_scale, field, floor, np.ones_like(pixel),
+                                    self.pattern_mm)
         z = []
-        for lead_level, residual, pixel_std, field_std in self.forecasts:
-            std = partial.std(pixel_std[:, :, None], field_std)[:, :, 0]
-            z.append(np.abs(residual + lead_level[:, None]) / np.maximum(std, 1e-9))
+        for lead_level, lead_residual, lead_pixel_std, lead_pattern, field_std in self.forecasts:
+            std = partial.sampled_std(lead_pixel_std, lead_pattern, field_std)
+            z.append(np.abs(lead_residual + lead_level[:, None]) / np.maximum(std, 1e-9))
         coverage = np.quantile(np.concatenate(z, axis=1), level, axis=1) / norm.ppf(
             0.5 + level / 2)
-        return SpreadCalibration(pixel, field, floor, coverage)
+        return SpreadCalibration(pixel, pattern_scale, field, floor, coverage, self.pattern_mm)
+
+
+def _pixel_regression(residual: np.ndarray, pixel_std: np.ndarray,
+                      pattern: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per lead, a and e >= 0 of squared residuals ~ a^2 pixel_std^2 + e^2 pattern^2
+    (non-negative least squares over the sampled pixels (leads, P))."""
+    pixel, pattern_scale = [], []
+    for target, spread, shape in zip(residual, pixel_std, pattern, strict=True):
+        design = np.stack([np.square(spread), np.square(shape)], axis=1)
+        weights, _ = nnls(design, np.square(target))
+        pixel.append(np.sqrt(weights[0]))
+        pattern_scale.append(np.sqrt(weights[1]))
+    return np.array(pixel), np.array(pattern_scale)
 
 
 def _variance_regression(squared_levels: np.ndarray,
