@@ -14,6 +14,7 @@ versions it scored and moves the `champion` alias (adapters/model_registry.py ha
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +46,10 @@ from pasture.evaluation.forecasts import (
 )
 from pasture.evaluation.metrics import RELIABILITY_LEVELS, MetricAccumulator
 from pasture.prediction.calibration import (
+    FIELD_COVARIATES,
     CalibrationFit,
+    SpreadCalibration,
+    field_covariates,
     pattern_spread,
     spread_scales,
     standardised_errors,
@@ -91,8 +95,13 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
     samples_for: dict[str, FigureSamples] = {}
     scored: dict[str, MetricAccumulator] = {}
 
+    field_means = index["mean_mm"].to_numpy(np.float64)
+    climatology = climatology_table(index)
+
     def field_spread(start: int) -> np.ndarray:
-        return ensemble.change(start, alpha, delta)[1]
+        inputs = start + frame_offsets(alpha, delta)[:alpha]
+        return field_covariates(field_means[inputs], days_of_year[inputs], climatology,
+                                ensemble.change(start, alpha, delta)[1])
 
     gp_starts = test_starts[::settings.gp_every_forecasts]
     on_gp_origins = set(gp_starts.tolist())
@@ -133,14 +142,13 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
                                  labels=[year_of[forecast.start]])
         progress.advance()
         scores[name] = calibrated.summary() | {
-            "calibration": calibration.as_dict(), "spread_scale": [float(s) for s in scales],
+            "calibration": calibration_entry(calibration), "spread_scale": [float(s) for s in scales],
             "on_gp_origins": {"by_lead": beside_gp.summary()["by_lead"],
                               "n_forecasts": int(len(gp_starts))}}
         scored |= {name: calibrated, f"{name}_uncalibrated": raw,
                    f"{name}_no_ue": deterministic}
         scores[f"{name}_uncalibrated"] = raw.summary()
         scores[f"{name}_no_ue"] = deterministic.summary()
-    climatology = climatology_table(index)
     for name in BASELINES:
         accumulator = MetricAccumulator(alpha, with_uncertainty=False)
         samples_for[name] = FigureSamples(map_start, per_forecast, rng)
@@ -153,7 +161,7 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
     scores[CROP_ENSEMBLE], scored[CROP_ENSEMBLE], samples_for[CROP_ENSEMBLE] = score_crop_ensemble(
         ensemble, maps.heights, days_of_year, validation_starts, test_starts, year_of, alpha,
         delta, settings.calibration.level, CalibrationFit(max(1, pixels), pattern, rng),
-        map_start, per_forecast, rng)
+        field_spread, map_start, per_forecast, rng)
     for kernel in params.gp.kernels:
         forecaster = load_gp(catalog.GP_FIT(kernel=kernel, delta=delta))
         name = f"gp_{kernel}"
@@ -193,25 +201,32 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
 def score_crop_ensemble(ensemble: FrameEnsemble, heights: np.ndarray, days_of_year: np.ndarray,
                         validation_starts: np.ndarray, test_starts: np.ndarray,
                         year_of: dict[int, int], alpha: int, delta: int, level: float,
-                        fit: CalibrationFit, map_start: int, per_forecast: int,
-                        rng: np.random.Generator,
+                        fit: CalibrationFit, field_spread: Callable[[int], np.ndarray],
+                        map_start: int, per_forecast: int, rng: np.random.Generator,
                         ) -> tuple[dict[str, object], MetricAccumulator, FigureSamples]:
-    """The crop-model ensemble as a forecaster with spread: its field-level spread plus the
-    field's pattern spread, both calibrated on the validation years as the models' are."""
+    """The crop-model ensemble as a forecaster with spread: the field covariates (its own
+    spread among them) and the field's pattern spread, calibrated on the validation years as
+    the models' are."""
     for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, validation_starts,
                                             alpha, delta):
-        fit.add(forecast.truth_mm - forecast.mean_mm, None, forecast.std_mm[:, 0, 0])
+        fit.add(forecast.truth_mm - forecast.mean_mm, None, field_spread(forecast.start))
     calibration = fit.fit(level)
     accumulator = MetricAccumulator(alpha, with_uncertainty=True)
     samples = FigureSamples(map_start, per_forecast, rng)
     for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, test_starts,
                                             alpha, delta):
-        std = calibration.std(None, forecast.std_mm[:, 0, 0])
+        std = calibration.std(None, field_spread(forecast.start))
         accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None],
                            [year_of[forecast.start]])
         samples.add(forecast, std, per_forecast)
-    return (accumulator.summary() | {"calibration": calibration.as_dict()}, accumulator,
+    return (accumulator.summary() | {"calibration": calibration_entry(calibration)}, accumulator,
             samples)
+
+
+def calibration_entry(calibration: SpreadCalibration) -> dict[str, list]:
+    """A fitted calibration as metrics/evaluate.json lists it: `field` per lead holds one
+    coefficient per name in `field_covariates`."""
+    return calibration.as_dict() | {"field_covariates": list(FIELD_COVARIATES)}
 
 
 def frame_ensemble(index: pd.DataFrame) -> FrameEnsemble:

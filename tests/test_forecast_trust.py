@@ -19,6 +19,7 @@ from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.history.height import AgPastureHeight
 from pasture.prediction.calibration import (
     CalibrationFit,
+    field_covariates,
     pattern_spread,
     spread_scales,
     standardised_errors,
@@ -205,7 +206,7 @@ def test_the_two_part_calibration_holds_where_one_factor_per_lead_does_not():
                                           np.zeros((1, *error.shape)), 100, rng))
     calibration = fit.fit(0.9)
     assert calibration.pixel == pytest.approx(np.full(4, 2.0), rel=0.05)
-    assert calibration.field == pytest.approx(np.full(4, 3.0), rel=0.15)
+    assert calibration.field[:, 0] == pytest.approx(np.full(4, 3.0), rel=0.15)
     assert calibration.pattern == pytest.approx(np.zeros(4))
     scales = spread_scales(single, 0.9)
     # held out: the quiet forecasts (small ensemble spread) and the wild ones apart
@@ -232,6 +233,45 @@ def test_a_flat_ensemble_spread_calibrates_to_a_constant_field_part():
     calibration = fit.fit(0.9)
     assert calibration.field_floor_mm == pytest.approx(np.full(2, 4.0), rel=0.15)
     assert calibration.pixel == pytest.approx(np.ones(2), rel=0.05)
+
+
+def test_field_covariates_are_the_ensemble_spread_and_the_origins_departures_from_normal():
+    climatology = np.arange(1.0, 366.0)            # 1 mm more each calendar day
+    covariates = field_covariates(np.array([10.0, 14.0, 30.0]), np.array([5, 6, 7]),
+                                  climatology, np.array([2.0, 3.0]))
+    # on day 7 the field is 23 mm above normal; it grew 20 mm where normal grew 2
+    np.testing.assert_allclose(covariates, [[2.0, 23.0, 18.0], [3.0, 23.0, 18.0]])
+
+
+def test_a_level_error_that_grows_with_an_origin_covariate_is_covered_in_both_regimes():
+    """Field-level errors 2 x an origin covariate (a dry spell: large departures, large errors)
+    and an uninformative ensemble spread: the fit puts the level part on the covariate, so
+    calm and dry forecasts held out are both covered, where the spread alone covers neither."""
+    def forecasts(count: int, rng: np.random.Generator):
+        for _ in range(count):
+            departure = rng.choice([1.0, 6.0])
+            error = (2.0 * departure * rng.standard_normal(2))[:, None, None] + (
+                rng.standard_normal((2, 6, 6)))
+            yield error, departure, np.column_stack([np.full(2, 3.0), np.full(2, departure)])
+
+    with_covariate = CalibrationFit(36, np.zeros((2, 6, 6)), np.random.default_rng(7))
+    spread_only = CalibrationFit(36, np.zeros((2, 6, 6)), np.random.default_rng(7))
+    for error, _, covariates in forecasts(600, np.random.default_rng(8)):
+        with_covariate.add(error, np.ones((2, 6, 6)), covariates)
+        spread_only.add(error, np.ones((2, 6, 6)), covariates[:, 0])
+    fitted, plain = with_covariate.fit(0.9), spread_only.fit(0.9)
+    assert fitted.field[:, 1] == pytest.approx(np.full(2, 2.0), rel=0.15)
+    coverage = {}
+    for error, departure, covariates in forecasts(400, np.random.default_rng(9)):
+        for label, calibration, field in (("covariate", fitted, covariates),
+                                          ("spread", plain, covariates[:, 0])):
+            accumulator = coverage.setdefault((label, departure), MetricAccumulator(2, True))
+            accumulator.update(np.zeros((1, *error.shape)), error[None],
+                               calibration.std(np.ones(error.shape), field)[None])
+    for departure in (1.0, 6.0):
+        assert 0.86 <= coverage[("covariate", departure)].summary()["coverage_90"] <= 0.95
+    assert coverage[("spread", 1.0)].summary()["coverage_90"] > 0.97
+    assert coverage[("spread", 6.0)].summary()["coverage_90"] < 0.85
 
 
 def test_pattern_spread_is_each_pixels_rms_change_against_the_field_mean():

@@ -230,7 +230,8 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
             assert beside_gp["by_lead"]["truth_mean"] == pytest.approx(
                 delta_scores["gp_paper"]["by_lead"]["truth_mean"])
             assert set(delta_scores[name]["calibration"]) == {
-                "pixel", "pattern", "field", "field_floor_mm", "coverage"}
+                "pixel", "pattern", "field", "field_floor_mm", "coverage", "field_covariates"}
+            assert np.shape(delta_scores[name]["calibration"]["field"]) == (3, 3)
         # the field's pattern spread: no longer the flat map a field-level spread alone gives
         assert delta_scores["crop_ensemble"]["spatial_skill"] != 0.0
         assert "astd" not in delta_scores["persistence"]

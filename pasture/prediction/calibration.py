@@ -6,7 +6,7 @@ frames of heights cannot show), the rest varies from pixel to pixel. One factor 
 to pixel coverage on validation years (`spread_scales`, kept for consumers that have no
 field-level spread) then fails out of sample. `SpreadCalibration` models the two parts apart:
 
-    std^2 = k_l^2 (a_l^2 pixel_std^2 + e_l^2 pattern_l^2 + b_l^2 field_std^2 + c_l^2)
+    std^2 = k_l^2 (a_l^2 pixel_std^2 + e_l^2 pattern_l^2 + sum_c b_lc^2 x_lc^2 + c_l^2)
 
 per lead l. The pixel part explains the within-forecast residuals (error minus its field mean)
 by the model's own spread map and by the field's `pattern_spread`: how far each pixel's height
@@ -14,9 +14,11 @@ moves against the field mean over that lead in the training years (large where t
 patches wax and wane, small where it stays even). MC dropout alone gives a nearly flat map that
 ranks pixels no better than chance, so the pattern is what lets the planner's spread map say
 *where* the errors will be. The field part regresses the forecasts' squared field-mean errors on
-the crop-model ensemble's variance (`field_std`: weather uncertainty, small right after a
-mowing, large in spring) plus a constant; k_l then sets the central `level` interval's coverage
-on the validation pixels, as a single factor would.
+the squares of the `field_covariates` x_c known at the origin (the crop-model ensemble's spread:
+weather uncertainty, small right after a mowing, large in spring; how far the field and its
+recent growth lie from the climatology: a dry year's errors are larger) plus a constant; k_l
+then sets the central `level` interval's coverage on the validation pixels, as a single factor
+would.
 """
 
 from __future__ import annotations
@@ -70,6 +72,27 @@ def pattern_spread(heights: np.ndarray, starts: np.ndarray, last_input: int,
     return np.sqrt(total / len(starts))
 
 
+#: The field-level spreads the level part regresses on (`field_covariates`' columns).
+FIELD_COVARIATES = ("ensemble_std", "anomaly", "trend_anomaly")
+
+
+def field_covariates(input_means_mm: np.ndarray, input_days: np.ndarray,
+                     climatology_mm: np.ndarray, ensemble_std: np.ndarray) -> np.ndarray:
+    """What a forecast's origin says about how far its field level may go wrong, (leads, C) in
+    mm: the crop ensemble's spread per lead, and, the same at every lead, how far the field mean
+    on the origin day lies from the day-of-year climatology and how far its change over the
+    input frames does from the climatology's change. A dry year shows in the last two before
+    it shows in the errors. `input_means_mm` and `input_days` (calendar days 1..365) are the
+    input frames' field means and days; `climatology_mm` the table by calendar day."""
+    means = np.asarray(input_means_mm, np.float64)
+    normal = np.asarray(climatology_mm, np.float64)[np.asarray(input_days) - 1]
+    anomaly = means[-1] - normal[-1]
+    trend = (means[-1] - means[0]) - (normal[-1] - normal[0])
+    spread = np.asarray(ensemble_std, np.float64)
+    return np.column_stack([spread, np.full(len(spread), abs(anomaly)),
+                            np.full(len(spread), abs(trend))])
+
+
 def _check_level(level: float) -> None:
     if not 0.0 < level < 1.0:
         raise ValueError(f"calibration level must be in (0, 1), got {level}")
@@ -81,14 +104,15 @@ class SpreadCalibration:
 
     pixel: np.ndarray        # a_l
     pattern: np.ndarray      # e_l
-    field: np.ndarray        # b_l
+    field: np.ndarray        # b_l: (leads, C), one per field covariate
     field_floor_mm: np.ndarray   # c_l
     coverage: np.ndarray     # k_l
     pattern_mm: np.ndarray   # pattern_l (leads, M, N), the field's `pattern_spread`
 
     def std(self, pixel_std: np.ndarray | None, field_std: np.ndarray) -> np.ndarray:
         """Calibrated std (leads, M, N) from a forecast's spread map (leads, M, N; None for a
-        forecaster without one) and its field-level spread (leads,)."""
+        forecaster without one) and its field-level spread (leads,) or field covariates
+        (leads, C), as fitted."""
         shape = self.pattern_mm.shape
         pixel_std = (np.zeros(shape) if pixel_std is None
                      else np.broadcast_to(np.asarray(pixel_std, np.float64), shape))
@@ -98,8 +122,9 @@ class SpreadCalibration:
 
     def sampled_std(self, pixel_std: np.ndarray, pattern_mm: np.ndarray,
                     field_std: np.ndarray) -> np.ndarray:
-        """`std` on sampled pixels: spread and pattern (leads, P), field spread (leads,)."""
-        field = np.square(self.field * np.asarray(field_std, np.float64)) + np.square(
+        """`std` on sampled pixels: spread and pattern (leads, P), field spread (leads,) or
+        field covariates (leads, C)."""
+        field = np.square(self.field * _as_covariates(field_std)).sum(axis=1) + np.square(
             self.field_floor_mm)
         return self.coverage[:, None] * np.sqrt(
             np.square(self.pixel[:, None] * pixel_std)
@@ -124,8 +149,8 @@ class CalibrationFit:
     def add(self, error: np.ndarray, pixel_std: np.ndarray | None,
             field_std: np.ndarray) -> None:
         """One forecast's error (leads, M, N), spread map (None: the forecaster has none) and
-        field-level spread (leads,); its field-mean error from every pixel, the rest from
-        `pixels_per_forecast` of them."""
+        field-level spread (leads,) or covariates (leads, C, e.g. `field_covariates`); its
+        field-mean error from every pixel, the rest from `pixels_per_forecast` of them."""
         error = np.asarray(error, np.float64)
         if error.shape != self.pattern_mm.shape:
             raise ValueError(f"a forecast of shape {error.shape} against a pattern spread of "
@@ -140,19 +165,18 @@ class CalibrationFit:
             chosen = self.rng.choice(residual.shape[1], self.pixels_per_forecast, replace=False)
             residual, pixel_std, pattern = (residual[:, chosen], pixel_std[:, chosen],
                                             pattern[:, chosen])
-        self.forecasts.append((level, residual, pixel_std, pattern,
-                               np.asarray(field_std, np.float64)))
+        self.forecasts.append((level, residual, pixel_std, pattern, _as_covariates(field_std)))
 
     def fit(self, level: float) -> SpreadCalibration:
         _check_level(level)
         if not self.forecasts:
             raise ValueError("no validation forecasts to calibrate on")
         levels = np.stack([f[0] for f in self.forecasts])              # (F, leads)
-        field_var = np.square(np.stack([f[4] for f in self.forecasts]))
+        covariates = np.stack([f[4] for f in self.forecasts])             # (F, leads, C)
         residual, pixel_std, pattern = (np.concatenate([f[k] for f in self.forecasts], axis=1)
                                         for k in (1, 2, 3))
         pixel, pattern_scale = _pixel_regression(residual, pixel_std, pattern)
-        field, floor = _variance_regression(np.square(levels), field_var)
+        field, floor = _variance_regression(np.square(levels), covariates)
         partial = SpreadCalibration(pixel, pattern_scale, field, floor, np.ones_like(pixel),
                                     self.pattern_mm)
         z = []
@@ -162,6 +186,13 @@ class CalibrationFit:
         coverage = np.quantile(np.concatenate(z, axis=1), level, axis=1) / norm.ppf(
             0.5 + level / 2)
         return SpreadCalibration(pixel, pattern_scale, field, floor, coverage, self.pattern_mm)
+
+
+def _as_covariates(field_std: np.ndarray) -> np.ndarray:
+    """A field-level spread (leads,) as one covariate (leads, 1); covariates (leads, C) as
+    they are."""
+    values = np.asarray(field_std, np.float64)
+    return values[:, None] if values.ndim == 1 else values
 
 
 def _pixel_regression(residual: np.ndarray, pixel_std: np.ndarray,
@@ -178,17 +209,14 @@ def _pixel_regression(residual: np.ndarray, pixel_std: np.ndarray,
 
 
 def _variance_regression(squared_levels: np.ndarray,
-                         field_var: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per lead, b^2 and c^2 >= 0 of squared level errors ~ b^2 field_var + c^2 (least squares;
-    where the ensemble's variance carries no information, b = 0 and c^2 is their mean)."""
+                         covariates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per lead, b_c^2 >= 0 and c^2 >= 0 of squared level errors (F, leads) ~ sum_c b_c^2 x_c^2
+    + c^2 over the field covariates x (F, leads, C) (non-negative least squares; a covariate
+    that carries no information gets b_c = 0, and without any c^2 is their mean)."""
     field, floor = [], []
-    for target, variance in zip(squared_levels.T, field_var.T, strict=True):
-        design = np.stack([variance, np.ones_like(variance)], axis=1)
-        (slope, intercept), *_ = np.linalg.lstsq(design, target, rcond=None)
-        if slope < 0:
-            slope, intercept = 0.0, target.mean()
-        elif intercept < 0:
-            slope, intercept = target @ variance / max(variance @ variance, 1e-12), 0.0
-        field.append(np.sqrt(slope))
-        floor.append(np.sqrt(intercept))
+    for lead, target in enumerate(squared_levels.T):
+        design = np.column_stack([np.square(covariates[:, lead]), np.ones(len(target))])
+        weights, _ = nnls(design, target)
+        field.append(np.sqrt(weights[:-1]))
+        floor.append(np.sqrt(weights[-1]))
     return np.array(field), np.array(floor)
