@@ -142,7 +142,8 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
                                  labels=[year_of[forecast.start]])
         progress.advance()
         scores[name] = calibrated.summary() | {
-            "calibration": calibration_entry(calibration), "spread_scale": [float(s) for s in scales],
+            "calibration": calibration_entry(calibration),
+            "spread_scale": [float(s) for s in scales],
             "on_gp_origins": {"by_lead": beside_gp.summary()["by_lead"],
                               "n_forecasts": int(len(gp_starts))}}
         scored |= {name: calibrated, f"{name}_uncalibrated": raw,
