@@ -102,8 +102,9 @@ train:
     climatology_anchor: true      # residual from the shifted-climatology forecast
     level_branch: 128             # field-level MLP beside the convolutions; 0: none (paper)
     loop: {crop: 12, batch_size: 32, max_epochs: 14, batches_per_epoch: 16,
-           validation_batches: 4, patience: 3}   # 10x slower/sequence: smaller windows
-                                                  # and batches
+           validation_batches: 4, patience: 2}   # 10x slower/sequence: smaller windows
+                                                  # and batches; its better epochs came
+                                                  # at most 2 apart (plots/series/train)
   simvp:
     patch: 4
     hidden: 64
@@ -116,7 +117,9 @@ train:
     loop: {patience: 3}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1)
 
 evaluate:
-  mc_samples: 6                   # K stochastic passes per forecast (paper 500)
+  mc_samples: 4                   # K stochastic passes per forecast (paper 500); the
+                                  # calibration gives the MC map little weight
+                                  # (metrics/evaluate.json calibration.pixel)
   mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
                                   # 205 forecasts over 3 test years (a ConvLSTM MC forecast
@@ -238,10 +241,12 @@ gp:                               # the paper's second comparison: a Gaussian pr
     forecasts: 2                  # of this many validation-year windows (one pixel draw each)
     max_iterations: 200           # L-BFGS-B; not converging is reported in metrics/gp_fit.json
     seed: 3
+    workers: 2                    # fits at once (kernel x delta), one torch thread each: the
+                                  # same hyperparameters with any number of workers
   comparison:                     # forecaster {dl, gp} x placement, each updated by its own
     kernel: product               # forecaster's rule, on the plan stage's trial instances
-    trials: 4                     # the first n of plan's trials (same budgets, teams, truth;
-                                  # the paper profile: all 50)
+    trials: 2                     # the first n of plan's trials (same budgets, teams, truth;
+                                  # one per worker; the paper profile: all 50)
     placements: [intermittent, intermittent_submodular, mutual_information, heuristic]
     example_trial: 0              # its plans and maps are drawn
     workers: 2                    # trial processes
@@ -262,8 +267,8 @@ season:                           # the closed-loop season (stage `season`): sch
   schedules: [adaptive, heuristic, every_7_days, every_14_days]
   policy: intermittent_submodular # adaptive's planner over each horizon
   robot_noise_mm: 4.0             # each robot's measurement noise
-  mc_samples: 6                   # MC dropout passes of each day's forecast (all schedules
-  mc_chunk: 2                     # and phases in one batch), this many passes at a time
+  mc_samples: 3                   # MC dropout passes of each day's forecast (all schedules
+  mc_chunk: 3                     # and phases in one batch), this many passes at a time
   level_share: 0.5                # share of the forecast's error that is one level over the
                                   # field (kriging: the rest decays over plan.update.length_m)
   lidar_flights: 2                # adaptive's first flights: a simulated LiDAR flight over the

@@ -86,12 +86,18 @@ def dvc_md5(path: Path) -> str:
     return hashlib.md5(json.dumps(entries, sort_keys=True).encode()).hexdigest() + ".dir"
 
 
+def _read_yaml(path: Path) -> Any:
+    """A YAML file through libyaml where PyYAML has it: dvc.lock grows with the pipeline, and
+    the pure-Python parser takes half a second over it for every input a run logs."""
+    return yaml.load(path.read_text(), Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+
+
 def dataset_hash(lock_file: Path, path: Path) -> str:
     """The DVC hash of `path`: as dvc.lock records it where a stage produces it (what `dvc
     repro` has just reproduced: free), else computed from the files (user inputs); "missing"
     for a path that does not exist."""
     if lock_file.exists():
-        stages = (yaml.safe_load(lock_file.read_text()) or {}).get("stages", {})
+        stages = (_read_yaml(lock_file) or {}).get("stages", {})
         for stage in stages.values():
             for out in stage.get("outs", []):
                 if out.get("path") == str(path) and "md5" in out:
@@ -243,7 +249,7 @@ def declared_lineage(stage: str, params: Mapping[str, Any], pipeline: Path = Pat
     """The data inputs (deps outside CODE_PATHS) and the params sections of `stage` as
     `dvc.yaml` declares them, interpolated: what a run of it logs as datasets and params.
     `stage` is the name in dvc.yaml (`train` for its matrix items, with their `item`)."""
-    declared = yaml.safe_load(pipeline.read_text())["stages"][stage]
+    declared = _read_yaml(pipeline)["stages"][stage]
     item = item or {}
     inputs = []
     for dep in declared.get("deps", []):

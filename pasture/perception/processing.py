@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 import numpy as np
@@ -236,9 +237,10 @@ def get_ground_fit(name: str) -> GroundFit:
 
 
 def rasterise(cells: np.ndarray, values: np.ndarray, grid: FieldGrid,
-              statistic: str | float) -> np.ndarray:
+              statistic: str | float, order: np.ndarray | None = None) -> np.ndarray:
     """Per-cell max (`"max"`) or percentile (a number in 0..100, linear interpolation) of the
-    values; NaN where a cell has no point."""
+    values; NaN where a cell has no point. `order`: `np.lexsort((values, cells))` where the
+    caller has it (several percentiles of one cloud share the sort, its dearest step)."""
     size = grid.rows * grid.cols
     out = np.full(size, np.nan)
     if len(values) == 0:
@@ -251,7 +253,8 @@ def rasterise(cells: np.ndarray, values: np.ndarray, grid: FieldGrid,
     q = float(statistic) / 100.0
     if not 0.0 <= q <= 1.0:
         raise ValueError(f"percentile must be in 0..100, got {statistic}")
-    order = np.lexsort((values, cells))
+    if order is None:
+        order = np.lexsort((values, cells))
     sorted_cells, sorted_values = cells[order], values[order]
     counts = np.bincount(sorted_cells, minlength=size)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -298,6 +301,11 @@ class PlotHeights:
     def ground_noise_m(self) -> float:
         """Std of the perimeter heights about the ground (what the ground cut scales by)."""
         return float(np.std(self.perimeter_heights_m))
+
+    @cached_property
+    def cell_order(self) -> np.ndarray:
+        """The points sorted by cell, then height: what every percentile map reads."""
+        return np.lexsort((self.heights_m, self.cells))
 
 
 @dataclass(frozen=True)
@@ -352,7 +360,8 @@ def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m
 
 def heightmap(plot: PlotHeights, grid: FieldGrid, statistic: str | float) -> Heightmap:
     """Rasterise with one statistic, fill and filter."""
-    raw = rasterise(plot.cells, plot.heights_m, grid, statistic)
+    raw = rasterise(plot.cells, plot.heights_m, grid, statistic,
+                    None if statistic == "max" else plot.cell_order)
     return Heightmap(plot.ground, plot.heights_m, raw, smooth(fill_empty(raw)),
                      plot.ground_noise_m)
 
