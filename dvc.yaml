@@ -191,7 +191,6 @@ stages:
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
-      - adapters/fanout.py
       - adapters/model_store.py
       - adapters/params.py
       - adapters/stage.py
@@ -202,6 +201,7 @@ stages:
     params:
       - sequences.alpha
       - sequences.deltas
+      - train.loop.threads
       - gp.kernels
       - gp.prior
       - gp.points

@@ -124,9 +124,9 @@ evaluate:
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
                                   # 205 forecasts over 3 test years (a ConvLSTM MC forecast
                                   # costs ~0.7 s at K = 6 on 2 cores: bench/evaluate_batching.py)
-  gp_every_forecasts: 6           # the GP forecasters forecast from every 6th of those origins
+  gp_every_forecasts: 9           # the GP forecasters forecast from every 9th of those origins
                                   # (an exact posterior on the field: 0.6 s product, 1.1 s
-                                  # paper; 18 a kernel and stride, 6 a test year: their RMSE
+                                  # paper; 12 a kernel and stride, 4 a test year: their RMSE
                                   # is 20-45 mm against the models' 13-22, far past noise)
   tiling: null                    # null: whole field at once; {tile: 32, stride: 16, pad: 16}
   calibration:                    # fitted on validation-year forecasts
@@ -202,7 +202,7 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
 plan:                             # Monte Carlo trials of deployment policies (the paper's set-up)
   model: simvp                    # trained model whose MC-dropout forecast is planned on
   delta: 1                        # its stride; the horizon is its alpha frames
-  trials: 25                      # the paper: 50 (paper profile)
+  trials: 20                      # the paper: 50 (paper profile)
   seed: 21
   mc_samples: 10
   policies: [intermittent, intermittent_submodular, heuristic, random, lawnmower]
@@ -241,8 +241,6 @@ gp:                               # the paper's second comparison: a Gaussian pr
     forecasts: 2                  # of this many validation-year windows (one pixel draw each)
     max_iterations: 200           # L-BFGS-B; not converging is reported in metrics/gp_fit.json
     seed: 3
-    workers: 2                    # fits at once (kernel x delta), one torch thread each: the
-                                  # same hyperparameters with any number of workers
   comparison:                     # forecaster {dl, gp} x placement, each updated by its own
     kernel: product               # forecaster's rule, on the plan stage's trial instances
     trials: 2                     # the first n of plan's trials (same budgets, teams, truth;
@@ -267,8 +265,9 @@ season:                           # the closed-loop season (stage `season`): sch
   schedules: [adaptive, heuristic, every_7_days, every_14_days]
   policy: intermittent_submodular # adaptive's planner over each horizon
   robot_noise_mm: 4.0             # each robot's measurement noise
-  mc_samples: 3                   # MC dropout passes of each day's forecast (all schedules
-  mc_chunk: 3                     # and phases in one batch), this many passes at a time
+  mc_samples: 6                   # MC dropout passes of each day's forecast (all schedules
+  mc_chunk: 1                     # and phases in one batch), this many passes at a time (23
+                                  # fields a batch: 6.0 ms a field, 46: 6.9 ms; SimVP, 2 cores)
   level_share: 0.5                # share of the forecast's error that is one level over the
                                   # field (kriging: the rest decays over plan.update.length_m)
   lidar_flights: 2                # adaptive's first flights: a simulated LiDAR flight over the

@@ -576,7 +576,6 @@ class GPFitParams(Section):
     forecasts: int = Field(ge=1, description="validation windows the fit sums over")
     max_iterations: int = Field(ge=1)
     seed: int = Field(ge=0)
-    workers: int = Field(ge=1, description="fit processes, one thread each (1: in the stage)")
 
 
 class DenseCheckParams(Section):

@@ -2,23 +2,20 @@
 
 Each kernel of `gp.kernels` is fitted by maximising the summed exact log marginal likelihood of
 one draw of `gp.points` pixels from each of `gp.fit.forecasts` validation-year input windows
-(never the test years); `gp.fit.workers` fits run at once, a process each. Writes one
-description per kernel and delta (data/gp/fits/), the fit reports (metrics/gp_fit.json:
-hyperparameters, likelihood, convergence, bounds hit, jitter) and one MLflow run; a fit that
-did not converge is reported there and in the log.
+(never the test years). Writes one description per kernel and delta (data/gp/fits/), the fit
+reports (metrics/gp_fit.json: hyperparameters, likelihood, convergence, bounds hit, jitter)
+and one MLflow run; a fit that did not converge is reported there and in the log.
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from adapters import catalog
-from adapters.fanout import map_items
 from adapters.model_store import save_gp
 from adapters.params import Params
 from adapters.stage import run
@@ -28,47 +25,17 @@ from pasture.errors import InputError
 from pasture.evaluation.forecasts import sequence_frames
 from pasture.gp.forecast import GPForecaster, fit_forecaster
 from pasture.gp.kernels import get_kernel
-from pasture.gp.regression import FitReport, GPError
+from pasture.gp.regression import GPError
 from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
 
 
-@dataclass(frozen=True)
-class FitJob:
-    """One kernel at one stride, for a worker process (plain data: it pickles)."""
-    kernel: str
-    options: dict[str, str]
-    prior: str
-    points: int
-    delta: int
-    cell_m: float
-    windows: list[tuple[np.ndarray, np.ndarray]]
-    climatology: np.ndarray
-    seed: tuple[int, int]
-    max_iterations: int
-
-
-def fit_job(job: FitJob) -> tuple[GPForecaster, FitReport, float]:
-    """The fitted forecaster, its report and the seconds it took, on one torch thread (so a
-    fit's arithmetic, and its result, do not depend on how many run at once)."""
-    torch.set_num_threads(1)
-    base = GPForecaster(get_kernel(job.kernel, **job.options), {}, job.prior, job.points,
-                        job.delta, job.cell_m)
-    started = time.perf_counter()
-    try:
-        fitted, report = fit_forecaster(base, job.windows, job.climatology,
-                                        np.random.default_rng(job.seed), job.max_iterations)
-    except GPError as exc:
-        raise InputError(str(catalog.HEIGHTMAPS), f"GP {job.kernel} at delta {job.delta}: "
-                         f"{exc}") from None
-    return fitted, report, time.perf_counter() - started
-
-
 def main(params: Params, tracked: StageRun) -> None:
+    torch.set_num_threads(params.train.loop.threads)
     settings, alpha = params.gp, params.sequences.alpha
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     days_of_year = calendar_days(maps.index["date"])
     climatology = climatology_table(maps.index)
-    jobs, chosen_by_delta = [], {}
+    fits, reports, timings = {}, {}, {}
     for delta in params.sequences.deltas:
         starts = sequence_starts(maps.index, "validation", alpha, delta)
         if len(starts) == 0:
@@ -76,26 +43,28 @@ def main(params: Params, tracked: StageRun) -> None:
                              f"hold no sequence of {2 * alpha} frames to fit the GP on")
         chosen = starts[np.unique(np.linspace(0, len(starts) - 1,
                                               settings.fit.forecasts).astype(int))]
-        chosen_by_delta[delta] = [int(s) for s in chosen]
         windows = []
         for start in chosen:
             frames, days = sequence_frames(maps.heights, days_of_year, int(start), alpha, delta)
-            windows.append((np.asarray(frames[:alpha]), np.asarray(days[:alpha])))
-        jobs += [FitJob(name, dict(options), settings.prior, settings.points, delta,
-                        maps.grid.square_cell_m, windows, climatology,
-                        (settings.fit.seed, delta), settings.fit.max_iterations)
-                 for name, options in settings.kernels.items()]
-    fitted_jobs = map_items(fit_job, jobs, settings.fit.workers,
-                            cost=lambda job: job.delta, spawn=True)
-    fits, reports, timings = {}, {}, {}
-    for job, (fitted, report, seconds) in zip(jobs, fitted_jobs, strict=True):
-        key = f"{job.kernel}-delta{job.delta}"
-        timings[f"seconds_fit.{key}"] = seconds
-        if not report.converged:
-            print(f"gp_fit: warning: {key} did not converge ({report.message}, "
-                  f"{report.iterations} iterations)", file=sys.stderr)
-        fits[key] = (fitted, job.options, report)
-        reports[key] = report.to_json() | {"windows": chosen_by_delta[job.delta]}
+            windows.append((frames[:alpha], days[:alpha]))
+        for name, options in settings.kernels.items():
+            base = GPForecaster(get_kernel(name, **options), {}, settings.prior,
+                                settings.points, delta, maps.grid.square_cell_m)
+            started = time.perf_counter()
+            try:
+                fitted, report = fit_forecaster(base, windows, climatology,
+                                                np.random.default_rng((settings.fit.seed, delta)),
+                                                settings.fit.max_iterations)
+            except GPError as exc:
+                raise InputError(str(catalog.HEIGHTMAPS), f"GP {name} at delta {delta}: "
+                                 f"{exc}") from None
+            key = f"{name}-delta{delta}"
+            timings[f"seconds_fit.{key}"] = time.perf_counter() - started
+            if not report.converged:
+                print(f"gp_fit: warning: {key} did not converge ({report.message}, "
+                      f"{report.iterations} iterations)", file=sys.stderr)
+            fits[key] = (fitted, options, report)
+            reports[key] = report.to_json() | {"windows": [int(s) for s in chosen]}
     print("gp_fit: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()), file=sys.stderr)
     with staged_outputs() as outputs:
         folder = outputs.path(catalog.GP_FITS)

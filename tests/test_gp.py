@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from scipy.stats import multivariate_normal
 
 from pasture.gp.forecast import GPForecaster
@@ -13,6 +14,7 @@ from pasture.gp.regression import (
     GPError,
     Points,
     Posterior,
+    _lml,
     fit_hyperparameters,
     log_marginal_likelihood,
 )
@@ -105,6 +107,25 @@ def test_the_log_marginal_likelihood_is_the_gaussian_log_density():
     expected = multivariate_normal(np.zeros(40), covariance).logpdf(points.value_mm)
     assert log_marginal_likelihood(get_kernel("product"), PRODUCT_THETA, points) == \
         pytest.approx(expected, rel=1e-10)
+
+
+@pytest.mark.parametrize("name, theta", [("paper", PAPER_THETA), ("product", PRODUCT_THETA)])
+def test_the_fits_closed_form_gradient_matches_finite_differences(name, theta):
+    """The fit's gradient goes through K by 0.5 (a a^T - K^-1), not back through the
+    Cholesky factorisation: it must still be the likelihood's gradient."""
+    points = random_points(np.random.default_rng(8), 60)
+    kernel = get_kernel(name)
+    tensors = {key: torch.tensor(value, dtype=torch.float64, requires_grad=True)
+               for key, value in theta.items()}
+    covariance, value, weight, _ = _lml(kernel, tensors, points)
+    torch.sum(covariance * weight).backward()
+    assert value == pytest.approx(log_marginal_likelihood(kernel, theta, points), rel=1e-12)
+    for key, tensor in tensors.items():
+        step = 1e-5 * max(abs(theta[key]), 1.0)
+        above = log_marginal_likelihood(kernel, theta | {key: theta[key] + step}, points)
+        below = log_marginal_likelihood(kernel, theta | {key: theta[key] - step}, points)
+        assert float(tensor.grad) == pytest.approx((above - below) / (2 * step), rel=1e-5,
+                                                   abs=1e-8), key
 
 
 def test_the_fit_recovers_the_hyperparameters_a_field_was_drawn_with():

@@ -73,7 +73,7 @@ def broken(defaults: dict, path: str, value) -> dict:
          "kernel 'product' with options {'temporal': 'squared_exponential'}: product kernel: "
          "temporal must be a Matern"),
         ("gp.kernels", {"rbf": {}}, "gp.kernels.rbf.[key]: Input should be 'paper' or 'product'"),
-        ("gp.comparison.trials", 26, "gp.comparison.trials (26) exceeds plan.trials (25)"),
+        ("gp.comparison.trials", 21, "gp.comparison.trials (21) exceeds plan.trials (20)"),
         ("gp.comparison.kernel", "paper", None),
         ("gp.points", 5, "gp.points: Input should be greater than or equal to 10"),
     ],

@@ -114,21 +114,29 @@ def data_scale(datasets: Sequence[Points]) -> DataScale:
 
 def log_marginal_likelihood(kernel: SpaceTimeKernel, theta: Theta, points: Points) -> float:
     """log p(y | theta) of one dataset, exactly."""
-    return float(_lml(kernel, as_tensors(theta), points)[0])
+    with torch.no_grad():
+        return _lml(kernel, as_tensors(theta), points)[1]
 
 
 def _lml(kernel: SpaceTimeKernel, theta: dict[str, torch.Tensor], points: Points,
-         ) -> tuple[torch.Tensor, float]:
+         ) -> tuple[torch.Tensor, float, torch.Tensor, float]:
+    """The covariance K(theta) (on theta's graph), log p(y | theta), the gradient of that with
+    respect to K, 0.5 (a a^T - K^-1) with a = K^-1 y, and the jitter its Cholesky needed.
+
+    The gradient goes through K by that closed form rather than back through the Cholesky
+    factorisation: autograd's Cholesky backward costs about three times the forward."""
     x = torch.as_tensor(points.inputs)
     y = torch.as_tensor(np.asarray(points.value_mm, np.float64))
     noise = (theta[kernel.noise] * torch.ones(len(points), dtype=torch.float64)
              if points.noise_var is None else torch.as_tensor(points.noise_var))
     covariance = kernel.covariance(x, x, theta) + torch.diag(noise)
-    factor, jitter = _cholesky(covariance, "marginal likelihood")
-    alpha = torch.cholesky_solve(y[:, None], factor)[:, 0]
-    value = (-0.5 * y @ alpha - torch.sum(torch.log(torch.diagonal(factor)))
-             - 0.5 * len(points) * np.log(2 * np.pi))
-    return value, jitter
+    with torch.no_grad():
+        factor, jitter = _cholesky(covariance, "marginal likelihood")
+        alpha = torch.cholesky_solve(y[:, None], factor)[:, 0]
+        value = float(-0.5 * y @ alpha - torch.sum(torch.log(torch.diagonal(factor)))
+                      - 0.5 * len(points) * np.log(2 * np.pi))
+        weight = 0.5 * (torch.outer(alpha, alpha) - torch.cholesky_inverse(factor))
+    return covariance, value, weight, jitter
 
 
 def fit_hyperparameters(kernel: SpaceTimeKernel, datasets: Sequence[Points],
@@ -159,14 +167,14 @@ def fit_hyperparameters(kernel: SpaceTimeKernel, datasets: Sequence[Points],
     def objective(z: np.ndarray) -> tuple[float, np.ndarray]:
         tensor = torch.tensor(z, dtype=torch.float64, requires_grad=True)
         theta = unpack(tensor)
-        total = torch.zeros((), dtype=torch.float64)
+        total, surrogate = 0.0, torch.zeros((), dtype=torch.float64)
         for points in datasets:
-            value, jitter = _lml(kernel, theta, points)
+            covariance, value, weight, jitter = _lml(kernel, theta, points)
             jitters.append(jitter)
-            total = total + value
-        loss = -total / count
-        loss.backward()
-        return float(loss.detach()), tensor.grad.numpy().copy()
+            total += value
+            surrogate = surrogate + torch.sum(covariance * weight)  # its gradient: the lml's
+        (-surrogate / count).backward()
+        return -total / count, tensor.grad.numpy().copy()
 
     result = minimize(objective, np.array(start), jac=True, method="L-BFGS-B", bounds=bounds,
                       options={"maxiter": max_iterations})
