@@ -2,7 +2,8 @@
 process.
 
 - GP fit: hyperparameters of each kernel by exact marginal likelihood on 1,000 points drawn from
-  the kernel itself (target <= 10 s).
+  the kernel itself (target <= 10 s), with the gradient through the covariance in closed form
+  (the project's) against autograd back through the Cholesky factorisation (the naive way).
 - GP prediction: 15 frames of 100 x 100 with variances from the 1,000 points, by day blocks
   (target <= 2 s), against the dense per-point prediction (K* (K + N)^-1 per grid point).
 - MI: the exact lazy greedy on the full 100 x 100 x 15 grid, 768 picks (12 days x 64; target
@@ -18,10 +19,12 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import torch
 
+from pasture.gp import regression
 from pasture.gp.kernels import get_kernel
 from pasture.gp.regression import Points, Posterior, fit_hyperparameters
 from pasture.planning.greedy import greedy
@@ -38,6 +41,30 @@ def timed(function, *args, **kwargs):
     started = time.perf_counter()
     result = function(*args, **kwargs)
     return time.perf_counter() - started, result
+
+
+def autograd_lml(kernel, theta, points):
+    """`regression._lml` the naive way: the likelihood itself as the surrogate (weight 1), so
+    the fit's backward pass goes through the Cholesky factorisation."""
+    x = torch.as_tensor(points.inputs)
+    y = torch.as_tensor(np.asarray(points.value_mm, np.float64))
+    covariance = kernel.covariance(x, x, theta) + torch.diag(
+        theta[kernel.noise] * torch.ones(len(points), dtype=torch.float64))
+    factor, jitter = regression._cholesky(covariance, "marginal likelihood")
+    alpha = torch.cholesky_solve(y[:, None], factor)[:, 0]
+    value = (-0.5 * y @ alpha - torch.sum(torch.log(torch.diagonal(factor)))
+             - 0.5 * len(points) * np.log(2 * np.pi))
+    return value, float(value.detach()), torch.ones((), dtype=torch.float64), jitter
+
+
+@contextmanager
+def naive_gradient():
+    project = regression._lml
+    regression._lml = autograd_lml
+    try:
+        yield
+    finally:
+        regression._lml = project
 
 
 def drawn_points(name: str, count: int, rng: np.random.Generator) -> Points:
@@ -103,9 +130,16 @@ def main() -> None:
     for name in ("paper", "product"):
         points = drawn_points(name, 1000, rng)
         seconds, report = timed(fit_hyperparameters, get_kernel(name), [points])
+        with naive_gradient():
+            naive_seconds, naive = timed(fit_hyperparameters, get_kernel(name), [points])
         figures[f"gp_fit_seconds_{name}"] = seconds
+        figures[f"gp_fit_autograd_seconds_{name}"] = naive_seconds
         print(f"GP fit ({name}, 1000 points): {seconds:.2f} s, converged {report.converged} "
-              f"after {report.iterations} iterations")
+              f"after {report.iterations} iterations; autograd through the Cholesky "
+              f"{naive_seconds:.2f} s after {naive.iterations} (ratio "
+              f"{naive_seconds / seconds:.2f}); largest theta difference "
+              f"{max(abs(report.theta[k] / naive.theta[k] - 1) for k in report.theta):.1e} "
+              "(relative)")
         posterior = Posterior(get_kernel(name), THETAS[name], points)
         seconds, (mean, variance) = timed(posterior.predict_grid, xs, xs, horizon)
         figures[f"gp_predict_seconds_{name}"] = seconds
