@@ -12,7 +12,9 @@ from pasture.perception.processing import (
     fit_least_squares,
     fit_orthogonal,
     fit_ransac,
+    heightmap,
     heightmap_from_cloud,
+    plot_heights,
     rasterise,
     smooth,
 )
@@ -116,6 +118,17 @@ def test_percentile_raster_matches_numpy_per_cell_and_empty_cells_are_nan():
             expected = np.percentile(values, statistic) if len(values) else np.nan
             np.testing.assert_allclose(raster.ravel()[cell], expected)
     assert np.isnan(rasterise(cells, points[:, 2], grid, "max")[:, 1]).all()  # y >= 1 is empty
+
+
+def test_a_flights_percentile_maps_from_its_shared_sort_equal_maps_sorted_alone():
+    rng = np.random.default_rng(9)
+    grass = np.column_stack([rng.uniform(0, 2.0, 20_000), rng.uniform(0, 1.6, 20_000),
+                             0.5 + rng.gamma(2.0, 0.03, 20_000)])
+    plot = plot_heights(np.vstack([ground(5000, rng, sigma=0.002), grass]), GRID,
+                        **PROCESSING)
+    for statistic in (50.0, 95.0, 99.5, "max"):
+        np.testing.assert_array_equal(heightmap(plot, GRID, statistic).raw_m,
+                                      rasterise(plot.cells, plot.heights_m, GRID, statistic))
 
 
 def test_filling_and_filtering():
