@@ -122,8 +122,9 @@ evaluate:
                                   # (metrics/evaluate.json calibration.pixel)
   mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
   forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
-                                  # 205 forecasts over 3 test years (a ConvLSTM MC forecast
-                                  # costs ~0.7 s at K = 6 on 2 cores: bench/evaluate_batching.py)
+                                  # 205 forecasts over 3 test years (a ConvLSTM forecast with
+                                  # its K = 4 MC passes and the deterministic one: ~0.55 s on 2
+                                  # cores; bench/evaluate_batching.py)
   gp_every_forecasts: 9           # the GP forecasters forecast from every 9th of those origins
                                   # (an exact posterior on the field: 0.6 s product, 1.1 s
                                   # paper; 12 a kernel and stride, 4 a test year: their RMSE
