@@ -12,8 +12,9 @@ per lead l. The pixel part explains the within-forecast residuals (error minus i
 by the model's own spread map and by the field's `pattern_spread`: how far each pixel's height
 moves against the field mean over that lead in the training years (large where the sward's
 patches wax and wane, small where it stays even). MC dropout alone gives a nearly flat map that
-ranks pixels no better than chance, so the pattern is what lets the planner's spread map say
-*where* the errors will be. The field part regresses the forecasts' squared field-mean errors on
+ranks pixels no better than chance, so the pattern is what lets a calibrated spread map say
+*where* the errors will be (the planners still plan on `spread_scales` x the MC map). The
+field part regresses the forecasts' squared field-mean errors on
 the squares of the `field_covariates` x_c known at the origin (the crop-model ensemble's spread:
 weather uncertainty, small right after a mowing, large in spring; how far the field and its
 recent growth lie from the climatology: a dry year's errors are larger) plus a constant; k_l
@@ -114,9 +115,7 @@ class SpreadCalibration:
         forecaster without one) and its field-level spread (leads,) or field covariates
         (leads, C), as fitted."""
         shape = self.pattern_mm.shape
-        pixel_std = (np.zeros(shape) if pixel_std is None
-                     else np.broadcast_to(np.asarray(pixel_std, np.float64), shape))
-        return self.sampled_std(pixel_std.reshape(shape[0], -1),
+        return self.sampled_std(_spread_map(pixel_std, shape).reshape(shape[0], -1),
                                 self.pattern_mm.reshape(shape[0], -1),
                                 field_std).reshape(shape)
 
@@ -158,9 +157,8 @@ class CalibrationFit:
         level = error.mean(axis=(1, 2))
         leads = len(error)
         residual = (error - level[:, None, None]).reshape(leads, -1)
-        pixel_std = (np.zeros_like(error) if pixel_std is None
-                     else np.broadcast_to(np.asarray(pixel_std, np.float64), error.shape))
-        pixel_std, pattern = pixel_std.reshape(leads, -1), self.pattern_mm.reshape(leads, -1)
+        pixel_std = _spread_map(pixel_std, error.shape).reshape(leads, -1)
+        pattern = self.pattern_mm.reshape(leads, -1)
         if residual.shape[1] > self.pixels_per_forecast:
             chosen = self.rng.choice(residual.shape[1], self.pixels_per_forecast, replace=False)
             residual, pixel_std, pattern = (residual[:, chosen], pixel_std[:, chosen],
@@ -186,6 +184,13 @@ class CalibrationFit:
         coverage = np.quantile(np.concatenate(z, axis=1), level, axis=1) / norm.ppf(
             0.5 + level / 2)
         return SpreadCalibration(pixel, pattern_scale, field, floor, coverage, self.pattern_mm)
+
+
+def _spread_map(pixel_std: np.ndarray | None, shape: tuple[int, ...]) -> np.ndarray:
+    """A forecaster's spread map broadcast to `shape`; zeros for one that has none."""
+    if pixel_std is None:
+        return np.zeros(shape)
+    return np.broadcast_to(np.asarray(pixel_std, np.float64), shape)
 
 
 def _as_covariates(field_std: np.ndarray) -> np.ndarray:
