@@ -227,6 +227,7 @@ stages:
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
+      - adapters/fanout.py
       - adapters/figures.py
       - adapters/model_store.py
       - adapters/model_registry.py

@@ -121,11 +121,11 @@ evaluate:
                                   # calibration gives the MC map little weight
                                   # (metrics/evaluate.json calibration.pixel)
   mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
-  forecast_every_days: 10         # a test forecast starts every n-th day (paper: every day);
-                                  # 205 forecasts over 3 test years (a ConvLSTM forecast with
-                                  # its K = 4 MC passes and the deterministic one: ~0.55 s on 2
-                                  # cores; bench/evaluate_batching.py)
-  gp_every_forecasts: 9           # the GP forecasters forecast from every 9th of those origins
+  forecast_every_days: 5          # a test forecast starts every n-th day (paper: every day);
+                                  # 410 forecasts over 3 test years (a ConvLSTM forecast with
+                                  # its K = 4 MC passes and the deterministic one: ~0.35 s on
+                                  # 2 cores with 2 workers, scoring included)
+  gp_every_forecasts: 18          # the GP forecasters forecast from every 18th of those origins
                                   # (an exact posterior on the field: 0.6 s product, 1.1 s
                                   # paper; 12 a kernel and stride, 4 a test year: their RMSE
                                   # is 20-45 mm against the models' 13-22, far past noise)
@@ -140,6 +140,9 @@ evaluate:
   map_leads: [5, 15]
   scatter_pixels: 20000
   seed: 11
+  workers: 2                      # forecast processes of one torch thread each: small
+                                  # convolutions use 2 cores better so (ConvLSTM MC forecasts
+                                  # x1.3, deterministic x1.6 against one process of 2 threads)
 
 lidar:                            # simulated flights over test-year days
   origin: "07-01"                 # last flown day (MM-DD of the test year): a forecast origin

@@ -4,12 +4,15 @@
 any `concurrent.futures.Executor` given to it (a Dask `Client.get_executor()` spreads the
 items over a cluster). The function and items must pickle: a module-level function and plain
 data. A Prefect task-runner variant for flows is `flows.fanout.map_on_task_runner`.
+`stream_items` yields the results in order as they come, for results too large to hold all at
+once (a test year of whole-field forecasts).
 """
 
 from __future__ import annotations
 
 import multiprocessing
-from collections.abc import Callable, Iterable
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import TypeVar
 
@@ -48,3 +51,22 @@ def map_items(function: Callable[[Item], Result], items: Iterable[Item], workers
     context = multiprocessing.get_context("spawn") if spawn else None
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         return reported(pool.map(function, queued))
+
+
+def stream_items(function: Callable[[Item], Result], items: Iterable[Item],
+                 executor: Executor | None, ahead: int) -> Iterator[Result]:
+    """`function(item)` for every item, yielded in the items' order: in this process without an
+    `executor`, else with at most `ahead` items submitted and not yet yielded, so memory holds
+    a few results however many items there are."""
+    if executor is None:
+        yield from (function(item) for item in items)
+        return
+    if ahead < 1:
+        raise ValueError(f"ahead must be >= 1, got {ahead}")
+    pending: deque = deque()
+    for item in items:
+        pending.append(executor.submit(function, item))
+        if len(pending) >= ahead:
+            yield pending.popleft().result()
+    while pending:
+        yield pending.popleft().result()

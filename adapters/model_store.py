@@ -1,6 +1,7 @@
 """The trained-model store (`catalog.TRAINED_MODEL` folders): weights and what rebuilds them,
-training checkpoints, the spread calibration `evaluate` recorded for each model, and the fitted
-Gaussian-process forecasters (`catalog.GP_FIT` files: kernel, hyperparameters, fit report).
+training checkpoints, the spread calibration `evaluate` recorded for each model, the fitted
+Gaussian-process forecasters (`catalog.GP_FIT` files: kernel, hyperparameters, fit report), and
+a stored model's forecasts as jobs for worker processes (`ForecastJob`).
 
 `weights.pt` holds only tensors and loads with `torch.load(..., weights_only=True)`; the
 architecture, its hyperparameters and the feature encoder are plain JSON beside it.
@@ -14,17 +15,20 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
 from adapters.tables import Heightmaps, open_heightmaps
 from pasture.errors import InputError
+from pasture.evaluation.forecasts import Forecast, model_forecasts
 from pasture.gp.forecast import GPForecaster
 from pasture.gp.kernels import get_kernel
 from pasture.gp.regression import FitReport
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.planning.trials import World
 from pasture.prediction.sequences import FeatureEncoder, calendar_days
+from pasture.prediction.tiling import Tiling
 
 def run_label(model: str, delta: int) -> str:
     """The DVC stage name of a training run (matrix stage `train`)."""
@@ -70,6 +74,39 @@ def worker_world(folder: Path, heightmaps: Path) -> World:
     the parallelism)."""
     torch.set_num_threads(1)
     return load_world(folder, open_heightmaps(heightmaps))
+
+
+@dataclass(frozen=True)
+class ForecastJob:
+    """One whole-field forecast of a stored model (`model_forecasts`' arguments), to run in a
+    worker process: the model and heightmaps travel as their folders."""
+
+    model: Path
+    heightmaps: Path
+    start: int
+    samples: int
+    chunk: int
+    tiling: Tiling | None
+    seed: int
+
+
+def single_torch_thread() -> None:
+    """A forecast worker's initializer: the workers are the parallelism."""
+    torch.set_num_threads(1)
+
+
+@lru_cache(maxsize=1)
+def _job_world(folder: Path, heightmaps: Path) -> World:
+    """`load_world` once per process and model (jobs come model by model)."""
+    return load_world(folder, open_heightmaps(heightmaps))
+
+
+def run_forecast_job(job: ForecastJob) -> Forecast:
+    """The job's forecast, in whichever process runs it."""
+    world = _job_world(job.model, job.heightmaps)
+    return next(model_forecasts(world.module, world.encoder, world.heights_mm, world.days_of_year,
+                                np.array([job.start]), job.samples, job.chunk, job.tiling,
+                                job.seed))
 
 
 def load_world(folder: Path, maps: Heightmaps) -> World:

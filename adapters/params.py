@@ -357,6 +357,8 @@ class EvaluateParams(Section):
     map_leads: list[int] = Field(min_length=1)
     scatter_pixels: int = Field(ge=100)
     seed: int = Field(ge=0)
+    workers: int = Field(ge=1, description="forecast processes, one torch thread each (1: in "
+                         "the stage's own)")
 
 
 # --- perception ---------------------------------------------------------------------------------

@@ -32,6 +32,7 @@ evaluate:
   forecast_every_days: 1          # every test day, as the paper
   tiling: {tile: 32, stride: 16, pad: 16}
   calibration: {level: 0.9, forecast_every_days: 2, max_pixels: 1000000}
+  workers: 8                      # of the GPU machine's 16 cores
 perceive:
   prediction: {mc_samples: 500, mc_chunk: 50}
 lidar:

@@ -14,7 +14,9 @@ versions it scored and moves the `champion` alias (adapters/model_registry.py ha
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
+from contextlib import nullcontext
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +31,13 @@ from adapters.figures import (
     lead_maps_figure,
     predicted_against_true_figure,
 )
-from adapters.model_store import load_gp, load_trained
+from adapters.fanout import stream_items
+from adapters.model_store import (
+    ForecastJob,
+    load_gp,
+    run_forecast_job,
+    single_torch_thread,
+)
 from adapters.params import Params
 from adapters.stage import Progress, run
 from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_csv, write_json
@@ -38,11 +46,11 @@ from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.evaluation.bootstrap import headline_intervals
 from pasture.evaluation.forecasts import (
+    Forecast,
     FrameEnsemble,
     baseline_forecasts,
     crop_ensemble_forecasts,
     gp_forecasts,
-    model_forecasts,
 )
 from pasture.evaluation.metrics import RELIABILITY_LEVELS, MetricAccumulator
 from pasture.prediction.calibration import (
@@ -65,13 +73,16 @@ from pasture.prediction.tiling import Tiling
 
 #: The crop-model ensemble's name among the forecasters.
 CROP_ENSEMBLE = "crop_ensemble"
+#: Model forecasts submitted to the workers and not yet scored (each a few MB).
+FORECASTS_AHEAD = 8
 
 
 def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta: int,
-                rng: np.random.Generator,
+                rng: np.random.Generator, executor: Executor | None,
                 ) -> tuple[dict[str, object], dict[str, FigureSamples], dict[str, dict]]:
     """Scores of every model and baseline at stride `delta`, the figures' samples and each
-    scored forecaster's per-forecast totals and calibration curves."""
+    scored forecaster's per-forecast totals and calibration curves; the models' forecasts run
+    on `executor`'s workers (None: in this process)."""
     settings, alpha, index = params.evaluate, params.sequences.alpha, maps.index
     days_of_year = calendar_days(index["date"])
     tiling = Tiling(**settings.tiling.model_dump()) if settings.tiling else None
@@ -103,16 +114,20 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         return field_covariates(field_means[inputs], days_of_year[inputs], climatology,
                                 ensemble.change(start, alpha, delta)[1])
 
+    def model_forecasts(name: str, starts: np.ndarray, samples: int, chunk: int,
+                        seed: int) -> Iterator[Forecast]:
+        jobs = (ForecastJob(catalog.TRAINED_MODEL(model=name, delta=delta), catalog.HEIGHTMAPS,
+                            int(start), samples, chunk, tiling, seed) for start in starts)
+        return stream_items(run_forecast_job, jobs, executor, ahead=FORECASTS_AHEAD)
+
     gp_starts = test_starts[::settings.gp_every_forecasts]
     on_gp_origins = set(gp_starts.tolist())
     progress = Progress(len(params.train.models) * 2 + 1, f"evaluate delta {delta} (models)")
     for name in params.train.models:
-        trained = load_trained(catalog.TRAINED_MODEL(model=name, delta=delta))
         fit = CalibrationFit(max(1, pixels), pattern, rng)
         single: list[np.ndarray] = []
-        for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
-                                        days_of_year, validation_starts, settings.mc_samples,
-                                        settings.mc_chunk, tiling, settings.seed + 1):
+        for forecast in model_forecasts(name, validation_starts, settings.mc_samples,
+                                        settings.mc_chunk, settings.seed + 1):
             fit.add(forecast.truth_mm - forecast.mean_mm, forecast.std_mm,
                     field_spread(forecast.start))
             single.append(standardised_errors(forecast.mean_mm[None], forecast.std_mm[None],
@@ -124,9 +139,8 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         calibrated = MetricAccumulator(alpha, with_uncertainty=True)
         beside_gp = MetricAccumulator(alpha, with_uncertainty=False)
         samples_for[name] = FigureSamples(map_start, per_forecast, rng)
-        for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
-                                        days_of_year, test_starts, settings.mc_samples,
-                                        settings.mc_chunk, tiling, settings.seed):
+        for forecast in model_forecasts(name, test_starts, settings.mc_samples,
+                                        settings.mc_chunk, settings.seed):
             std = calibration.std(forecast.std_mm, field_spread(forecast.start))
             year = [year_of[forecast.start]]
             raw.update(forecast.mean_mm[None], forecast.truth_mm[None], forecast.std_mm[None],
@@ -136,8 +150,7 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
                 beside_gp.update(forecast.mean_mm[None], forecast.truth_mm[None], labels=year)
             samples_for[name].add(forecast, std, per_forecast)
         deterministic = MetricAccumulator(alpha, with_uncertainty=False)
-        for forecast in model_forecasts(trained.module, trained.encoder, maps.heights,
-                                        days_of_year, test_starts, 0, 1, tiling, settings.seed):
+        for forecast in model_forecasts(name, test_starts, 0, 1, settings.seed):
             deterministic.update(forecast.mean_mm[None], forecast.truth_mm[None],
                                  labels=[year_of[forecast.start]])
         progress.advance()
@@ -285,9 +298,11 @@ def main(params: Params, tracked: StageRun) -> None:
     results, figures, curves = {}, {}, {}
     baselines = [*BASELINES.names(), CROP_ENSEMBLE,
                  *(f"gp_{kernel}" for kernel in params.gp.kernels)]
-    for delta in params.sequences.deltas:
-        results[f"delta_{delta}"], figures[delta], curves[delta] = score_delta(
-            params, maps, ensemble, delta, rng)
+    workers = params.evaluate.workers
+    with ProcessPoolExecutor(workers, initializer=single_torch_thread) if workers > 1 else nullcontext() as executor:
+        for delta in params.sequences.deltas:
+            results[f"delta_{delta}"], figures[delta], curves[delta] = score_delta(
+                params, maps, ensemble, delta, rng, executor)
     with staged_outputs() as outputs:
         write_json(results, outputs.path(catalog.EVALUATE_METRICS))
         write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"]["summary"]),

@@ -10,7 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from adapters.fanout import map_items
+from adapters.fanout import map_items, stream_items
 from tests.conftest import REPO_ROOT, project_environment
 
 
@@ -63,3 +63,28 @@ def test_map_on_task_runner_runs_one_prefect_task_per_item(tmp_path, prefect_api
     assert result.returncode == 0, result.stdout + result.stderr
     assert "RESULT [1, 4, 9]" in result.stdout
     assert "square_and_pid" in result.stdout + result.stderr   # the tasks' run names
+
+
+def test_stream_items_yields_in_order_with_few_items_in_flight():
+    in_flight, most = 0, 0
+
+    def track(item: int) -> int:
+        nonlocal in_flight, most
+        in_flight += 1
+        most = max(most, in_flight)
+        return item * item
+
+    def consumed(results):
+        nonlocal in_flight
+        for value in results:
+            in_flight -= 1
+            yield value
+
+    with ThreadPoolExecutor(1) as executor:        # one worker runs them in submission order
+        assert list(consumed(stream_items(track, range(10), executor, ahead=3))) == [
+            k * k for k in range(10)]
+    assert most <= 3
+    assert list(stream_items(square_and_pid, [2, 3], None, ahead=1)) == [
+        (4, os.getpid()), (9, os.getpid())]
+    with pytest.raises(ValueError, match="ahead must be >= 1"):
+        list(stream_items(track, [1], executor=ThreadPoolExecutor(1), ahead=0))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import spearmanr
 
 from pasture.evaluation.bootstrap import (
     block_resamples,
@@ -354,9 +355,12 @@ def test_paired_tests_and_intervals_on_known_gaps():
 
 
 def test_spatial_skill_is_zero_for_a_flat_map_and_one_for_a_perfect_ranking():
-    assert rank_correlation(np.full(50, 3.0), np.arange(50.0)) == 0.0
-    assert rank_correlation(np.arange(50.0), np.arange(50.0) ** 2) == pytest.approx(1.0)
-    assert rank_correlation(-np.arange(50.0), np.arange(50.0)) == pytest.approx(-1.0)
+    rows = np.stack([np.full(50, 3.0), np.arange(50.0), -np.arange(50.0)])
+    assert rank_correlation(rows, np.tile(np.arange(50.0) ** 2, (3, 1))) == pytest.approx(
+        [0.0, 1.0, -1.0])
+    noisy = np.random.default_rng(5).standard_normal((4, 2, 300))
+    assert rank_correlation(noisy[:, 0], noisy[:, 1]) == pytest.approx(
+        [spearmanr(a, b).statistic for a, b in noisy], abs=1e-12)
     rng = np.random.default_rng(2)
     std = rng.uniform(1, 5, size=(3, 2, 10, 10))
     error = std * rng.standard_normal(std.shape)

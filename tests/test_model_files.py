@@ -1,15 +1,31 @@
-"""Trained-model folders and checkpoints: round trips, and what a missing model says."""
+"""Trained-model folders and checkpoints: round trips, what a missing model says, and a
+stored model's forecasts run as jobs on worker processes."""
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pandas as pd
 import pytest
 import torch
 
 from pasture.errors import InputError
+from pasture.evaluation.forecasts import model_forecasts
+from pasture.grid import FieldGrid
 from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder
+from pasture.prediction.sequences import FeatureEncoder, calendar_days
 from adapters.catalog import HEIGHTMAPS
-from adapters.model_store import CheckpointFile, load_trained, save_trained
+from adapters.fanout import stream_items
+from adapters.model_store import (
+    CheckpointFile,
+    ForecastJob,
+    load_trained,
+    run_forecast_job,
+    save_trained,
+    single_torch_thread,
+)
+from adapters.tables import grid_metadata, write_parquet
 from adapters.tracking import dataset_hash
 
 
@@ -60,3 +76,41 @@ def test_dataset_hash_reads_the_heightmaps_entry_of_dvc_lock(tmp_path, monkeypat
     lock.write_text("schema: '2.0'\nstages:\n  synthesize:\n    outs:\n"
                     "    - path: data/processed/heightmaps\n      md5: abc.dir\n")
     assert dataset_hash(lock, HEIGHTMAPS) == "abc.dir"
+
+
+def test_forecast_jobs_give_the_same_forecasts_on_worker_processes(tmp_path):
+    shape = SequenceShape(2, 1, 3, 3)
+    hyper = {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1, "dropout": 0.4,
+             "climatology_anchor": False, "level_branch": 8}
+    torch.manual_seed(3)
+    model = build_model("convlstm_unet", shape, hyper)
+    with torch.no_grad():
+        model.head.weight.normal_()          # a zero head would forecast the anchor alone
+    encoder = FeatureEncoder(3, 1, 80.0, 40.0, tuple(float(d) for d in range(365)), "climatology")
+    save_trained(tmp_path / "m", "convlstm_unet", shape, hyper, encoder, model.state_dict(), {})
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    days = pd.date_range("2020-05-01", periods=9, freq="D")
+    heights = np.random.default_rng(4).uniform(40, 120, (9, 9, 7)).astype(np.float32)
+    write_parquet(pd.DataFrame({"frame": np.arange(9), "date": days, "split": "test",
+                                "site": "s"}),
+                  maps / "index.parquet", metadata={"grid": grid_metadata(FieldGrid(9, 7, 9, 7))})
+    np.save(maps / "heights.npy", heights)
+    np.save(maps / "truth.npy", heights)
+    jobs = [ForecastJob(tmp_path / "m", maps, start, samples, 2, None, 5)
+            for start in (0, 2, 3) for samples in (0, 4)]
+    here = list(stream_items(run_forecast_job, jobs, None, ahead=1))
+    with ProcessPoolExecutor(2, initializer=single_torch_thread) as pool:
+        pooled = list(stream_items(run_forecast_job, jobs, pool, ahead=3))
+    direct = model_forecasts(model, encoder, heights, calendar_days(days), np.array([2]), 4, 2,
+                             None, 5)
+    assert [f.start for f in pooled] == [0, 0, 2, 2, 3, 3]
+    np.testing.assert_allclose(pooled[3].mean_mm, next(direct).mean_mm, rtol=1e-5)
+    for mine, theirs in zip(here, pooled, strict=True):
+        np.testing.assert_allclose(theirs.mean_mm, mine.mean_mm, rtol=1e-5)
+        np.testing.assert_array_equal(theirs.truth_mm, heights[mine.start + 3:mine.start + 6])
+        if mine.std_mm is None:
+            assert theirs.std_mm is None
+        else:
+            np.testing.assert_allclose(theirs.std_mm, mine.std_mm, rtol=1e-4, atol=1e-6)
+            assert mine.std_mm.min() > 0

@@ -19,10 +19,15 @@ map, so this says whether the map's pattern means anything; a constant map score
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import ndtr
 from scipy.stats import norm
 
 INTERVALS = (0.5, 0.9)
 RELIABILITY_LEVELS = tuple(round(0.1 * step, 1) for step in range(1, 10))
+#: |z| bound of each central interval, computed once (a scipy.stats call per forecast and level
+#: cost a tenth of the scoring).
+_INTERVAL_Z = {level: float(norm.ppf(0.5 + level / 2)) for level in INTERVALS}
+_RELIABILITY_Z = np.array([norm.ppf(0.5 + level / 2) for level in RELIABILITY_LEVELS])
 PIT_BINS = 10
 #: Pixels per forecast and lead that the spatial rank correlation uses (an even subsample).
 SPATIAL_PIXELS = 2048
@@ -34,22 +39,33 @@ def gaussian_crps(error: np.ndarray, std: np.ndarray) -> np.ndarray:
     """CRPS of N(mean, std^2) at the truth, with error = truth - mean."""
     std = np.maximum(std, 1e-9)
     z = error / std
-    return std * (z * (2 * norm.cdf(z) - 1) + 2 * norm.pdf(z) - 1 / np.sqrt(np.pi))
+    density = np.exp(-0.5 * np.square(z)) / np.sqrt(2 * np.pi)
+    return std * (z * (2 * ndtr(z) - 1) + 2 * density - 1 / np.sqrt(np.pi))
 
 
-def rank_correlation(spread: np.ndarray, abs_error: np.ndarray) -> float:
-    """Spearman correlation of two flat arrays (ties ranked by order); 0 where the spread is
-    constant, so a map without a pattern scores 0."""
-    if np.ptp(spread) <= 1e-9 * max(float(np.abs(spread).max()), 1.0):
-        return 0.0
-    ranks_spread = np.argsort(np.argsort(spread, kind="stable"), kind="stable")
-    ranks_error = np.argsort(np.argsort(abs_error, kind="stable"), kind="stable")
-    return float(np.corrcoef(ranks_spread, ranks_error)[0, 1])
+def rank_correlation(spread: np.ndarray, abs_error: np.ndarray) -> np.ndarray:
+    """Spearman correlation of each row of two (rows, P) arrays (ties ranked by order); 0 in a
+    row where the spread is constant, so a map without a pattern scores 0."""
+    spread, abs_error = np.atleast_2d(spread), np.atleast_2d(abs_error)
+    flat = np.ptp(spread, axis=1) <= 1e-9 * np.maximum(np.abs(spread).max(axis=1), 1.0)
+    centred = [_ranks(values) - (values.shape[1] - 1) / 2 for values in (spread, abs_error)]
+    covariance = (centred[0] * centred[1]).sum(axis=1)
+    scale = np.sqrt(np.square(centred[0]).sum(axis=1) * np.square(centred[1]).sum(axis=1))
+    return np.where(flat, 0.0, covariance / np.maximum(scale, 1e-300))
+
+
+def _ranks(values: np.ndarray) -> np.ndarray:
+    """0-based ranks along axis 1, ties by order: the inverse of the stable sort order."""
+    order = np.argsort(values, axis=1, kind="stable")
+    ranks = np.empty_like(order)
+    np.put_along_axis(ranks, order, np.arange(values.shape[1])[None], axis=1)
+    return ranks.astype(np.float64)
 
 
 def central_interval_hit(error: np.ndarray, std: np.ndarray, level: float) -> np.ndarray:
     """Whether the truth lies in the central `level` interval of N(mean, std^2)."""
-    return np.abs(error) <= norm.ppf(0.5 + level / 2) * std
+    bound = _INTERVAL_Z[level] if level in _INTERVAL_Z else norm.ppf(0.5 + level / 2)
+    return np.abs(error) <= bound * std
 
 
 class MetricAccumulator:
@@ -100,16 +116,15 @@ class MetricAccumulator:
                 if level == 0.9:
                     self.per_forecast["hit_90"] += hits.sum(axis=(1, 2, 3)).tolist()
             z = error / np.maximum(std, 1e-9)
-            self.pit += np.histogram(norm.cdf(z), bins=PIT_BINS, range=(0.0, 1.0))[0]
-            self.reliability_hits += [
-                int((np.abs(z) <= norm.ppf(0.5 + level / 2)).sum()) for level in RELIABILITY_LEVELS]
+            self.pit += np.histogram(ndtr(z), bins=PIT_BINS, range=(0.0, 1.0))[0]
+            abs_z = np.abs(z)
+            self.reliability_hits += [int((abs_z <= bound).sum()) for bound in _RELIABILITY_Z]
             step = max(1, error[0, 0].size // SPATIAL_PIXELS)
             for forecast_std, forecast_error in zip(std, error, strict=True):
-                for lead, (lead_std, lead_error) in enumerate(
-                        zip(forecast_std, forecast_error, strict=True)):
-                    self.sums["spatial"][lead] += rank_correlation(
-                        lead_std.reshape(-1)[::step], np.abs(lead_error.reshape(-1)[::step]))
-                    self.sums["spatial_count"][lead] += 1
+                self.sums["spatial"] += rank_correlation(
+                    forecast_std.reshape(len(forecast_std), -1)[:, ::step],
+                    np.abs(forecast_error.reshape(len(forecast_error), -1)[:, ::step]))
+                self.sums["spatial_count"] += 1
 
     def _metrics(self, sums: dict[str, np.ndarray | float]) -> dict[str, np.ndarray | float]:
         count = sums["count"]

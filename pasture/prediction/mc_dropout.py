@@ -27,14 +27,17 @@ class RunningMoments:
         samples = samples.double()
         n = samples.shape[0]
         batch_mean = samples.mean(dim=0)
-        batch_m2 = torch.square(samples - batch_mean).sum(dim=0)
+        # one sample has no spread of its own: skip the zeros (the same numbers, less work)
+        batch_m2 = None if n == 1 else torch.square(samples - batch_mean).sum(dim=0)
         if self.mean is None:
-            self.count, self.mean, self.m2 = n, batch_mean, batch_m2
+            self.count, self.mean = n, batch_mean
+            self.m2 = torch.zeros_like(batch_mean) if batch_m2 is None else batch_m2
             return
         total = self.count + n
         delta = batch_mean - self.mean
         self.mean = self.mean + delta * (n / total)
-        self.m2 = self.m2 + batch_m2 + torch.square(delta) * (self.count * n / total)
+        spread = torch.square(delta) * (self.count * n / total)
+        self.m2 = self.m2 + spread if batch_m2 is None else self.m2 + batch_m2 + spread
         self.count = total
 
     @property
