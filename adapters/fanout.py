@@ -5,7 +5,8 @@ any `concurrent.futures.Executor` given to it (a Dask `Client.get_executor()` sp
 items over a cluster). The function and items must pickle: a module-level function and plain
 data. A Prefect task-runner variant for flows is `flows.fanout.map_on_task_runner`.
 `stream_items` yields the results in order as they come, for results too large to hold all at
-once (a test year of whole-field forecasts).
+once (a test year of whole-field forecasts); `submit_items` hands every item to the workers at
+once, so they work while this process does something else.
 """
 
 from __future__ import annotations
@@ -70,3 +71,13 @@ def stream_items(function: Callable[[Item], Result], items: Iterable[Item],
             yield pending.popleft().result()
     while pending:
         yield pending.popleft().result()
+
+
+def submit_items(function: Callable[[Item], Result], items: Iterable[Item],
+                 executor: Executor | None) -> Iterator[Result]:
+    """Every item submitted to `executor` now, the results yielded in order when asked for;
+    without an executor they are computed in this process when asked for."""
+    if executor is None:
+        return (function(item) for item in items)
+    futures = [executor.submit(function, item) for item in items]
+    return (future.result() for future in futures)

@@ -20,13 +20,14 @@ import json
 import sys
 import tempfile
 from collections.abc import Callable, Mapping
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from adapters.model_store import TrainedModel
+from adapters.model_store import TrainedModel, single_torch_thread
 from adapters.tracking import dvc_md5
 from pasture.prediction.mc_dropout import stochastic_mode
 
@@ -48,9 +49,25 @@ EXPORT_BATCH = 1
 
 
 def _export(module: torch.nn.Module, inputs: torch.Tensor, future: torch.Tensor,
-            path: Path) -> None:
-    """`module` as a torch.export program for `inputs` and `future` of EXPORT_BATCH rows."""
+            path: Path, stochastic: bool) -> None:
+    """`module` as a torch.export program for `inputs` and `future` of EXPORT_BATCH rows, with
+    dropout off or (`stochastic`) on."""
+    if stochastic:
+        stochastic_mode(module)
+    else:
+        module.eval()
     torch.export.save(torch.export.export(module, (inputs, future), strict=False), path)
+
+
+def _export_programs(module: torch.nn.Module, inputs: torch.Tensor, future: torch.Tensor,
+                     deterministic: Path, mc_dropout: Path) -> None:
+    """Both programs at once, one process each: tracing is single-threaded Python (about 10 s
+    a program for the ConvLSTM), so two processes halve it."""
+    with ProcessPoolExecutor(2, initializer=single_torch_thread) as pool:
+        done = [pool.submit(_export, module, inputs, future, path, stochastic)
+                for path, stochastic in ((deterministic, False), (mc_dropout, True))]
+        for future_result in done:
+            future_result.result()
 
 
 def register_forecaster(trained: TrainedModel, folder: Path, example_mm: np.ndarray,
@@ -71,11 +88,7 @@ def register_forecaster(trained: TrainedModel, folder: Path, example_mm: np.ndar
         files = {"deterministic": Path(scratch) / "deterministic.pt2",
                  "mc_dropout": Path(scratch) / "mc_dropout.pt2",
                  "config": Path(scratch) / "forecaster.json"}
-        module.eval()
-        _export(module, inputs, future, files["deterministic"])
-        stochastic_mode(module)
-        _export(module, inputs, future, files["mc_dropout"])
-        module.eval()
+        _export_programs(module, inputs, future, files["deterministic"], files["mc_dropout"])
         files["config"].write_text(json.dumps(
             {**encoder.as_dict(), "model": trained.name, "rows": int(rows), "cols": int(cols),
              "architecture": trained.description, "predict_defaults": PREDICT_DEFAULTS,

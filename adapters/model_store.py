@@ -1,7 +1,8 @@
 """The trained-model store (`catalog.TRAINED_MODEL` folders): weights and what rebuilds them,
 training checkpoints, the spread calibration `evaluate` recorded for each model, the fitted
 Gaussian-process forecasters (`catalog.GP_FIT` files: kernel, hyperparameters, fit report), and
-a stored model's forecasts as jobs for worker processes (`ForecastJob`).
+a stored model's or GP's forecasts as jobs for worker processes (`ForecastJob`,
+`GPForecastJob`).
 
 `weights.pt` holds only tensors and loads with `torch.load(..., weights_only=True)`; the
 architecture, its hyperparameters and the feature encoder are plain JSON beside it.
@@ -17,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 from torch import nn
 
 from adapters.tables import Heightmaps, open_heightmaps
 from pasture.errors import InputError
-from pasture.evaluation.forecasts import Forecast, model_forecasts
+from pasture.evaluation.forecasts import Forecast, gp_forecasts, model_forecasts
 from pasture.gp.forecast import GPForecaster
 from pasture.gp.kernels import get_kernel
 from pasture.gp.regression import FitReport
@@ -91,14 +93,41 @@ class ForecastJob:
 
 
 def single_torch_thread() -> None:
-    """A forecast worker's initializer: the workers are the parallelism."""
+    """A forecast worker's initializer: one torch and one BLAS thread, for the workers are the
+    parallelism (two workers of two BLAS threads each on two cores slow the GP's algebra)."""
     torch.set_num_threads(1)
+    threadpool_limits(1)
+
+
+@dataclass(frozen=True)
+class GPForecastJob:
+    """One whole-field forecast of a fitted GP (`gp_forecasts`' arguments) for a worker."""
+
+    fit: Path
+    heightmaps: Path
+    start: int
+    alpha: int
+    delta: int
+    seed: int
+    climatology_mm: np.ndarray
+
+
+@lru_cache(maxsize=1)
+def _job_maps(heightmaps: Path) -> tuple[Heightmaps, np.ndarray]:
+    """The heightmaps and their calendar days, opened once per process."""
+    maps = open_heightmaps(heightmaps)
+    return maps, calendar_days(maps.index["date"])
 
 
 @lru_cache(maxsize=1)
 def _job_world(folder: Path, heightmaps: Path) -> World:
     """`load_world` once per process and model (jobs come model by model)."""
-    return load_world(folder, open_heightmaps(heightmaps))
+    return load_world(folder, _job_maps(heightmaps)[0])
+
+
+@lru_cache(maxsize=4)
+def _job_gp(fit: Path) -> GPForecaster:
+    return load_gp(fit)
 
 
 def run_forecast_job(job: ForecastJob) -> Forecast:
@@ -107,6 +136,13 @@ def run_forecast_job(job: ForecastJob) -> Forecast:
     return next(model_forecasts(world.module, world.encoder, world.heights_mm, world.days_of_year,
                                 np.array([job.start]), job.samples, job.chunk, job.tiling,
                                 job.seed))
+
+
+def run_gp_forecast_job(job: GPForecastJob) -> Forecast:
+    """The GP job's forecast, in whichever process runs it."""
+    maps, days_of_year = _job_maps(job.heightmaps)
+    return next(gp_forecasts(_job_gp(job.fit), job.climatology_mm, maps.heights, days_of_year,
+                             np.array([job.start]), job.alpha, job.delta, job.seed))
 
 
 def load_world(folder: Path, maps: Heightmaps) -> World:

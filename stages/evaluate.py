@@ -31,11 +31,12 @@ from adapters.figures import (
     lead_maps_figure,
     predicted_against_true_figure,
 )
-from adapters.fanout import stream_items
+from adapters.fanout import stream_items, submit_items
 from adapters.model_store import (
     ForecastJob,
-    load_gp,
+    GPForecastJob,
     run_forecast_job,
+    run_gp_forecast_job,
     single_torch_thread,
 )
 from adapters.params import Params
@@ -50,7 +51,6 @@ from pasture.evaluation.forecasts import (
     FrameEnsemble,
     baseline_forecasts,
     crop_ensemble_forecasts,
-    gp_forecasts,
 )
 from pasture.evaluation.metrics import RELIABILITY_LEVELS, MetricAccumulator
 from pasture.prediction.calibration import (
@@ -163,7 +163,11 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
                    f"{name}_no_ue": deterministic}
         scores[f"{name}_uncalibrated"] = raw.summary()
         scores[f"{name}_no_ue"] = deterministic.summary()
-    for name in BASELINES:
+    gp_pending = {kernel: submit_items(run_gp_forecast_job, [
+        GPForecastJob(catalog.GP_FIT(kernel=kernel, delta=delta), catalog.HEIGHTMAPS,
+                      int(start), alpha, delta, settings.seed, climatology)
+        for start in gp_starts], executor) for kernel in params.gp.kernels}   # while the
+    for name in BASELINES:                                                   # baselines run
         accumulator = MetricAccumulator(alpha, with_uncertainty=False)
         samples_for[name] = FigureSamples(map_start, per_forecast, rng)
         for forecast in baseline_forecasts(get_baseline(name), climatology, maps.heights,
@@ -176,15 +180,13 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
         ensemble, maps.heights, days_of_year, validation_starts, test_starts, year_of, alpha,
         delta, settings.calibration.level, CalibrationFit(max(1, pixels), pattern, rng),
         field_spread, map_start, per_forecast, rng)
-    for kernel in params.gp.kernels:
-        forecaster = load_gp(catalog.GP_FIT(kernel=kernel, delta=delta))
+    for kernel, forecasts in gp_pending.items():
         name = f"gp_{kernel}"
         accumulator = MetricAccumulator(alpha, with_uncertainty=True)
         # its own sample stream, so the models' calibration and figures draw as before
         samples_for[name] = FigureSamples(map_start, per_forecast,
                                           np.random.default_rng((settings.seed, delta)))
-        for forecast in gp_forecasts(forecaster, climatology, maps.heights, days_of_year,
-                                     gp_starts, alpha, delta, settings.seed):
+        for forecast in forecasts:
             accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
                                forecast.std_mm[None], [year_of[forecast.start]])
             samples_for[name].add(forecast, forecast.std_mm, per_forecast)

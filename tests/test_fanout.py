@@ -10,7 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from adapters.fanout import map_items, stream_items
+from adapters.fanout import map_items, stream_items, submit_items
 from tests.conftest import REPO_ROOT, project_environment
 
 
@@ -88,3 +88,21 @@ def test_stream_items_yields_in_order_with_few_items_in_flight():
         (4, os.getpid()), (9, os.getpid())]
     with pytest.raises(ValueError, match="ahead must be >= 1"):
         list(stream_items(track, [1], executor=ThreadPoolExecutor(1), ahead=0))
+
+
+def test_submit_items_hands_every_item_out_at_once_and_yields_in_order():
+    started: list[int] = []
+
+    def record(item: int) -> int:
+        started.append(item)
+        return -item
+
+    with ThreadPoolExecutor(2) as executor:
+        results = submit_items(record, [3, 1, 2], executor)
+        executor.shutdown(wait=True)             # the work is done before anything is asked
+        assert sorted(started) == [1, 2, 3]
+        assert list(results) == [-3, -1, -2]
+    started.clear()
+    lazy = submit_items(record, [5, 6], None)     # in this process: only when asked
+    assert started == []
+    assert list(lazy) == [-5, -6] and started == [5, 6]
