@@ -84,8 +84,8 @@ train:
     crop: 16                      # training window side in px (paper tiles: 32)
     max_epochs: 40
     patience: 10                  # early stopping on the validation years (paper 10); the
-                                  # models below stop after 3 epochs without a better one: at
-                                  # 5, each better epoch came at most 3 after the one before
+                                  # models below stop after 2 epochs without a better one: each
+                                  # better epoch came at most 2 after the one before
                                   # (plots/series/train), so the same epochs win
     batch_size: 64
     batches_per_epoch: 50
@@ -114,16 +114,17 @@ train:
                                   # (0.1: 13.14 / 21.56; delta 4 overfits after 2 epochs)
     climatology_anchor: true
     level_branch: 128
-    loop: {patience: 3}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1)
+    loop: {patience: 2}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1);
+                                  # its better epochs came at most 2 apart (plots/series/train)
 
 evaluate:
-  mc_samples: 4                   # K stochastic passes per forecast (paper 500); the
+  mc_samples: 3                   # K stochastic passes per forecast (paper 500); the
                                   # calibration gives the MC map little weight
-                                  # (metrics/evaluate.json calibration.pixel)
-  mc_chunk: 4                     # passes batched together (CPU: small batches are fastest)
+                                  # (metrics/evaluate.json calibration.pixel: 0 at most leads)
+  mc_chunk: 3                     # passes batched together (CPU: small batches are fastest)
   forecast_every_days: 5          # a test forecast starts every n-th day (paper: every day);
                                   # 410 forecasts over 3 test years (a ConvLSTM forecast with
-                                  # its K = 4 MC passes and the deterministic one: ~0.35 s on
+                                  # its K = 3 MC passes and the deterministic one: ~0.3 s on
                                   # 2 cores with 2 workers, scoring included)
   gp_every_forecasts: 18          # the GP forecasters forecast from every 18th of those origins
                                   # (an exact posterior on the field: 0.6 s product, 1.1 s
