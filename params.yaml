@@ -84,9 +84,8 @@ train:
     crop: 16                      # training window side in px (paper tiles: 32)
     max_epochs: 40
     patience: 10                  # early stopping on the validation years (paper 10); the
-                                  # models below stop after 2 epochs without a better one: each
-                                  # better epoch came at most 2 after the one before
-                                  # (plots/series/train), so the same epochs win
+                                  # models below stop sooner where their better epochs came
+                                  # closer together (plots/series/train), so the same epochs win
     batch_size: 64
     batches_per_epoch: 50
     validation_batches: 8
@@ -114,8 +113,10 @@ train:
                                   # (0.1: 13.14 / 21.56; delta 4 overfits after 2 epochs)
     climatology_anchor: true
     level_branch: 128
-    loop: {patience: 2}           # 50 batches an epoch (25: 13.80 / 21.69 mm at dropout 0.1);
-                                  # its better epochs came at most 2 apart (plots/series/train)
+    loop: {patience: 3, max_epochs: 9}   # 50 batches an epoch (25: 13.80 / 21.69 mm at
+                                  # dropout 0.1); its better epochs came up to 3 apart and the
+                                  # last at 8 (delta 1; delta 4 stops at 5), so 9 keeps the
+                                  # winners and saves 2 epochs of 9 s (plots/series/train)
 
 evaluate:
   mc_samples: 3                   # K stochastic passes per forecast (paper 500); the
