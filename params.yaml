@@ -144,7 +144,8 @@ evaluate:
   seed: 11
   workers: 2                      # forecast processes of one torch thread each: small
                                   # convolutions use 2 cores better so (ConvLSTM MC forecasts
-                                  # x1.3, deterministic x1.6 against one process of 2 threads)
+                                  # x1.2, deterministic x1.4 against one process of 2 threads:
+                                  # bench/evaluate_workers.py)
 
 lidar:                            # simulated flights over test-year days
   origin: "07-01"                 # last flown day (MM-DD of the test year): a forecast origin
