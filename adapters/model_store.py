@@ -70,12 +70,11 @@ def load_trained(folder: Path) -> TrainedModel:
                         FeatureEncoder.from_dict(description["encoder"]), description)
 
 
-@lru_cache(maxsize=1)
 def worker_world(folder: Path, heightmaps: Path) -> World:
     """`load_world` once per trial worker process (one torch thread each: the workers are
     the parallelism)."""
     torch.set_num_threads(1)
-    return load_world(folder, open_heightmaps(heightmaps))
+    return _job_world(folder, heightmaps)
 
 
 @dataclass(frozen=True)

@@ -81,8 +81,8 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
                 rng: np.random.Generator, executor: Executor | None,
                 ) -> tuple[dict[str, object], dict[str, FigureSamples], dict[str, dict]]:
     """Scores of every model and baseline at stride `delta`, the figures' samples and each
-    scored forecaster's per-forecast totals and calibration curves; the models' forecasts run
-    on `executor`'s workers (None: in this process)."""
+    scored forecaster's per-forecast totals and calibration curves; the models' and the GPs'
+    forecasts run on `executor`'s workers (None: in this process)."""
     settings, alpha, index = params.evaluate, params.sequences.alpha, maps.index
     days_of_year = calendar_days(index["date"])
     tiling = Tiling(**settings.tiling.model_dump()) if settings.tiling else None
@@ -301,7 +301,9 @@ def main(params: Params, tracked: StageRun) -> None:
     baselines = [*BASELINES.names(), CROP_ENSEMBLE,
                  *(f"gp_{kernel}" for kernel in params.gp.kernels)]
     workers = params.evaluate.workers
-    with ProcessPoolExecutor(workers, initializer=single_torch_thread) if workers > 1 else nullcontext() as executor:
+    pool = (ProcessPoolExecutor(workers, initializer=single_torch_thread) if workers > 1
+            else nullcontext())
+    with pool as executor:
         for delta in params.sequences.deltas:
             results[f"delta_{delta}"], figures[delta], curves[delta] = score_delta(
                 params, maps, ensemble, delta, rng, executor)

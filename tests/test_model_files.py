@@ -29,16 +29,25 @@ from adapters.tables import grid_metadata, write_parquet
 from adapters.tracking import dataset_hash
 
 
-def test_a_saved_model_loads_back_with_the_same_forecasts(tmp_path):
-    shape = SequenceShape(2, 1, 3, 3)
-    hyper = {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1, "dropout": 0.4,
-             "climatology_anchor": False, "level_branch": 8}
-    torch.manual_seed(1)
-    model = build_model("convlstm_unet", shape, hyper)
+SHAPE = SequenceShape(2, 1, 3, 3)
+HYPER = {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1, "dropout": 0.4,
+         "climatology_anchor": False, "level_branch": 8}
+
+
+def small_convlstm(seed: int, delta: int) -> tuple[torch.nn.Module, FeatureEncoder]:
+    """A 3-frame ConvLSTM with a random head (a zero head would forecast the anchor alone)."""
+    torch.manual_seed(seed)
+    model = build_model("convlstm_unet", SHAPE, HYPER)
     with torch.no_grad():
         model.head.weight.normal_()
-    encoder = FeatureEncoder(3, 2, 80.0, 40.0, tuple(float(d) for d in range(365)), "climatology")
-    save_trained(tmp_path / "m", "convlstm_unet", shape, hyper, encoder, model.state_dict(),
+    encoder = FeatureEncoder(3, delta, 80.0, 40.0, tuple(float(d) for d in range(365)),
+                             "climatology")
+    return model, encoder
+
+
+def test_a_saved_model_loads_back_with_the_same_forecasts(tmp_path):
+    model, encoder = small_convlstm(1, delta=2)
+    save_trained(tmp_path / "m", "convlstm_unet", SHAPE, HYPER, encoder, model.state_dict(),
                  {"epochs": 1})
     trained = load_trained(tmp_path / "m")
     assert trained.encoder == encoder and trained.description["training"] == {"epochs": 1}
@@ -79,15 +88,8 @@ def test_dataset_hash_reads_the_heightmaps_entry_of_dvc_lock(tmp_path, monkeypat
 
 
 def test_forecast_jobs_give_the_same_forecasts_on_worker_processes(tmp_path):
-    shape = SequenceShape(2, 1, 3, 3)
-    hyper = {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1, "dropout": 0.4,
-             "climatology_anchor": False, "level_branch": 8}
-    torch.manual_seed(3)
-    model = build_model("convlstm_unet", shape, hyper)
-    with torch.no_grad():
-        model.head.weight.normal_()          # a zero head would forecast the anchor alone
-    encoder = FeatureEncoder(3, 1, 80.0, 40.0, tuple(float(d) for d in range(365)), "climatology")
-    save_trained(tmp_path / "m", "convlstm_unet", shape, hyper, encoder, model.state_dict(), {})
+    model, encoder = small_convlstm(3, delta=1)
+    save_trained(tmp_path / "m", "convlstm_unet", SHAPE, HYPER, encoder, model.state_dict(), {})
     maps = tmp_path / "maps"
     maps.mkdir()
     days = pd.date_range("2020-05-01", periods=9, freq="D")
