@@ -362,9 +362,17 @@ def test_a_real_prefect_server_serves_the_monitor_on_a_cron_schedule(project, tm
         found = wait_for(deployment, 120, "the served deployment")
         crons = [entry["schedule"].get("cron") for entry in found["schedules"]]
         assert crons == ["0 6 * * *"] and all(e["active"] for e in found["schedules"])
-        run = httpx.post(f"{api}/deployments/{found['id']}/create_flow_run",
-                         json={"parameters": {"as_of": FLIGHT_DAYS[0].isoformat()}},
-                         timeout=10).json()
+
+        def created() -> dict | None:       # a loaded server may answer 5xx at first
+            response = httpx.post(f"{api}/deployments/{found['id']}/create_flow_run",
+                                  json={"parameters": {"as_of": FLIGHT_DAYS[0].isoformat()}},
+                                  timeout=10)
+            if response.status_code >= 500:
+                return None
+            response.raise_for_status()
+            return response.json()
+
+        run = wait_for(created, 60, "the flow run to be created")
 
         def finished() -> dict | None:
             state = httpx.get(f"{api}/flow_runs/{run['id']}", timeout=5).json()["state"]
