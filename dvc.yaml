@@ -107,6 +107,7 @@ stages:
       - stages/crop_ensemble.py
     params:
       - height
+      - crop_ensemble
       - sequences.alpha
       - sequences.deltas
     outs:
@@ -165,6 +166,7 @@ stages:
       - stages/train.py
     params:
       - height
+      - crop_ensemble
       - sequences
       - train.loop
       - train.${item.model}

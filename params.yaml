@@ -40,6 +40,8 @@ growth:
       green_dm_kg_ha: AGPTallFescue.AboveGroundLiveWt
       harvested_kg_ha: AGPTallFescue.HarvestedWt
       lai: AGPTallFescue.LAITotal
+      soil_water: null            # root-zone soil water (e.g. a report column of
+                                  # sum([Soil].Water.MM)): weights the crop ensemble's members
       site: SimulationName
 
 height:
@@ -49,6 +51,12 @@ height:
   split: {validation_years: 2, test_years: 3}   # the last years are held out
   growing_season_months: [5, 6, 7, 8, 9]
   winter_months: [12, 1, 2]
+
+crop_ensemble:                    # the growth model run on from each origin, one member per
+                                  # training year's weather
+  soil_water_bandwidth: 0.5       # members weighted by how close their soil water was to the
+                                  # origin's that day: kernel width in the members' spread
+                                  # (null: equal weights; chosen on the validation years)
 
 synthesize:
   seed: 20240521

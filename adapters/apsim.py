@@ -3,7 +3,7 @@
 export, read into the daily yield table.
 
 One checkpoint is read (`growth.apsim.checkpoint`, APSIM's latest run is `Current`); optional
-columns (harvest, LAI, simulation name) may be absent and are then listed. Every sqlite or CSV
+columns (harvest, LAI, soil water, simulation name) may be absent and are then listed. Every sqlite or CSV
 failure is an `InputError` naming the file, never a traceback.
 """
 
@@ -19,7 +19,7 @@ from adapters.params import ApsimParams
 from pasture.errors import InputError
 from pasture.history.growth import yields_from_report
 
-OPTIONAL_FIELDS = ("harvested_kg_ha", "lai", "site")
+OPTIONAL_FIELDS = ("harvested_kg_ha", "lai", "soil_water", "site")
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from pasture.gp.kernels import get_kernel
 from pasture.gp.regression import FitReport
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.planning.trials import World
-from pasture.prediction.sequences import FeatureEncoder, calendar_days
+from pasture.prediction.sequences import FeatureEncoder, calendar_days, frame_soil_water
 from pasture.prediction.tiling import Tiling
 
 def run_label(model: str, delta: int) -> str:
@@ -134,7 +134,7 @@ def run_forecast_job(job: ForecastJob) -> Forecast:
     world = _job_world(job.model, job.heightmaps)
     return next(model_forecasts(world.module, world.encoder, world.heights_mm, world.days_of_year,
                                 np.array([job.start]), job.samples, job.chunk, job.tiling,
-                                job.seed))
+                                job.seed, world.soil_water))
 
 
 def run_gp_forecast_job(job: GPForecastJob) -> Forecast:
@@ -148,7 +148,8 @@ def load_world(folder: Path, maps: Heightmaps) -> World:
     """The trained model in `folder` with the heightmaps it plans and is scored on."""
     trained = load_trained(folder)
     return World(trained.module, trained.encoder, maps.heights,
-                 calendar_days(maps.index["date"]), maps.grid.square_cell_m)
+                 calendar_days(maps.index["date"]), maps.grid.square_cell_m,
+                 frame_soil_water(maps.index))
 
 
 class CheckpointFile:

@@ -132,6 +132,7 @@ class ApsimColumns(Section):
     green_dm_kg_ha: str
     harvested_kg_ha: str | None
     lai: str | None
+    soil_water: str | None
     site: str | None
 
 
@@ -225,6 +226,12 @@ class WeightProcessParams(Section):
 class PixelNoiseParams(Section):
     mean_mm: float
     std_mm: float = Field(ge=0)
+
+
+class CropEnsembleParams(Section):
+    soil_water_bandwidth: float | None = Field(
+        gt=0, description="member weights by soil water on the origin day: the kernel's width "
+        "in the members' spread; null: members weigh the same")
 
 
 class SynthesizeParams(Section):
@@ -681,6 +688,7 @@ class Params(Section):
     weather: WeatherParams
     growth: GrowthParams
     height: HeightParams
+    crop_ensemble: CropEnsembleParams
     synthesize: SynthesizeParams
     sequences: SequenceParams
     train: TrainParams

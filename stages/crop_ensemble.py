@@ -2,7 +2,8 @@
 day of every year (`pasture.history.ensemble`), for every lead the sequences reach.
 
 Members are the training years (a training year's origins leave its own year out), so a
-validation or test forecast uses no held-out weather. Writes the ensemble's mean and spread
+validation or test forecast uses no held-out weather; they are weighted by their soil water on
+the origin day (`crop_ensemble.soil_water_bandwidth`) where the yield table has it. Writes the ensemble's mean and spread
 per site, origin and lead, and its field-mean errors against the shifted climatology on the
 held-out years (metrics/crop_ensemble.json).
 """
@@ -27,7 +28,8 @@ REPORTED_LEADS = (1, 4, 15, 30, 60)
 
 
 def site_ensemble(growth: GrowthYears, history: pd.DataFrame, leads: int,
-                  to_height: Callable[[np.ndarray], np.ndarray]) -> pd.DataFrame:
+                  to_height: Callable[[np.ndarray], np.ndarray],
+                  soil_water_bandwidth: float | None) -> pd.DataFrame:
     """Mean and std per origin (every day of one site's history) and lead."""
     split_of = history.groupby("year")["split"].first()
     train = np.array(sorted(split_of.index[split_of == "train"]), dtype=np.int64)
@@ -37,7 +39,7 @@ def site_ensemble(growth: GrowthYears, history: pd.DataFrame, leads: int,
     years = pd.to_datetime(history["date"]).dt.year.to_numpy()
     days = calendar_days(history["date"])   # February 29 starts from February 28's state
     mean, std = growth.forecast(years, days, leads, lambda year: train[train != year],
-                                to_height)
+                                to_height, soil_water_bandwidth)
     return pd.DataFrame({
         "site": np.repeat(history["site"].to_numpy(), leads),
         "date": np.repeat(pd.to_datetime(history["date"]).to_numpy(), leads),
@@ -85,10 +87,15 @@ def main(params: Params) -> None:
     leads = params.sequences.alpha * max(params.sequences.deltas)
     growth = {site: GrowthYears.from_yields(site_yields)
               for site, site_yields in yields.groupby("site", sort=True)}
-    ensemble = pd.concat([site_ensemble(years, history[history["site"] == site], leads, relation)
-                          for site, years in growth.items()], ignore_index=True)
+    bandwidth = params.crop_ensemble.soil_water_bandwidth
+    ensemble = pd.concat([site_ensemble(years, history[history["site"] == site], leads, relation,
+                                        bandwidth) for site, years in growth.items()],
+                         ignore_index=True)
     metrics = {
         "members": int((history.groupby("year")["split"].first() == "train").sum()),
+        "weighted_by_soil_water": {site: bool(bandwidth is not None
+                                              and np.isfinite(g.soil_water).all())
+                                   for site, g in growth.items()},
         "leads": leads,
         "mowing_days": {site: [int(day) for day in g.mowing_days] for site, g in growth.items()},
         "residual_kg_ha": {site: round(g.residual_kg_ha, 1) for site, g in growth.items()},

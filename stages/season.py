@@ -46,7 +46,7 @@ from pasture.perception.simulation import SimulatedPasture
 from pasture.planning.policies import get_policy
 from pasture.planning.problem import Plan, Robots
 from pasture.planning.update import Measurements, footprint_values, simulate_measurements
-from pasture.prediction.sequences import calendar_days
+from pasture.prediction.sequences import DAYS_IN_YEAR, calendar_days, frame_soil_water
 
 
 def season_frames(index: pd.DataFrame, start: str, end: str, survey_days: int) -> np.ndarray:
@@ -70,6 +70,14 @@ def season_frames(index: pd.DataFrame, start: str, end: str, survey_days: int) -
     return rows["frame"].to_numpy()
 
 
+def season_soil_water(index: pd.DataFrame, span: slice) -> np.ndarray:
+    """The growth model's soil water on each calendar day (1..365 at 0..364) of the season's
+    frames; days outside them NaN (the crop prior's members then weigh the same)."""
+    by_day = np.full(DAYS_IN_YEAR, np.nan)
+    by_day[calendar_days(index["date"].iloc[span]) - 1] = frame_soil_water(index)[span]
+    return by_day
+
+
 def main(params: Params, tracked: StageRun) -> None:
     settings, alpha = params.season, params.sequences.alpha
     stride = Stride(alpha, settings.delta)
@@ -89,7 +97,7 @@ def main(params: Params, tracked: StageRun) -> None:
     forecaster = module_forecaster(
         trained.module, trained.encoder, settings.mc_samples, settings.mc_chunk,
         spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
-        torch.Generator().manual_seed(settings.seed))
+        torch.Generator().manual_seed(settings.seed), season_soil_water(maps.index, span))
     plan, grid = params.plan, maps.grid
     budget = settings.budget_days or len(season) // 7
     robots = Robots(np.full(settings.per_day, settings.robot_noise_mm), np.ones(settings.per_day))

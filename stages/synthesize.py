@@ -4,7 +4,7 @@ Outputs, in `data/processed/heightmaps/`:
 - `heights.npy` (frames, M, N) float32: the noisy maps, the training data;
 - `truth.npy` (frames, M, N) float32: the same field without pixel noise (LiDAR ground truth);
 - `index.parquet`: one row per frame (frame, date, site, year, doy, split, history_mm, mean_mm,
-  truth_mean_mm), with the grid in its metadata;
+  truth_mean_mm, soil_water: the growth model's that day), with the grid in its metadata;
 - `weights.parquet`: the daily GMM weights per site and basis.
 Open them with `adapters.tables.open_heightmaps`, which memory-maps the arrays.
 """
@@ -86,6 +86,7 @@ def main(params: Params, tracked: StageRun) -> None:
         index["history_mm"] = history["height_mm"].to_numpy()
         index["mean_mm"] = noisy_mean
         index["truth_mean_mm"] = truth_mean
+        index["soil_water"] = history["soil_water"].to_numpy(np.float64)
         write_parquet(index, folder / "index.parquet",
                       {"history_mm": "mm", "mean_mm": "mm", "truth_mean_mm": "mm"},
                       {"grid": grid_metadata(grid), "seed": config.seed})

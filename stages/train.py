@@ -32,6 +32,7 @@ from pasture.prediction.sequences import (
     FeatureEncoder,
     SequenceSampler,
     calendar_days,
+    frame_soil_water,
     sequence_starts,
 )
 from pasture.prediction.training import TrainConfig, TrainState, train
@@ -57,7 +58,8 @@ def member_prior(index: pd.DataFrame, horizon_days: int, params: Params) -> Crop
     growth = [GrowthYears.from_yields(site_yields)
               for _, site_yields in pd.read_parquet(catalog.YIELDS).groupby("site", sort=True)]
     return crop_prior(growth, sorted(int(year) for year in years), horizon_days,
-                      params.height.build_relation())
+                      params.height.build_relation(),
+                      params.crop_ensemble.soil_water_bandwidth)
 
 
 def main(params: Params, argv: list[str] | None = None) -> None:
@@ -75,7 +77,8 @@ def main(params: Params, argv: list[str] | None = None) -> None:
     samplers = {
         split: SequenceSampler(maps.heights, days_of_year,
                                sequence_starts(index, split, sequences.alpha, delta), encoder,
-                               loop.crop, years if split == "train" else None)
+                               loop.crop, years if split == "train" else None,
+                               frame_soil_water(index))
         for split in ("train", "validation")
     }
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, sequences.alpha,

@@ -26,7 +26,8 @@ from pasture.prediction.calibration import (
     standardised_errors,
 )
 from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder, SequenceSampler
+from pasture.prediction.sequences import (CropPrior, FeatureEncoder, SequenceSampler,
+                                          soil_water_weights)
 
 
 def yields_table(daily_growth: dict[int, float], mowing=((5, 15),), residual=1000.0,
@@ -120,6 +121,55 @@ def test_the_prior_from_the_growth_models_own_state_is_the_crop_ensemble_forecas
     single = crop_prior([years], [2000], 40, relation)
     with pytest.raises(ValueError, match="the crop prior's only member year"):
         single.forecast(relation(state), origins, leads, np.array([2000] * 3))
+
+
+def test_soil_water_weights_are_a_kernel_over_the_allowed_members():
+    members = np.array([[0.20, 0.30, 0.40], [0.20, 0.30, 0.40]])
+    weights = soil_water_weights(members, np.array([0.30, 0.20]), 0.5)
+    np.testing.assert_allclose(weights.sum(axis=1), 1.0)
+    spread = members[0].std()                                   # 0.0816: z = 0.1 / (0.5 spread)
+    kernel = np.exp(-0.5 * (0.1 / (0.5 * spread)) ** 2)
+    np.testing.assert_allclose(weights[0], np.array([kernel, 1.0, kernel]) / (1 + 2 * kernel))
+    assert weights[1, 0] > weights[1, 1] > weights[1, 2]        # the closest member counts most
+    # a left-out member gets no weight, and the spread is that of the members left
+    allowed = np.array([[True, False, True], [True, True, True]])
+    left = soil_water_weights(members, np.array([0.20, 0.20]), 0.5, allowed)
+    assert left[0, 1] == 0.0 and left[0, 0] > left[0, 2] > 0.0
+    # no bandwidth, an unknown origin, an unknown member or equal members: equal weights
+    for water, width, origin in ((members, None, 0.2), (members, 0.5, np.nan),
+                                 (np.array([[0.2, np.nan, 0.4]] * 2), 0.5, 0.2),
+                                 (np.full((2, 3), 0.3), 0.5, 0.2)):
+        np.testing.assert_allclose(soil_water_weights(water, np.full(2, origin), width),
+                                   np.full((2, 3), 1 / 3))
+
+
+def test_members_whose_soil_water_was_like_the_origins_count_most():
+    table = yields_table({2000: 10.0, 2001: 20.0, 2002: 30.0, 2003: 15.0})
+    water = {2000: 0.20, 2001: 0.30, 2002: 0.40, 2003: 0.21}    # 2003 as dry as 2000
+    table["soil_water"] = table["year"].map(water)
+    years = GrowthYears.from_yields(table)
+    relation = AgPastureHeight(25.0, 600.0, 10000.0, 2.8)
+    members = lambda year: np.array([2000, 2001, 2002])  # noqa: E731
+    equal, _ = years.forecast(np.array([2003]), np.array([100]), 10, members, relation)
+    weighted, weighted_std = years.forecast(np.array([2003]), np.array([100]), 10, members,
+                                            relation, 0.5)
+    assert weighted[0, -1] < equal[0, -1]              # pulled towards the slow dry member
+    weights = soil_water_weights(np.array([[0.20, 0.30, 0.40]]), np.array([0.21]), 0.5)[0]
+    state = 500.0 + 100 * 15.0 + 10 * np.array([10.0, 20.0, 30.0])
+    np.testing.assert_allclose(weighted[0, -1], weights @ relation(state), rtol=1e-9)
+    # the prior a model carries weighs its members the same way from the origin's water
+    prior = crop_prior([years], [2000, 2001, 2002], 10, relation, 0.5)
+    assert prior.soil_water.shape == (3, 365)
+    origin_mm = relation(np.array([500.0 + 100 * 15.0]))
+    mean, std = prior.forecast(origin_mm, np.array([100]), np.array([10]),
+                               origin_soil_water=np.array([0.21]))
+    np.testing.assert_allclose(mean[0, 0], weighted[0, -1], atol=1e-3)   # the prior's height
+    np.testing.assert_allclose(std[0, 0], weighted_std[0, -1], atol=1e-3)  # table interpolates
+    unweighted, _ = prior.forecast(origin_mm, np.array([100]), np.array([10]))
+    np.testing.assert_allclose(unweighted[0, 0], equal[0, -1], atol=1e-3)
+    again = CropPrior.from_dict(prior.as_dict())
+    assert again.soil_water_bandwidth == 0.5
+    np.testing.assert_array_equal(again.soil_water, prior.soil_water)
 
 
 def test_the_prior_leaves_out_members_without_growth_to_the_horizon():

@@ -59,6 +59,7 @@ def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None,
                                                     + 10000 * (checkpoint_id - 1)),
                 "AGPTallFescue.HarvestedWt": 0.0 if index != 5 else 400.0,
                 "AGPTallFescue.LAITotal": 1.0 + 0.1 * index,
+                "SoilWaterMM": 250.0 - 2.0 * index,
             })
     report = pd.DataFrame(rows)
     with sqlite3.connect(path) as connection:
@@ -79,7 +80,7 @@ def write_apsim_db(path: Path, n_days: int = 10, drop_day: int | None = None,
 def test_apsim_db_round_trip(tmp_path):
     path = tmp_path / "sim.db"
     report = write_apsim_db(path)
-    output = read_apsim(apsim_params(path=str(path)))
+    output = read_apsim(apsim_params(path=str(path), columns={"soil_water": "SoilWaterMM"}))
     yields = output.yields
     assert (output.checkpoint, output.absent_columns) == ("Current", [])
     assert sorted(yields["site"].unique()) == ["AmesFescue", "NashuaFescue"]
@@ -88,9 +89,10 @@ def test_apsim_db_round_trip(tmp_path):
     np.testing.assert_allclose(ames["green_dm_kg_ha"], expected["AGPTallFescue.AboveGroundLiveWt"])
     np.testing.assert_allclose(ames["harvested_kg_ha"], expected["AGPTallFescue.HarvestedWt"])
     np.testing.assert_allclose(ames["lai"], expected["AGPTallFescue.LAITotal"])
+    np.testing.assert_allclose(ames["soil_water"], expected["SoilWaterMM"])
     assert ames["date"].iloc[0] == pd.Timestamp("2009-04-01") and ames["doy"].iloc[0] == 91
     assert list(yields.columns) == ["date", "site", "year", "doy", "green_dm_kg_ha",
-                                    "harvested_kg_ha", "lai"]
+                                    "harvested_kg_ha", "lai", "soil_water"]
 
 
 def test_apsim_csv_export_with_custom_columns(tmp_path):
@@ -103,6 +105,7 @@ def test_apsim_csv_export_with_custom_columns(tmp_path):
     yields = read_apsim(config).yields
     assert yields["green_dm_kg_ha"].tolist() == [900.0, 950.0]
     assert yields["harvested_kg_ha"].tolist() == [0.0, 0.0] and yields["lai"].isna().all()
+    assert yields["soil_water"].isna().all()        # params.yaml maps none
     assert yields["site"].tolist() == ["apsim", "apsim"]
 
 
@@ -215,6 +218,13 @@ def test_lingra_production_levels_rank_as_expected(iowa_weather):
     }
     harvest = {level: table["harvested_kg_ha"].sum() for level, table in results.items()}
     assert harvest["potential"] > harvest["water_limited"] >= harvest["nitrogen_limited"]
+    # the water balance's volumetric root-zone water, between wilting point and saturation
+    # (DEFAULT_SOIL: SMW 0.15, SM0 0.45), drawn down in the 2012 drought's summer; the
+    # potential model has no water balance
+    water = results["water_limited"].set_index("date")["soil_water"]
+    assert water.between(0.15 - 1e-9, 0.45).all()
+    assert water["2012-08"].mean() < water["2012-04"].mean() - 0.05
+    assert results["potential"]["soil_water"].isna().all()
 
 
 def test_params_overrides_reach_the_model(iowa_weather):

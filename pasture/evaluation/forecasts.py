@@ -17,7 +17,8 @@ from pasture.gp.forecast import GPForecaster
 from pasture.prediction.baselines import Baseline
 from pasture.prediction.mc_dropout import forecast_field
 from pasture.evaluation.metrics import MetricAccumulator
-from pasture.prediction.sequences import FeatureEncoder, frame_offsets, sequence_starts
+from pasture.prediction.sequences import (FeatureEncoder, frame_offsets, frame_soil_water,
+                                          sequence_starts)
 from pasture.prediction.tiling import Tiling
 
 
@@ -39,12 +40,15 @@ def sequence_frames(heights: np.ndarray, days_of_year: np.ndarray, start: int, a
 def forecast_from_inputs(module: nn.Module, encoder: FeatureEncoder, inputs_mm: np.ndarray,
                          days_of_year: np.ndarray, samples: int, chunk: int,
                          tiling: Tiling | None, generator: torch.Generator | None = None,
+                         origin_soil_water: float = float("nan"),
                          ) -> tuple[np.ndarray, np.ndarray | None]:
     """Mean (clipped at 0) and std (None for the deterministic pass, `samples` = 0) in mm of the
     alpha frames after `inputs_mm` (alpha, M, N); `days_of_year` covers all 2 alpha frames.
     The inputs may come from anywhere: synthesised maps or a flight's point clouds. MC dropout
-    draws its masks from `generator`."""
-    inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64)[None], days_of_year[None])
+    draws its masks from `generator`. `origin_soil_water`, the growth model's on the last
+    input day, weights the crop prior's members (NaN: the same weights)."""
+    inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64)[None], days_of_year[None],
+                                    origin_soil_water=np.array([origin_soil_water]))
     mean, variance = forecast_field(module, inputs, future, samples, chunk, tiling, generator)
     mean_mm = np.maximum(encoder.to_mm(mean[0].double().numpy()), 0.0)
     std_mm = (None if variance is None
@@ -54,15 +58,19 @@ def forecast_from_inputs(module: nn.Module, encoder: FeatureEncoder, inputs_mm: 
 
 def model_forecasts(module: nn.Module, encoder: FeatureEncoder, heights: np.ndarray,
                     days_of_year: np.ndarray, starts: np.ndarray, samples: int, chunk: int,
-                    tiling: Tiling | None, seed: int) -> Iterator[Forecast]:
+                    tiling: Tiling | None, seed: int,
+                    soil_water: np.ndarray | None = None) -> Iterator[Forecast]:
     """One forecast per start: MC dropout mean and std with `samples` > 0, else the
-    deterministic pass. Seeded per start, so a forecast does not depend on which others ran."""
+    deterministic pass. Seeded per start, so a forecast does not depend on which others ran.
+    `soil_water` (per frame, `frame_soil_water`) weights the crop prior's members."""
     alpha = encoder.alpha
     for start in starts:
         frames, days = sequence_frames(heights, days_of_year, int(start), alpha, encoder.delta)
         generator = torch.Generator().manual_seed(seed * 1_000_003 + int(start))
+        origin = int(start) + (alpha - 1) * encoder.delta
+        water = float("nan") if soil_water is None else float(soil_water[origin])
         mean_mm, std_mm = forecast_from_inputs(module, encoder, frames[:alpha], days, samples,
-                                               chunk, tiling, generator)
+                                               chunk, tiling, generator, water)
         yield Forecast(int(start), frames[alpha:], mean_mm, std_mm)
 
 
@@ -143,13 +151,14 @@ def score_forecasts_from_inputs(
                "synthetic": np.asarray(heights[frames[:alpha]], np.float64)}
     scores: dict[str, object] = {
         "origin": str(pd.Timestamp(index["date"].iloc[int(frames[alpha - 1])]).date())}
+    origin_water = float(frame_soil_water(index)[int(frames[alpha - 1])])
     for name, load in models.items():
         module, encoder = load()
         scores[name] = {}
         for source, frames_mm in sources.items():
             mean, std = forecast_from_inputs(module, encoder, frames_mm, days_of_year[frames],
                                              samples, chunk, None,
-                                             torch.Generator().manual_seed(seed))
+                                             torch.Generator().manual_seed(seed), origin_water)
             accumulator = MetricAccumulator(alpha, with_uncertainty=True)
             accumulator.update(mean[None], truth[None], std[None])
             summary = accumulator.summary()

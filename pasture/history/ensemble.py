@@ -15,6 +15,14 @@ model's response to each year's weather, computed once. What it leaves out is th
 of growth on the state itself (a denser sward intercepting more light); a light-interception
 correction of the rates measured no better on held-out years.
 
+Members are weighted by how close their root-zone soil water was to the origin year's on the
+origin day (`pasture.prediction.sequences.soil_water_weights`, as weighted ensemble streamflow
+prediction does): a sward in a dry soil keeps growing slowly whatever rain the next weeks bring.
+Measured on the five held-out years' field means, from every 5th growing-season day (members
+1990-2015, bandwidth 0.5 x the members' spread): RMSE 9.35 -> 7.41 mm at lead 4, 24.9 -> 22.5 at
+lead 15, the same at 30 and 60; better in every year at lead 15. Without soil water in the yield
+table (an APSIM report that lacks it) the members weigh the same.
+
 Works on any yield table (`pasture.history.growth.YIELD_COLUMNS`), LINGRA's or APSIM's: the
 mowing days are the calendar days with a harvest in any member year and the residual is the
 median green dry matter left on them (no harvest column: no mowing is applied).
@@ -31,7 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pasture.prediction.sequences import DAYS_IN_YEAR, CropPrior, calendar_days
+from pasture.prediction.sequences import (DAYS_IN_YEAR, CropPrior, calendar_days,
+                                          soil_water_weights)
 
 
 @dataclass(frozen=True)
@@ -43,10 +52,13 @@ class GrowthYears:
     growth: np.ndarray           # (Y, 365) net growth during the next day (kg/ha; last: NaN)
     mowing_days: np.ndarray      # calendar days (1..365) of the management's mowing
     residual_kg_ha: float        # green dry matter a mowing leaves
+    soil_water: np.ndarray       # (Y, 365) root-zone soil water at the end of each day (NaN:
+                                 # the yield table has none)
 
     @classmethod
     def from_yields(cls, yields: pd.DataFrame) -> GrowthYears:
-        """`yields`: one site's daily rows (`date`, `green_dm_kg_ha`, `harvested_kg_ha`)."""
+        """`yields`: one site's daily rows (`date`, `green_dm_kg_ha`, optionally
+        `harvested_kg_ha` and `soil_water`)."""
         dates = pd.to_datetime(yields["date"])
         keep = ~((dates.dt.month == 2) & (dates.dt.day == 29)).to_numpy()
         rows = yields.loc[keep]
@@ -55,7 +67,10 @@ class GrowthYears:
         years = np.arange(year.min(), year.max() + 1)
         green = np.full((len(years), DAYS_IN_YEAR), np.nan)
         harvested = np.zeros((len(years), DAYS_IN_YEAR))
+        water = np.full_like(green, np.nan)
         green[year - years[0], day - 1] = rows["green_dm_kg_ha"].to_numpy(np.float64)
+        if "soil_water" in rows:
+            water[year - years[0], day - 1] = rows["soil_water"].to_numpy(np.float64)
         if "harvested_kg_ha" in rows:
             harvested[year - years[0], day - 1] = np.nan_to_num(
                 rows["harvested_kg_ha"].to_numpy(np.float64))
@@ -65,16 +80,19 @@ class GrowthYears:
         mowed = harvested > 0
         mowing_days = np.flatnonzero(mowed.any(axis=0)) + 1
         residual = float(np.median(green[mowed])) if mowed.any() else np.inf
-        return cls(years, green, flat_growth.reshape(green.shape), mowing_days, residual)
+        return cls(years, green, flat_growth.reshape(green.shape), mowing_days, residual, water)
 
     def forecast(self, origin_years: np.ndarray, origin_days: np.ndarray, leads: int,
                  members: Callable[[int], np.ndarray], to_height: Callable[[np.ndarray],
                                                                            np.ndarray],
+                 soil_water_bandwidth: float | None = None,
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Ensemble mean and std (mm) of field-mean height for leads 1..`leads` days after each
         origin (its year and calendar day, whose green dry matter is the state): (O, leads)
         each. `members(year)` names the member years of an origin year (a year's own weather is
-        never its member); a member whose weather ends before the horizon does is left out."""
+        never its member); a member whose weather ends before the horizon does is left out.
+        Members are weighted by soil water (`soil_water_weights`) unless the bandwidth is
+        None."""
         if not 1 <= leads <= DAYS_IN_YEAR:
             raise ValueError(f"leads must be 1..{DAYS_IN_YEAR} days, got {leads}")
         flat_growth = self.growth.reshape(-1)
@@ -92,6 +110,8 @@ class GrowthYears:
                 self.green_dm[origin_year - self.years[0], days - 1][:, None],
                 len(member_rows), axis=1)                                  # (origins, members)
             position = member_rows[None, :] * DAYS_IN_YEAR + (days - 1)[:, None]
+            member_water = self.soil_water[member_rows][:, days - 1].T      # (origins, members)
+            origin_water = self.soil_water[origin_year - self.years[0], days - 1]
             valid = np.ones(state.shape, dtype=bool)
             for lead in range(1, leads + 1):
                 inside = position < flat_growth.size
@@ -103,22 +123,27 @@ class GrowthYears:
                 cut = mowing[calendar_day][:, None]
                 state = np.where(cut, np.minimum(state, self.residual_kg_ha), state)
                 count = valid.sum(axis=1)
-                heights = np.where(valid, to_height(state), 0.0)
-                centre = heights.sum(axis=1) / np.maximum(count, 1)
+                weight = np.zeros(state.shape)
+                some = count > 0
+                weight[some] = soil_water_weights(member_water[some], origin_water[some],
+                                                  soil_water_bandwidth, valid[some])
+                heights = to_height(state)
+                centre = (weight * heights).sum(axis=1)
                 spread = np.where(valid, heights - centre[:, None], 0.0)
-                mean[at, lead - 1] = np.where(count > 0, centre, np.nan)
+                mean[at, lead - 1] = np.where(some, centre, np.nan)
                 std[at, lead - 1] = np.where(
-                    count > 0, np.sqrt(np.square(spread).sum(axis=1) / np.maximum(count, 1)),
-                    np.nan)
+                    some, np.sqrt((weight * np.square(spread)).sum(axis=1)), np.nan)
         return mean, std
 
 
 def crop_prior(growth: Sequence[GrowthYears], member_years: Sequence[int], horizon_days: int,
-               to_height: Callable[[np.ndarray], np.ndarray]) -> CropPrior:
+               to_height: Callable[[np.ndarray], np.ndarray],
+               soil_water_bandwidth: float | None = None) -> CropPrior:
     """The members (each site's `member_years`, e.g. the training years) as a `CropPrior` that
     reaches `horizon_days`: a member whose growth ends before its horizon is left out. The mowing
-    days are those of any site, the residual the sites' median."""
-    rows, years = [], []
+    days are those of any site, the residual the sites' median. The members carry their soil
+    water (weighted with `soil_water_bandwidth`) where every member has it."""
+    rows, years, water = [], [], []
     for site in growth:
         flat = site.growth.reshape(-1)
         for year in member_years:
@@ -127,6 +152,7 @@ def crop_prior(growth: Sequence[GrowthYears], member_years: Sequence[int], horiz
             if len(member) == DAYS_IN_YEAR + horizon_days and np.isfinite(member).all():
                 rows.append(member)
                 years.append(int(year))
+                water.append(site.soil_water[int(year) - int(site.years[0])])
     if not rows:
         raise ValueError(f"no member year of {list(member_years)} has growth to a "
                          f"{horizon_days}-day horizon")
@@ -136,4 +162,6 @@ def crop_prior(growth: Sequence[GrowthYears], member_years: Sequence[int], horiz
     return CropPrior(np.stack(rows), tuple(years), tuple(sorted({int(day) for site in mowed
                                                     for day in site.mowing_days})),
                      float(np.median([site.residual_kg_ha for site in mowed])) if mowed else 0.0,
-                     dry_matter, np.asarray(to_height(dry_matter), np.float64))
+                     dry_matter, np.asarray(to_height(dry_matter), np.float64),
+                     np.stack(water) if np.isfinite(water).all() else None,
+                     soil_water_bandwidth)

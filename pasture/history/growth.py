@@ -15,8 +15,10 @@ import pandas as pd
 
 from pasture.errors import InputError
 
-YIELD_COLUMNS = ("date", "site", "year", "doy", "green_dm_kg_ha", "harvested_kg_ha", "lai")
-YIELD_UNITS = {"green_dm_kg_ha": "kg/ha", "harvested_kg_ha": "kg/ha", "lai": "m2/m2"}
+YIELD_COLUMNS = ("date", "site", "year", "doy", "green_dm_kg_ha", "harvested_kg_ha", "lai",
+                 "soil_water")
+YIELD_UNITS = {"green_dm_kg_ha": "kg/ha", "harvested_kg_ha": "kg/ha", "lai": "m2/m2",
+               "soil_water": "m3/m3 (LINGRA) or the APSIM report's unit"}
 
 
 def yields_from_report(
@@ -28,7 +30,7 @@ def yields_from_report(
     """Map an APSIM report (or its CSV export) to the yield table.
 
     `columns` names the report column for each of `date`, `green_dm_kg_ha`, and optionally
-    `harvested_kg_ha`, `lai` and `site` (None: absent). Dates are APSIM's text dates.
+    `harvested_kg_ha`, `lai`, `soil_water` and `site` (None: absent). Dates are APSIM's text dates.
     """
     available = list(report.columns)
     wanted = {key: name for key, name in columns.items() if name is not None}
@@ -61,7 +63,7 @@ def yields_from_report(
             "site": pd.Series(sites.to_numpy(), dtype="string"),
         }
     )
-    for key in ("green_dm_kg_ha", "harvested_kg_ha", "lai"):
+    for key in ("green_dm_kg_ha", "harvested_kg_ha", "lai", "soil_water"):
         name = wanted.get(key)
         if name is None:
             table[key] = 0.0 if key == "harvested_kg_ha" else np.nan

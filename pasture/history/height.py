@@ -74,9 +74,12 @@ def split_years(
 def height_history(
     yields: pd.DataFrame, relation: HeightRelation, split: dict[int, str]
 ) -> pd.DataFrame:
-    """Daily sward height per site: `date, site, year, doy, green_dm_kg_ha, height_mm, split`."""
+    """Daily sward height per site: `date, site, year, doy, green_dm_kg_ha, height_mm, split,
+    soil_water` (NaN where the yield table has none; it weights the crop ensemble's members)."""
     history = yields[["date", "site", "year", "doy", "green_dm_kg_ha"]].copy()
     history["height_mm"] = relation(history["green_dm_kg_ha"].to_numpy())
+    history["soil_water"] = (yields["soil_water"].to_numpy(np.float64) if "soil_water" in yields
+                             else np.nan)
     history["split"] = history["year"].map(split).astype("string")
     return history.sort_values(["site", "date"]).reset_index(drop=True)
 

@@ -214,5 +214,8 @@ def _yield_table(output: pd.DataFrame, site: str) -> pd.DataFrame:
         "green_dm_kg_ha": output["WeightLVgreen"].astype(float).to_numpy(),
         "harvested_kg_ha": np.clip(harvested, 0.0, None),
         "lai": output["LAI"].astype(float).to_numpy(),
+        # the potential-production model has no water balance
+        "soil_water": (output["SM"].astype(float).to_numpy() if "SM" in output
+                       else np.full(len(output), np.nan)),
     })
     return table[list(YIELD_COLUMNS)]

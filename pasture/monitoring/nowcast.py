@@ -45,14 +45,19 @@ class Stride:
 
 def module_forecaster(module: nn.Module, encoder: FeatureEncoder, samples: int, chunk: int,
                       spread_scale: tuple[float, ...], generator: torch.Generator,
-                      ) -> BatchForecaster:
+                      soil_water_by_day: np.ndarray | None = None) -> BatchForecaster:
     """A `BatchForecaster` of a trained module: MC dropout over the whole batch at once, the
-    spread calibrated per lead (`spread_scale`)."""
+    spread calibrated per lead (`spread_scale`). `soil_water_by_day` (365,), the growth
+    model's soil water on each calendar day of the season's year, weights the crop prior's
+    members from each origin (None: the same weights)."""
     scale = np.asarray(spread_scale, np.float64)[:, None, None]
 
     def forecast(inputs_mm: np.ndarray, days_of_year: np.ndarray) -> tuple[np.ndarray,
                                                                          np.ndarray]:
-        inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64), days_of_year)
+        water = (None if soil_water_by_day is None
+                 else soil_water_by_day[days_of_year[:, encoder.alpha - 1] - 1])
+        inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64), days_of_year,
+                                        origin_soil_water=water)
         mean, variance = forecast_field(module, inputs, future, samples, chunk, None, generator)
         mean_mm = np.maximum(encoder.to_mm(mean.double().numpy()), 0.0)
         return mean_mm, np.sqrt(variance.double().numpy()) * encoder.std_mm * scale

@@ -80,7 +80,7 @@ def pipeline_trial(draw: TrialDraw, world: World, settings: PipelineSettings,
 
     def dl_next(corrected: np.ndarray) -> np.ndarray:
         return forecast_from_inputs(world.module, world.encoder, corrected, after_days, 0, 1,
-                                    None)[0]
+                                    None, None, world.soil_water_on(int(frames[2 * alpha - 1])))[0]
 
     gp = settings.gp
     inputs = np.asarray(world.heights_mm[frames[:alpha]], np.float64)

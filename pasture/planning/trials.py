@@ -130,6 +130,11 @@ class World:
     heights_mm: np.ndarray               # (frames, M, N), e.g. memory-mapped
     days_of_year: np.ndarray             # calendar day of every frame
     cell_m: float
+    soil_water: np.ndarray | None = None  # the growth model's on every frame's day
+
+    def soil_water_on(self, frame: int) -> float:
+        """The soil water that weights the crop prior's members from `frame` (NaN: none)."""
+        return float("nan") if self.soil_water is None else float(self.soil_water[frame])
 
 
 def horizon_forecast(world: World, start: int, delta: int, mc_samples: int,
@@ -142,7 +147,8 @@ def horizon_forecast(world: World, start: int, delta: int, mc_samples: int,
     mean, std = forecast_from_inputs(world.module, world.encoder,
                                      np.asarray(world.heights_mm[frames[:alpha]], np.float64),
                                      world.days_of_year[frames[:2 * alpha]], mc_samples,
-                                     mc_samples, None, generator)
+                                     mc_samples, None, generator,
+                                     world.soil_water_on(int(frames[alpha - 1])))
     return frames, mean, std * np.asarray(spread_scale)[:, None, None]
 
 
@@ -178,7 +184,7 @@ def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
 
     def forecast_next(corrected: np.ndarray) -> np.ndarray:
         return forecast_from_inputs(world.module, world.encoder, corrected, after_days, 0, 1,
-                                    None)[0]
+                                    None, None, world.soil_water_on(int(frames[2 * alpha - 1])))[0]
 
     def noise() -> np.random.Generator:
         return np.random.default_rng(draw.seed + 1)

@@ -26,6 +26,15 @@ def calendar_days(dates: pd.Series | np.ndarray) -> np.ndarray:
         stamps.is_leap_year & (stamps.month == 2) & (stamps.day == 29)).astype(np.int64)
 
 
+def frame_soil_water(index: pd.DataFrame) -> np.ndarray:
+    """The growth model's soil water on each frame's day (the heightmaps index's `soil_water`),
+    NaN where the index has none (a perceived flight's): the crop prior then weighs its
+    members the same."""
+    if "soil_water" not in index:
+        return np.full(len(index), np.nan)
+    return index["soil_water"].to_numpy(np.float64)
+
+
 def frame_offsets(alpha: int, delta: int) -> np.ndarray:
     """Offsets (days) of the 2 alpha frames of a sequence from its first frame."""
     return delta * np.arange(2 * alpha)
@@ -70,6 +79,36 @@ def climatology_table(index: pd.DataFrame, split: str = "train") -> np.ndarray:
     return table
 
 
+def soil_water_weights(member_water: np.ndarray, origin_water: np.ndarray,
+                       bandwidth: float | None, allowed: np.ndarray | None = None) -> np.ndarray:
+    """Member weights (B, M), each row summing to 1, from the root-zone soil water of the
+    members (B, M) and of the origin (B,) on the origin's calendar day: a Gaussian kernel
+    `bandwidth` x the members' spread wide (weighted ensemble streamflow prediction, Werner et
+    al. 2004). A water-limited sward's next weeks of growth depend on the water it starts with,
+    which another year's weather does not carry. Only `allowed` members (B, M; default all)
+    get weight. A row weighs its allowed members the same where `bandwidth` is None, the
+    origin's water is unknown (NaN), an allowed member's is, or they are all the same."""
+    member_water = np.asarray(member_water, np.float64)
+    origin_water = np.asarray(origin_water, np.float64)
+    allowed = (np.ones(member_water.shape, dtype=bool) if allowed is None
+               else np.asarray(allowed, dtype=bool))
+    weights = allowed.astype(np.float64)
+    if bandwidth is not None:
+        complete = ~(allowed & ~np.isfinite(member_water)).any(axis=1)
+        water = np.where(allowed & complete[:, None], member_water, 0.0)
+        count = allowed.sum(axis=1)
+        centre = water.sum(axis=1) / count
+        spread = np.sqrt(np.where(allowed, np.square(water - centre[:, None]), 0.0).sum(axis=1)
+                         / count)
+        known = complete & np.isfinite(origin_water) & (spread > 0)
+        squared = np.where(allowed, np.square(
+            (water - np.where(known, origin_water, 0.0)[:, None])
+            / (bandwidth * np.where(known, spread, 1.0)[:, None])), np.inf)
+        kernel = np.exp(-0.5 * (squared - squared.min(axis=1, keepdims=True)))
+        weights = np.where(known[:, None], kernel, weights)
+    return weights / weights.sum(axis=1, keepdims=True)
+
+
 @dataclass(frozen=True)
 class CropPrior:
     """The crop-model ensemble (`pasture.history.ensemble`) as a table a forecaster carries:
@@ -78,8 +117,10 @@ class CropPrior:
     From any origin (a calendar day and the field-mean height seen that day) it carries the state
     through every member as the `crop_ensemble` forecast does, but from the measured height
     rather than the growth model's own state: the measurement is the better estimate of today's
-    sward, and a registered model then needs nothing but its input maps. Built by
-    `pasture.history.ensemble.crop_prior`; reaches `growth_kg_ha.shape[1] - 365` days ahead.
+    sward, and a registered model then needs nothing but its input maps. Given the origin's
+    root-zone soil water, members are weighted by how close theirs was on that day
+    (`soil_water_weights`). Built by `pasture.history.ensemble.crop_prior`; reaches
+    `growth_kg_ha.shape[1] - 365` days ahead.
     """
 
     growth_kg_ha: np.ndarray      # (members, 365 + horizon): net growth during the day after
@@ -90,6 +131,8 @@ class CropPrior:
     residual_kg_ha: float
     dry_matter_kg_ha: np.ndarray  # increasing grid of the height relation ...
     height_mm: np.ndarray         # ... and its heights (non-decreasing)
+    soil_water: np.ndarray | None = None   # (members, 365) at the end of each calendar day
+    soil_water_bandwidth: float | None = None   # None: members weigh the same
 
     def __post_init__(self) -> None:
         if self.growth_kg_ha.ndim != 2 or len(self.growth_kg_ha) == 0:
@@ -100,6 +143,9 @@ class CropPrior:
             raise ValueError("a crop prior's member growth must be finite to its horizon")
         if np.any(np.diff(self.dry_matter_kg_ha) <= 0) or np.any(np.diff(self.height_mm) < 0):
             raise ValueError("the height relation table must be increasing")
+        if (self.soil_water is not None
+                and self.soil_water.shape != (len(self.growth_kg_ha), DAYS_IN_YEAR)):
+            raise ValueError(f"a crop prior's soil water must be (members, {DAYS_IN_YEAR})")
 
     @property
     def horizon_days(self) -> int:
@@ -107,11 +153,13 @@ class CropPrior:
 
     def forecast(self, origin_height_mm: np.ndarray, origin_day: np.ndarray,
                  leads: np.ndarray, origin_year: np.ndarray | None = None,
+                 origin_soil_water: np.ndarray | None = None,
                  ) -> tuple[np.ndarray, np.ndarray]:
         """Ensemble mean and std (mm) of field-mean height `leads` days (ascending, >= 1) after
         each origin: (B, L) each. `origin_height_mm` (B,) is the height seen on the origin's
         calendar day `origin_day` (B,, 1..365). An origin in a member's own year
-        (`origin_year`, training sequences) leaves that member out: its weather is the truth."""
+        (`origin_year`, training sequences) leaves that member out: its weather is the truth.
+        `origin_soil_water` (B,; NaN or None: unknown) weights the members."""
         leads = np.asarray(leads, dtype=np.int64)
         if leads.min() < 1 or leads.max() > self.horizon_days:
             raise ValueError(f"leads must lie in 1..{self.horizon_days} days, got "
@@ -128,6 +176,9 @@ class CropPrior:
                       != np.asarray(self.member_years)[None, :]).astype(np.float64)
             if not weight.any(axis=1).all():
                 raise ValueError("an origin's year is the crop prior's only member year")
+        if self.soil_water is not None and origin_soil_water is not None:
+            weight = soil_water_weights(self.soil_water[:, origin_day - 1].T, origin_soil_water,
+                                        self.soil_water_bandwidth, weight > 0)
         weight /= weight.sum(axis=1, keepdims=True)
         mean = np.empty((len(state), len(leads)))
         std = np.empty_like(mean)
@@ -149,7 +200,9 @@ class CropPrior:
                 "member_years": list(self.member_years), "mowing_days": list(self.mowing_days),
                 "residual_kg_ha": self.residual_kg_ha,
                 "dry_matter_kg_ha": self.dry_matter_kg_ha.tolist(),
-                "height_mm": self.height_mm.tolist()}
+                "height_mm": self.height_mm.tolist(),
+                "soil_water": None if self.soil_water is None else self.soil_water.tolist(),
+                "soil_water_bandwidth": self.soil_water_bandwidth}
 
     @classmethod
     def from_dict(cls, values: dict[str, object]) -> CropPrior:
@@ -158,7 +211,10 @@ class CropPrior:
                    tuple(int(day) for day in values["mowing_days"]),
                    float(values["residual_kg_ha"]),
                    np.asarray(values["dry_matter_kg_ha"], np.float64),
-                   np.asarray(values["height_mm"], np.float64))
+                   np.asarray(values["height_mm"], np.float64),
+                   None if values.get("soil_water") is None
+                   else np.asarray(values["soil_water"], np.float64),
+                   values.get("soil_water_bandwidth"))
 
 
 @dataclass(frozen=True)
@@ -222,12 +278,15 @@ class FeatureEncoder:
 
     def encode(self, input_frames_mm: np.ndarray, days_of_year: np.ndarray,
                origin_year: np.ndarray | None = None, origin_mm: np.ndarray | None = None,
+               origin_soil_water: np.ndarray | None = None,
                ) -> tuple[torch.Tensor, torch.Tensor]:
         """input frames (B, alpha, M, N) in mm and the calendar days (B, 2 alpha) of all frames to
         `inputs` (B, alpha, C, M, N) and `future` (B, alpha, C_f), float32. For training
         windows only: `origin_year` (B,), whose member the crop prior leaves out, and
         `origin_mm` (B,), the whole field's mean height on the last input day (default: the
-        frames' own), so a window gets the field's prior as a whole field does."""
+        frames' own), so a window gets the field's prior as a whole field does.
+        `origin_soil_water` (B,), the growth model's soil water on the last input day, weights
+        the crop prior's members (None or NaN: the same weights)."""
         frames_mm = np.asarray(input_frames_mm, dtype=np.float64)
         heights = self.normalise(frames_mm)
         channels = [heights]
@@ -242,7 +301,7 @@ class FeatureEncoder:
                 origin_mm = frames_mm[:, -1].mean(axis=(1, 2))
             mean, spread = self.prior.forecast(origin_mm, days_of_year[:, self.alpha - 1],
                                                self.delta * np.arange(1, self.alpha + 1),
-                                               origin_year)
+                                               origin_year, origin_soil_water)
             level = clim_mm[:, self.alpha - 1, None] + mean - origin_mm[:, None]
             future = np.stack([self.normalise(level), spread / self.std_mm], axis=2)
         inputs = np.stack(channels, axis=2)
@@ -268,13 +327,15 @@ class SequenceSampler:
 
     def __init__(self, heights: np.ndarray, days_of_year: np.ndarray, starts: np.ndarray,
                  encoder: FeatureEncoder, crop: int | None,
-                 years: np.ndarray | None = None) -> None:
+                 years: np.ndarray | None = None, soil_water: np.ndarray | None = None) -> None:
         """`years`: the calendar year of every frame, where a sequence's own year must be left
-        out of the crop prior's members (the training split)."""
+        out of the crop prior's members (the training split); `soil_water`: the growth model's
+        soil water on every frame's day, which weights the crop prior's members."""
         if len(starts) == 0:
             raise ValueError("no complete sequences in this split for the chosen alpha and delta")
         self.heights, self.days_of_year, self.starts = heights, days_of_year, starts
         self.encoder, self.crop, self.years = encoder, crop, years
+        self.soil_water = soil_water
         self.offsets = frame_offsets(encoder.alpha, encoder.delta)
 
     def batch(self, rng: np.random.Generator,
@@ -295,14 +356,16 @@ class SequenceSampler:
         origin_mm = np.array([np.asarray(self.heights[origin], np.float64).mean()
                               for origin in origins])
         origin_year = None if self.years is None else self.years[origins]
-        return self.tensors(windows, self.days_of_year[frames], origin_year, origin_mm)
+        water = None if self.soil_water is None else self.soil_water[origins]
+        return self.tensors(windows, self.days_of_year[frames], origin_year, origin_mm, water)
 
     def tensors(self, windows_mm: np.ndarray, days_of_year: np.ndarray,
                 origin_year: np.ndarray | None = None, origin_mm: np.ndarray | None = None,
+                origin_soil_water: np.ndarray | None = None,
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         alpha = self.encoder.alpha
         inputs, future = self.encoder.encode(windows_mm[:, :alpha], days_of_year, origin_year,
-                                             origin_mm)
+                                             origin_mm, origin_soil_water)
         targets = torch.from_numpy(
             self.encoder.normalise(windows_mm[:, alpha:].astype(np.float64)).astype(np.float32))
         return inputs, future, targets
