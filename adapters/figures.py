@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -11,8 +13,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from pasture.evaluation.forecasts import Forecast  # noqa: E402
 from pasture.grid import FieldGrid  # noqa: E402
+
+if TYPE_CHECKING:  # forecasts run models (torch); the height and synthesis figures never do
+    from pasture.evaluation.forecasts import Forecast
 
 
 def _save(figure: plt.Figure, path: Path) -> None:
@@ -88,7 +92,7 @@ class FigureSamples:
 
     def add(self, forecast: Forecast, std: np.ndarray | None, per_forecast: int) -> None:
         if forecast.start == self.map_start:
-            self.maps = Forecast(forecast.start, forecast.truth_mm, forecast.mean_mm, std)
+            self.maps = replace(forecast, std_mm=std)
         chosen = self.rng.integers(0, forecast.truth_mm.size, size=per_forecast)
         self.truth.append(forecast.truth_mm.ravel()[chosen])
         self.mean.append(forecast.mean_mm.ravel()[chosen])

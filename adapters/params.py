@@ -13,7 +13,7 @@ registries; domain configs are built from these sections (`build_*` methods).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal, get_args
+from typing import TYPE_CHECKING, Annotated, Literal, get_args
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -24,14 +24,16 @@ from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
 from pasture.history.weather import Repair
 from pasture.perception.processing import GROUND_FITS
 from pasture.perception.quality import QualityGates
-from pasture.gp.forecast import PRIORS
+from pasture.gp import MIN_POINTS
 from pasture.gp.kernels import KERNELS, get_kernel
-from pasture.gp.regression import MIN_POINTS
+from pasture.gp.priors import PRIORS
 from pasture.planning.objectives import Objective, get_objective
 from pasture.planning.policies import POLICIES, get_policy
-from pasture.planning.trials import Assimilation, TrialSettings
 from pasture.monitoring.season import SCHEDULES
 from pasture.prediction.registry import MODELS
+
+if TYPE_CHECKING:  # the trials run models (torch); only the plan's stages build their settings
+    from pasture.planning.trials import TrialSettings
 
 ModelName = Literal[MODELS.names()]
 PolicyName = Literal[POLICIES.names()]
@@ -570,6 +572,8 @@ class PlanParams(Section):
     def build_trial_settings(self, spread_scale: tuple[float, ...],
                              w1s: list[float] | None = None) -> TrialSettings:
         """The trials' settings, scored for each of `w1s` (default: every `paper.w1`)."""
+        from pasture.planning.trials import Assimilation, TrialSettings
+
         return TrialSettings(
             delta=self.delta, mc_samples=self.mc_samples, spread_scale=spread_scale,
             noise_mm=tuple(self.robots.noise_mm), cost=tuple(self.robots.cost),

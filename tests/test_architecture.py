@@ -5,6 +5,8 @@ violation, so a check that cannot fail is caught too."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -198,3 +200,16 @@ def test_the_schema_and_the_cli_take_method_names_from_the_registries(capsys):
                  "x", "--policy", "greedy"]) == 2
     assert "invalid choice: 'greedy'" in capsys.readouterr().err
     assert "intermittent_submodular" in main.__globals__["POLICIES"].names()
+
+
+#: Stages that never compute with torch: their start-up (params validation included) must not
+#: import it, a few seconds of every such stage's run.
+TORCH_FREE_STAGES = ("weather", "growth", "height", "crop_ensemble", "synthesize", "lidar")
+
+
+def test_torch_free_stages_start_without_importing_torch():
+    imports = "; ".join(f"import stages.{name}" for name in TORCH_FREE_STAGES)
+    check = f"import sys; {imports}; print('torch' in sys.modules)"
+    result = subprocess.run([sys.executable, "-c", check], cwd=REPO_ROOT, capture_output=True,
+                            text=True, check=True)
+    assert result.stdout.strip() == "False"

@@ -25,10 +25,14 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import partial
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from pasture.registry import Registry
+
+if TYPE_CHECKING:  # imported where kernels compute: params builds kernels to validate them
+    import torch
 
 Theta = Mapping[str, float]
 
@@ -57,6 +61,8 @@ class Hyperparameter:
 
 def as_tensors(theta: Theta) -> dict[str, torch.Tensor]:
     """Hyperparameters as float64 scalar tensors (what the kernels compute with)."""
+    import torch
+
     return {k: torch.tensor(float(v), dtype=torch.float64) for k, v in theta.items()}
 
 
@@ -72,6 +78,8 @@ class Factor:
         return None
 
     def numpy(self, a: np.ndarray, b: np.ndarray, theta: Theta) -> np.ndarray:
+        import torch
+
         return self.matrix(torch.as_tensor(a, dtype=torch.float64),
                            torch.as_tensor(b, dtype=torch.float64), as_tensors(theta)).numpy()
 
@@ -81,6 +89,8 @@ class Constant(Factor):
     """1 for every pair: the term does not vary along this coordinate."""
 
     def matrix(self, a, b, theta):
+        import torch
+
         return torch.ones(len(a), len(b), dtype=torch.float64)
 
     def low_rank(self, a, theta):
@@ -117,6 +127,8 @@ class Stationary(Factor):
                              f"{', '.join(STATIONARY_SHAPES)}")
 
     def matrix(self, a, b, theta):
+        import torch
+
         r = torch.abs(a[:, None] - b[None, :]) / theta[self.length]
         if self.shape == "squared_exponential":
             return torch.exp(-0.5 * r**2)
@@ -151,6 +163,8 @@ class SpaceTimeKernel:
     def covariance(self, a: torch.Tensor, b: torch.Tensor, theta: Mapping[str, torch.Tensor],
                    ) -> torch.Tensor:
         """Noise-free covariance between points a (n, 3) and b (m, 3) of (x, y, t)."""
+        import torch
+
         total = torch.zeros(len(a), len(b), dtype=torch.float64)
         for term in self.terms:
             total = total + theta[term.scale] * (term.x.matrix(a[:, 0], b[:, 0], theta)
@@ -159,6 +173,8 @@ class SpaceTimeKernel:
         return total
 
     def covariance_numpy(self, a: np.ndarray, b: np.ndarray, theta: Theta) -> np.ndarray:
+        import torch
+
         return self.covariance(torch.as_tensor(a, dtype=torch.float64),
                                torch.as_tensor(b, dtype=torch.float64), as_tensors(theta)).numpy()
 

@@ -17,9 +17,9 @@ import numpy as np
 import torch
 from scipy.optimize import minimize
 
+from pasture.gp import MIN_POINTS
 from pasture.gp.kernels import Constant, DataScale, SpaceTimeKernel, Theta, as_tensors
 
-MIN_POINTS = 10
 JITTERS = (0.0, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6)   # relative to the mean diagonal
 
 

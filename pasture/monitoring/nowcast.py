@@ -12,13 +12,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
-from torch import nn
 
-from pasture.prediction.mc_dropout import forecast_field
 from pasture.prediction.sequences import FeatureEncoder
+
+if TYPE_CHECKING:  # a module forecaster imports torch; params reads the schedules beside it
+    import torch
+    from torch import nn
 
 BatchForecaster = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(B, alpha, M, N) input maps in mm at the stride, (B, 2 alpha) calendar days of the inputs
@@ -50,6 +52,8 @@ def module_forecaster(module: nn.Module, encoder: FeatureEncoder, samples: int, 
     spread calibrated per lead (`spread_scale`). `soil_water_by_day` (365,), the growth
     model's soil water on each calendar day of the season's year, weights the crop prior's
     members from each origin (None: the same weights)."""
+    from pasture.prediction.mc_dropout import forecast_field
+
     scale = np.asarray(spread_scale, np.float64)[:, None, None]
 
     def forecast(inputs_mm: np.ndarray, days_of_year: np.ndarray) -> tuple[np.ndarray,

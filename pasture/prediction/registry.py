@@ -5,14 +5,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-import torch
-from torch import nn
-
-from pasture.prediction.convlstm import ConvLSTMUNet, ConvLSTMUNetConfig
-from pasture.prediction.simvp import SimVP, SimVPConfig
 from pasture.registry import Registry
+
+if TYPE_CHECKING:  # the models import torch where they are built: params reads MODELS' names
+    import torch
+    from torch import nn
 
 
 class Forecaster(Protocol):
@@ -46,6 +45,8 @@ class SequenceShape:
 
 
 def _convlstm_unet(shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
+    from pasture.prediction.convlstm import ConvLSTMUNet, ConvLSTMUNetConfig
+
     options = dict(hyper)
     if "channels" in options:
         options["channels"] = tuple(options["channels"])
@@ -55,12 +56,14 @@ def _convlstm_unet(shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
 
 
 def _simvp(shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
+    from pasture.prediction.simvp import SimVP, SimVPConfig
+
     return SimVP(SimVPConfig(
         input_channels=shape.input_channels, future_channels=shape.future_channels,
         output_steps=shape.output_steps, input_steps=shape.input_steps, **hyper))
 
 
-ModelFactory = Callable[[SequenceShape, Mapping[str, Any]], nn.Module]
+ModelFactory = Callable[[SequenceShape, Mapping[str, Any]], "nn.Module"]
 MODELS: Registry[ModelFactory] = Registry("forecast model", {
     "convlstm_unet": _convlstm_unet,
     "simvp": _simvp,

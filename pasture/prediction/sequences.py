@@ -7,10 +7,13 @@ changing which years are held out for validation or test never changes what a mo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-import torch
+
+if TYPE_CHECKING:  # imported where tensors are made: the calendar helpers serve torch-free stages
+    import torch
 
 DAYS_IN_YEAR = 365
 
@@ -305,6 +308,8 @@ class FeatureEncoder:
             level = clim_mm[:, self.alpha - 1, None] + mean - origin_mm[:, None]
             future = np.stack([self.normalise(level), spread / self.std_mm], axis=2)
         inputs = np.stack(channels, axis=2)
+        import torch
+
         return (torch.from_numpy(inputs.astype(np.float32)),
                 torch.from_numpy(future.astype(np.float32)))
 
@@ -366,6 +371,8 @@ class SequenceSampler:
         alpha = self.encoder.alpha
         inputs, future = self.encoder.encode(windows_mm[:, :alpha], days_of_year, origin_year,
                                              origin_mm, origin_soil_water)
+        import torch
+
         targets = torch.from_numpy(
             self.encoder.normalise(windows_mm[:, alpha:].astype(np.float64)).astype(np.float32))
         return inputs, future, targets
