@@ -335,7 +335,8 @@ def test_bad_apsim_outputs_end_the_growth_stage_with_one_line(field_project, cap
     elif name == "garbage.csv":
         path.write_bytes(bytes(range(256)) * 3)
     columns = {"date": "Clock.Today", "green_dm_kg_ha": "Maize.AboveGround.Wt",
-               "harvested_kg_ha": None, "lai": None, "site": "SimulationName"}
+               "harvested_kg_ha": None, "lai": None, "soil_water": None,
+               "site": "SimulationName"}
     set_params(field_project, growth={"backend": "apsim", "apsim": {
         "path": name, "table": "Report", "checkpoint": "Current", "columns": columns}})
     code, err = run_stage(growth, capsys)
