@@ -384,9 +384,9 @@ def test_paired_tests_and_intervals_on_known_gaps():
     count = 60
     years = np.repeat([2018, 2019, 2020], 20)
     squared_model = rng.uniform(80, 120, count)
+    hits = np.concatenate([np.full(20, 0.95), np.tile([0.88, 0.92], 10), np.full(20, 0.85)])
     totals = {
-        "model": {"squared": squared_model, "count": np.ones(count),
-                  "hit_90": np.full(count, 0.9)},
+        "model": {"squared": squared_model, "count": np.ones(count), "hit_90": hits},
         "close": {"squared": squared_model + rng.normal(0, 5, count), "count": np.ones(count)},
         "worse": {"squared": squared_model * 2.0, "count": np.ones(count)},
     }
@@ -398,6 +398,11 @@ def test_paired_tests_and_intervals_on_known_gaps():
     assert low <= summary["skill"] <= high and high - low < 0.05
     assert summary["rmse_mm_ci"][0] <= summary["rmse_mm"] <= summary["rmse_mm_ci"][1]
     assert summary["coverage_90"] == pytest.approx(0.9)
+    by_year = summary["coverage_90_by_year_ci"]
+    assert by_year["2018"] == pytest.approx([0.95, 0.95])     # every forecast alike
+    assert by_year["2020"] == pytest.approx([0.85, 0.85])
+    low, high = by_year["2019"]                              # blocks of 3 of 0.88 / 0.92
+    assert 0.88 < low < 0.9 < high < 0.92
     assert summary["p_value"]["worse"] == pytest.approx(1 / 500)
     assert summary["p_value"]["close"] > 0.05
     assert paired_p_value(np.array([-1.0, 1.0])) == 1.0

@@ -73,7 +73,9 @@ def headline_intervals(totals: Mapping[str, Mapping[str, np.ndarray]], years: np
                        model: str, baselines: list[str], references: list[str], block: int,
                        draws: int, rng: np.random.Generator) -> dict[str, object]:
     """`model`'s RMSE, skill (1 - its RMSE over the best of `baselines`, that baseline fixed by
-    the point estimate) and 90% coverage, each with its bootstrap range, and the paired
+    the point estimate) and 90% coverage (also each year's, whose range says how far a year's
+    coverage may stray by chance: its forecasts' errors come in weather episodes), each with
+    its bootstrap range, and the paired
     bootstrap p-value of its mean squared error against the best baseline and each of
     `references` (per-forecast totals of every forecaster, `years` per forecast)."""
     indices = block_resamples(years, block, draws, rng)
@@ -99,7 +101,11 @@ def headline_intervals(totals: Mapping[str, Mapping[str, np.ndarray]], years: np
     if "hit_90" in totals[model]:
         coverage = pooled_share(totals[model], "hit_90")
         result |= {"coverage_90": coverage(everything),
-                   "coverage_90_ci": interval(resampled(coverage, indices))}
+                   "coverage_90_ci": interval(resampled(coverage, indices)),
+                   "coverage_90_by_year_ci": {
+                       str(year): interval(resampled(
+                           lambda chosen, year=year: coverage(chosen[years[chosen] == year]),
+                           indices)) for year in np.unique(years)}}
     result["p_value"] = {other: paired_p_value(resampled(mse_gap(other), indices))
                          for other in dict.fromkeys([best, *references])}
     return result
