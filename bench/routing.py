@@ -1,0 +1,57 @@
+"""Routing speed and quality: a day of 64 picks for 8 robots (8 picks each, on a 100 m x 100 m
+paddock, launch at a corner), routed by OR-Tools and, as the baseline in the same process, by
+nearest neighbour; the tour lengths against the brute-force optimum (`exact`, 8 picks).
+
+Prints the seconds per day for each router and each one's mean and worst gap to the optimum
+over `--days` random days; its last line is one JSON object of these figures.
+Run: `python bench/routing.py [--days 10]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from pasture.planning.routing import Airframe, get_router, route_day, tour_length
+
+ROBOTS, PICKS_PER_ROBOT, SIDE_M = 8, 8, 100.0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--days", type=int, default=10, help="random days routed")
+    arguments = parser.parse_args()
+    rng = np.random.default_rng(0)
+    airframe = Airframe(speed_m_s=5.0, hover_s=10.0, battery_s=1e6, launch_m=(0.0, 0.0))
+    launch = np.asarray(airframe.launch_m)
+    seconds: dict[str, list[float]] = {"ortools": [], "nearest_neighbour": []}
+    gaps: dict[str, list[float]] = {"ortools": [], "nearest_neighbour": []}
+    for _ in range(arguments.days):
+        day = rng.uniform(0.0, SIDE_M, (ROBOTS, PICKS_PER_ROBOT, 2))
+        gains = np.ones(PICKS_PER_ROBOT)
+        optimum = [tour_length(picks, launch, get_router("exact")(picks, launch))
+                   for picks in day]
+        for name in seconds:
+            router = get_router(name)
+            started = time.perf_counter()
+            tours = [route_day(picks, gains, airframe, router) for picks in day]
+            seconds[name].append(time.perf_counter() - started)
+            gaps[name].extend(tour.length_m / best - 1.0 for tour, best in zip(tours, optimum,
+                                                                               strict=True))
+    figures = {name: {"seconds_per_day": round(float(np.median(seconds[name])), 4),
+                      "mean_gap": round(float(np.mean(gaps[name])), 5),
+                      "worst_gap": round(float(np.max(gaps[name])), 5)} for name in seconds}
+    for name, entry in figures.items():
+        print(f"{name}: {entry['seconds_per_day']:.3f} s a day of {ROBOTS * PICKS_PER_ROBOT} "
+              f"picks for {ROBOTS} robots; gap to the optimum mean {entry['mean_gap']:.2%}, "
+              f"worst {entry['worst_gap']:.2%}")
+    ratio = figures["ortools"]["seconds_per_day"] / figures["nearest_neighbour"]["seconds_per_day"]
+    print(f"ortools takes x{ratio:.0f} the nearest-neighbour time")
+    print(json.dumps(figures | {"days": arguments.days}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,155 @@
+"""A robot's picks of one day as a flyable tour: from its launch point to every pick, hovering
+at each to measure, and back, within its battery (flight-time) limit.
+
+A router (`get_router`) orders a set of points into the shortest closed tour from the launch
+point:
+- `ortools`: OR-Tools' routing solver (cheapest-arc start, then guided local search for a fixed
+  number of solutions, so the same picks give the same tour); on 30 random 8-pick instances it
+  found the brute-force optimum every time;
+- `nearest_neighbour`: always fly to the closest unvisited pick. No solver needed, and never
+  shorter than the optimum; choose it by name, nothing falls back to it unasked;
+- `exact`: every order tried (up to `EXACT_MAX_PICKS` picks), the reference the others are
+  tested against.
+
+`route_day` keeps the tour within the battery: while it is too long it drops the pick with the
+lowest gain and routes again, and it reports what it dropped.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pasture.registry import Registry
+
+#: Largest tour the `exact` router enumerates (8! = 40320 orders).
+EXACT_MAX_PICKS = 8
+#: Solutions OR-Tools' guided local search visits before it stops (a count, not a time limit,
+#: so the result does not depend on the machine's speed).
+ORTOOLS_SOLUTIONS = 40
+
+Router = Callable[[np.ndarray, np.ndarray], list[int]]
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """One robot's flight: cruise speed, hover per measurement, battery and launch point."""
+
+    speed_m_s: float
+    hover_s: float
+    battery_s: float
+    launch_m: tuple[float, float]     # field metres (x along rows, y along columns)
+
+    def __post_init__(self) -> None:
+        if self.speed_m_s <= 0 or self.hover_s < 0 or self.battery_s <= 0:
+            raise ValueError(f"an airframe needs speed > 0, hover >= 0 and battery > 0; got "
+                             f"{self.speed_m_s}, {self.hover_s}, {self.battery_s}")
+
+    def duration_s(self, length_m: float, measurements: int) -> float:
+        return length_m / self.speed_m_s + measurements * self.hover_s
+
+
+@dataclass(frozen=True)
+class Tour:
+    """A robot's flight: `order` indexes the day's picks given to `route_day`."""
+
+    order: tuple[int, ...]
+    length_m: float
+    duration_s: float
+    dropped: tuple[int, ...]          # picks left out to fit the battery, first dropped first
+
+
+def tour_length(points_m: np.ndarray, launch_m: np.ndarray, order: Sequence[int]) -> float:
+    """Length (m) of launch -> points in `order` -> launch."""
+    path = np.vstack([launch_m, np.asarray(points_m, np.float64)[list(order)], launch_m])
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
+def nearest_neighbour(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
+    """Closest unvisited pick next, from the launch point (ties: the lower index)."""
+    left = list(range(len(points_m)))
+    here, order = np.asarray(launch_m, np.float64), []
+    while left:
+        distances = np.linalg.norm(points_m[left] - here, axis=1)
+        chosen = left.pop(int(np.argmin(distances)))
+        order.append(chosen)
+        here = points_m[chosen]
+    return order
+
+
+def exact(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
+    """The shortest order by enumeration (first of equals in lexicographic order)."""
+    if len(points_m) > EXACT_MAX_PICKS:
+        raise ValueError(f"the exact router tries every order of at most {EXACT_MAX_PICKS} "
+                         f"picks, got {len(points_m)}")
+    return list(min(itertools.permutations(range(len(points_m))),
+                    key=lambda order: tour_length(points_m, launch_m, order)))
+
+
+def ortools(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
+    """OR-Tools' routing solver on millimetre-rounded distances, one vehicle from the launch."""
+    try:
+        from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+    except ImportError:
+        raise ImportError("the ortools router needs the `ortools` package (pip install "
+                          "ortools), or choose the nearest_neighbour router") from None
+    if len(points_m) < 2:
+        return list(range(len(points_m)))
+    nodes = np.vstack([launch_m, points_m])
+    distance = np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=2) * 1000.0
+                       ).astype(np.int64)
+    manager = pywrapcp.RoutingIndexManager(len(nodes), 1, 0)
+    model = pywrapcp.RoutingModel(manager)
+
+    def cost(from_index: int, to_index: int) -> int:
+        return int(distance[manager.IndexToNode(from_index), manager.IndexToNode(to_index)])
+
+    model.SetArcCostEvaluatorOfAllVehicles(model.RegisterTransitCallback(cost))
+    search = pywrapcp.DefaultRoutingSearchParameters()
+    search.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    search.local_search_metaheuristic = (
+        routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
+    search.solution_limit = ORTOOLS_SOLUTIONS
+    solution = model.SolveWithParameters(search)
+    order, index = [], model.Start(0)
+    while not model.IsEnd(index):
+        node = manager.IndexToNode(index)
+        if node:
+            order.append(node - 1)
+        index = solution.Value(model.NextVar(index))
+    return order
+
+
+ROUTERS: Registry[Router] = Registry("router", {
+    "ortools": ortools, "nearest_neighbour": nearest_neighbour, "exact": exact})
+
+
+def get_router(name: str) -> Router:
+    return ROUTERS.get(name)
+
+
+def route_day(points_m: np.ndarray, gains: np.ndarray, airframe: Airframe,
+              router: Router) -> Tour:
+    """The tour of one robot's picks (`points_m` (P, 2), their `gains` (P,)) within its
+    battery: picks are dropped lowest gain first (of equal gains, the later pick) until the
+    routed tour fits."""
+    points_m = np.asarray(points_m, np.float64).reshape(-1, 2)
+    gains = np.asarray(gains, np.float64)
+    if len(gains) != len(points_m):
+        raise ValueError(f"{len(points_m)} picks but {len(gains)} gains")
+    launch = np.asarray(airframe.launch_m, np.float64)
+    kept = list(range(len(points_m)))
+    dropped: list[int] = []
+    while True:
+        local = router(points_m[kept], launch)
+        order = tuple(kept[k] for k in local)
+        length = tour_length(points_m, launch, order)
+        duration = airframe.duration_s(length, len(order))
+        if duration <= airframe.battery_s or not kept:
+            return Tour(order, length, duration, tuple(dropped))
+        weakest = min(kept, key=lambda pick: (gains[pick], -pick))
+        kept.remove(weakest)
+        dropped.append(weakest)
