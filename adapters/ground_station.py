@@ -1,0 +1,105 @@
+"""A robot's tour of a day as the files ground stations load: QGroundControl's `.plan` JSON,
+the MAVLink waypoint text format (`QGC WPL 110`, which QGroundControl, Mission Planner and
+MAVProxy read) and an RFC 7946 GeoJSON LineString in WGS 84 (for QGIS and web maps).
+
+Every mission is take-off at the launch point to the flight height, one waypoint per pick at
+that height holding `hover_s` seconds to measure, and return to launch. Heights are relative
+to the launch point (MAVLink's `MAV_FRAME_GLOBAL_RELATIVE_ALT`); coordinates are WGS 84
+degrees, latitude first in the mission formats as they specify and longitude first in GeoJSON.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: MAVLink's MAV_CMD and MAV_FRAME values the missions use.
+MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF = 16, 20, 22
+MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT = 0, 3
+#: MAV_AUTOPILOT_GENERIC and MAV_TYPE_QUADROTOR: QGroundControl then offers any firmware.
+FIRMWARE_GENERIC, VEHICLE_QUADROTOR = 0, 2
+COORDINATE_DECIMALS = 8                 # about 1 mm
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    command: int
+    frame: int
+    params: tuple[float, ...]           # MAVLink's param1..param7 (5, 6, 7: lat, lon, height)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """One robot's flight of one day, in WGS 84 (`lonlat` (P, 2) of the picks in order)."""
+
+    launch_lonlat: tuple[float, float]
+    lonlat: np.ndarray
+    height_m: float
+    hover_s: float
+    speed_m_s: float
+
+    def items(self) -> list[MissionItem]:
+        """Take-off, a waypoint per pick holding `hover_s`, return to launch."""
+        lon0, lat0 = (round(float(v), COORDINATE_DECIMALS) for v in self.launch_lonlat)
+        items = [MissionItem(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             (0.0, 0.0, 0.0, float("nan"), lat0, lon0, self.height_m))]
+        for lon, lat in np.round(np.asarray(self.lonlat, np.float64).reshape(-1, 2),
+                                 COORDINATE_DECIMALS):
+            items.append(MissionItem(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                     (self.hover_s, 0.0, 0.0, float("nan"), float(lat),
+                                      float(lon), self.height_m)))
+        items.append(MissionItem(MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                 (0.0,) * 7))
+        return items
+
+
+def qgc_plan(mission: Mission) -> dict[str, object]:
+    """QGroundControl's Plan file (fileType "Plan", version 1; mission version 2) of simple
+    items; an unset yaw (NaN) is written as null, as QGroundControl writes it."""
+    lon0, lat0 = mission.launch_lonlat
+    items = [{"type": "SimpleItem", "autoContinue": True, "command": item.command,
+              "doJumpId": number, "frame": item.frame,
+              "params": [None if np.isnan(value) else value for value in item.params],
+              "AMSLAltAboveTerrain": None, "Altitude": item.params[6], "AltitudeMode": 1}
+             for number, item in enumerate(mission.items(), start=1)]
+    return {"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
+            "mission": {"version": 2, "firmwareType": FIRMWARE_GENERIC,
+                        "vehicleType": VEHICLE_QUADROTOR, "cruiseSpeed": mission.speed_m_s,
+                        "hoverSpeed": mission.speed_m_s, "globalPlanAltitudeMode": 1,
+                        "plannedHomePosition": [round(float(lat0), COORDINATE_DECIMALS),
+                                                round(float(lon0), COORDINATE_DECIMALS), 0.0],
+                        "items": items},
+            "geoFence": {"circles": [], "polygons": [], "version": 2},
+            "rallyPoints": {"points": [], "version": 2}}
+
+
+def waypoint_text(mission: Mission) -> str:
+    """The MAVLink plain-text mission: `QGC WPL 110`, then tab-separated items from 0 (the
+    home position, absolute frame, current) with param1..7 and autocontinue."""
+    lon0, lat0 = mission.launch_lonlat
+    home = MissionItem(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL,
+                       (0.0, 0.0, 0.0, 0.0, round(float(lat0), COORDINATE_DECIMALS),
+                        round(float(lon0), COORDINATE_DECIMALS), 0.0))
+    lines = ["QGC WPL 110"]
+    for number, item in enumerate([home, *mission.items()]):
+        values = "\t".join(_number(value) for value in item.params)
+        lines.append(f"{number}\t{int(number == 0)}\t{item.frame}\t{item.command}\t{values}\t1")
+    return "\n".join(lines) + "\n"
+
+
+def tour_feature(mission: Mission, properties: dict[str, object]) -> dict[str, object]:
+    """The tour as an RFC 7946 LineString Feature: launch, the picks in order, launch."""
+    launch = [round(float(v), COORDINATE_DECIMALS) for v in mission.launch_lonlat]
+    picks = np.round(np.asarray(mission.lonlat, np.float64).reshape(-1, 2),
+                     COORDINATE_DECIMALS).tolist()
+    return {"type": "Feature",
+            "geometry": {"type": "LineString", "coordinates": [launch, *picks, launch]},
+            "properties": properties}
+
+
+def _number(value: float) -> str:
+    """A parameter as the text format writes it: an unset value (NaN) as 0, which the older
+    readers of this format parse where some do not parse `nan`."""
+    return "0" if np.isnan(value) else repr(float(value))
+
