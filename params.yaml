@@ -289,6 +289,16 @@ season:                           # the closed-loop season (stage `season`): sch
                                   # true field (lidar params), perceived as `perceive` does
   seed: 31
 
+flight:                           # how a robot flies a day's picks (`pasture plan --out` writes
+                                  # a tour and ground-station missions per robot and day)
+  router: ortools                 # ortools | nearest_neighbour | exact (at most 8 picks)
+  speed_m_s: 3.0
+  hover_s: 5.0                    # over each pick, measuring
+  battery_s: 900.0                # flight time with the reserve taken off; picks that do not
+                                  # fit are dropped, lowest gain first, and listed
+  height_m: 3.0                   # above the launch point
+  launch_m: [-2.0, -2.0]          # plot metres (outside the plot corner)
+
 monitor:                          # the monitoring flow (`pasture monitor run | serve`)
   folder: data/monitor            # <folder>/<pasture>/: inbox/ (drop flights here), state.sqlite,
                                   # archive/, quarantine/, missions/<date>/

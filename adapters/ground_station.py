@@ -10,9 +10,15 @@ degrees, latitude first in the mission formats as they specify and longitude fir
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+
+from adapters.georeference import Georeference, to_wgs84
+from pasture.planning.routing import Airframe, DayTour
 
 #: MAVLink's MAV_CMD and MAV_FRAME values the missions use.
 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF = 16, 20, 22
@@ -20,6 +26,7 @@ MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT = 0, 3
 #: MAV_AUTOPILOT_GENERIC and MAV_TYPE_QUADROTOR: QGroundControl then offers any firmware.
 FIRMWARE_GENERIC, VEHICLE_QUADROTOR = 0, 2
 COORDINATE_DECIMALS = 8                 # about 1 mm
+TOURS_FILE = "tours.json"
 
 
 @dataclass(frozen=True)
@@ -103,3 +110,37 @@ def _number(value: float) -> str:
     readers of this format parse where some do not parse `nan`."""
     return "0" if np.isnan(value) else repr(float(value))
 
+
+
+def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
+                     airframes: Callable[[int], Airframe], height_m: float,
+                     georeference: Georeference) -> None:
+    """`tours.json` (every tour in plot metres: picks in flight order as plan rows, dropped
+    picks, length, duration) in `out`; where the field has a CRS also, per date and robot,
+    `missions/<date>/robot<r>.plan` and `.waypoints`, and `tours.geojson` (one LineString a
+    tour). `points_m` are the plan rows' points in plot metres."""
+    points_m = np.asarray(points_m, np.float64).reshape(-1, 2)
+    summary = [{"date": tour.date, "robot": tour.robot, "picks": list(tour.picks),
+                "dropped": list(tour.dropped), "length_m": round(tour.length_m, 3),
+                "duration_s": round(tour.duration_s, 1),
+                "battery_s": airframes(tour.robot).battery_s} for tour in tours]
+    (out / TOURS_FILE).write_text(json.dumps({"coordinates": "plot metres; picks are rows of "
+                                              "plan.csv", "tours": summary}, indent=1))
+    if georeference.crs_wkt is None:
+        return
+    features = []
+    for tour in tours:
+        airframe = airframes(tour.robot)
+        launch, *picks = to_wgs84(np.vstack([airframe.launch_m, points_m[list(tour.picks)]]),
+                                  georeference)
+        mission = Mission((float(launch[0]), float(launch[1])), np.asarray(picks).reshape(-1, 2),
+                          height_m, airframe.hover_s, airframe.speed_m_s)
+        folder = out / "missions" / tour.date
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"robot{tour.robot}.plan").write_text(json.dumps(qgc_plan(mission), indent=1))
+        (folder / f"robot{tour.robot}.waypoints").write_text(waypoint_text(mission))
+        features.append(tour_feature(mission, {"date": tour.date, "robot": tour.robot,
+                                               "picks": len(tour.picks),
+                                               "length_m": round(tour.length_m, 3)}))
+    (out / "tours.geojson").write_text(json.dumps({"type": "FeatureCollection",
+                                                   "features": features}, indent=1))

@@ -6,6 +6,7 @@ as GeoTIFFs (`forecast_mean.tif`, `forecast_std.tif`, one band per horizon day).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -82,9 +83,11 @@ def plan_features(table: pd.DataFrame, coordinates: np.ndarray) -> list[dict[str
 
 def write_plan_files(table: pd.DataFrame, folder: Path, properties: dict[str, object],
                      georeference: Georeference, grid: FieldGrid,
-                     forecast: tuple[np.ndarray, np.ndarray, list[str]]) -> None:
+                     forecast: tuple[np.ndarray, np.ndarray, list[str]],
+                     tours: Callable[[Path], None] | None = None) -> None:
     """`plan.csv`, `plan.geojson` or `plan.local.json`, and the forecast GeoTIFFs in `folder`,
-    all or none. `forecast` is the horizon's mean and std maps (mm) and their dates."""
+    all or none. `forecast` is the horizon's mean and std maps (mm) and their dates; `tours`
+    writes the tours' files into the same (staged) folder."""
     local = table[["x_m", "y_m"]].to_numpy(np.float64)
     mapped = georeference.crs_wkt is not None
     if mapped:
@@ -106,3 +109,5 @@ def write_plan_files(table: pd.DataFrame, folder: Path, properties: dict[str, ob
         mean, std, dates = forecast
         for name, maps in (("forecast_mean.tif", mean), ("forecast_std.tif", std)):
             write_geotiff(out / name, maps, grid, georeference, dates)
+        if tours is not None:
+            tours(out)

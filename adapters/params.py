@@ -29,6 +29,7 @@ from pasture.gp.kernels import KERNELS, get_kernel
 from pasture.gp.priors import PRIORS
 from pasture.planning.objectives import Objective, get_objective
 from pasture.planning.policies import POLICIES, get_policy
+from pasture.planning.routing import ROUTERS, Airframe
 from pasture.monitoring.season import SCHEDULES
 from pasture.prediction.registry import MODELS
 
@@ -37,6 +38,7 @@ if TYPE_CHECKING:  # the trials run models (torch); only the plan's stages build
 
 ModelName = Literal[MODELS.names()]
 PolicyName = Literal[POLICIES.names()]
+RouterName = Literal[ROUTERS.names()]
 ScheduleName = Literal[SCHEDULES.names()]
 KernelName = Literal[KERNELS.names()]
 PriorName = Literal[PRIORS.names()]
@@ -538,6 +540,19 @@ class BudgetCurveParams(Section):
 PLAN_OBJECTIVES = ("paper", "variance_reduction")   # objectives the plan section configures
 
 
+class FlightParams(Section):
+    router: RouterName
+    speed_m_s: float = Field(gt=0, description="cruise speed between picks")
+    hover_s: float = Field(ge=0, description="hover at each pick to measure")
+    battery_s: float = Field(gt=0, description="flight time a battery gives, reserve taken off")
+    height_m: float = Field(gt=0, description="flight height above the launch point")
+    launch_m: tuple[float, float] = Field(description="launch point in plot metres (x along "
+                                          "rows, y along columns from the plot corner)")
+
+    def airframe(self) -> Airframe:
+        return Airframe(self.speed_m_s, self.hover_s, self.battery_s, self.launch_m)
+
+
 class PlanParams(Section):
     model: ModelName
     delta: int = Field(ge=1, description="the trained stride forecasting the horizon")
@@ -703,6 +718,7 @@ class Params(Section):
     gp: GPParams
     season: SeasonParams
     monitor: MonitorParams
+    flight: FlightParams
     tracking: TrackingParams
 
     @model_validator(mode="after")

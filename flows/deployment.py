@@ -4,7 +4,10 @@ The trained model of `plan.model` / `plan.delta` forecasts the alpha frames afte
 heightmaps ending on `origin` (MC dropout, calibrated spread); the chosen policy plans on it
 with the given budget and team. One point per pick with its day and robot, in field metres and,
 where the field is on the map (the `perceive` stage's georeference, or `perceive.plot` with a
-CRS), in WGS 84 (`plan.geojson`); the forecast as GeoTIFFs on the same spot.
+CRS), in WGS 84 (`plan.geojson`); the forecast as GeoTIFFs on the same spot. Each robot's
+picks of a day are routed into a tour within its battery (`flight` in params.yaml):
+`tours.json`, and where the field is on the map the ground-station missions per robot and day
+(`missions/<date>/robot<r>.plan` and `.waypoints`) and `tours.geojson`.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import torch
 
 from adapters import catalog
 from adapters.georeference import GEOREFERENCE_FILE, field_georeference
+from adapters.ground_station import write_tour_files
 from adapters.missions import plan_table, read_team, write_plan_files
 from adapters.model_store import load_world, spread_scale
 from adapters.params import Params
@@ -25,6 +29,7 @@ from adapters.tables import open_heightmaps
 from pasture.errors import InputError
 from pasture.planning.policies import get_policy
 from pasture.planning.problem import Budget, Instance, PlanningError
+from pasture.planning.routing import get_router, plan_tours
 from pasture.planning.trials import horizon_forecast, random_team
 
 
@@ -70,9 +75,17 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
     table = plan_table(plan, mean, std, horizon_days, robots, world.cell_m)
     georeference = field_georeference(params.perceive.plot, maps.grid,
                                       catalog.PERCEPTION / GEOREFERENCE_FILE)
+    flight = params.flight
+    points = table[["x_m", "y_m"]].to_numpy(np.float64)
+    airframe = flight.airframe()
+    tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(), points,
+                       lambda _robot: airframe, get_router(flight.router))
     write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
                                   "per_day": per_day}, georeference, maps.grid,
-                     (mean, std, horizon_days))
+                     (mean, std, horizon_days),
+                     lambda folder: write_tour_files(folder, tours, points,
+                                                     lambda _robot: airframe, flight.height_m,
+                                                     georeference))
     return table
 
 

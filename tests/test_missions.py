@@ -66,3 +66,42 @@ def test_a_plan_on_a_field_without_crs_stays_in_local_metres(tmp_path):
     assert "not WGS 84" in data["properties"]["coordinates"]
     assert [f["geometry"]["coordinates"] for f in data["features"]] == [[0.25, 0.25],
                                                                        [9.75, 4.75]]
+
+
+def test_a_mapped_plan_gets_a_mission_per_robot_and_day_within_its_battery(tmp_path):
+    import pyproj
+
+    from adapters.ground_station import write_tour_files
+    from pasture.planning.routing import Airframe, get_router, plan_tours
+
+    georeference = Georeference(PlotFrame(*UTM_ORIGIN, 30.0),
+                                pyproj.CRS.from_user_input(UTM_15N).to_wkt())
+    table = pd.DataFrame({"date": ["2020-06-02"] * 4 + ["2020-06-03"],
+                          "robot": [0, 0, 1, 0, 0],
+                          "x_m": [9.0, 1.0, 5.0, 9.0, 2.0], "y_m": [4.0, 1.0, 2.0, 1.0, 2.0]})
+    points = table[["x_m", "y_m"]].to_numpy()
+    airframe = Airframe(1.0, 2.0, 25.0, (0.0, 0.0))   # 25 s: day one needs 28.3 s for all 3
+    tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(), points,
+                       lambda _robot: airframe, get_router("exact"))
+    assert [(t.date, t.robot) for t in tours] == [("2020-06-02", 0), ("2020-06-02", 1),
+                                                  ("2020-06-03", 0)]
+    first = tours[0]
+    assert first.dropped == (3,)                           # the last chosen pick goes first
+    assert sorted(first.picks) == [0, 1] and first.duration_s <= 25.0
+    tours_dir = tmp_path / "plan"
+    write_plan_files(table.assign(predicted_mm=100.0), tours_dir, {}, georeference, GRID,
+                     forecast(), lambda out: write_tour_files(out, tours, points,
+                                                               lambda _robot: airframe, 3.0,
+                                                               georeference))
+    summary = json.loads((tours_dir / "tours.json").read_text())["tours"]
+    assert [entry["dropped"] for entry in summary] == [[3], [], []]
+    assert all(entry["duration_s"] <= entry["battery_s"] for entry in summary)
+    plan = json.loads((tours_dir / "missions/2020-06-02/robot0.plan").read_text())
+    assert [item["command"] for item in plan["mission"]["items"]] == [22, 16, 16, 20]
+    lines = json.loads((tours_dir / "tours.geojson").read_text())["features"]
+    assert len(lines) == 3 and lines[0]["geometry"]["type"] == "LineString"
+    waypoint_lonlat = [item["params"][5:3:-1] for item in plan["mission"]["items"][1:3]]
+    np.testing.assert_allclose(lines[0]["geometry"]["coordinates"][1:3], waypoint_lonlat,
+                               atol=1e-8)
+    assert (tours_dir / "missions/2020-06-03/robot0.waypoints").read_text().startswith(
+        "QGC WPL 110")

@@ -622,6 +622,12 @@ def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     features = json.loads((project / "plans/0610/plan.local.json").read_text())["features"]
     np.testing.assert_allclose([f["geometry"]["coordinates"] for f in features],
                                table[["x_m", "y_m"]].to_numpy(), atol=1e-4)
+    # a tour per robot and day within the battery; ground-station missions need a CRS
+    tours = json.loads((project / "plans/0610/tours.json").read_text())["tours"]
+    assert sorted(pick for tour in tours for pick in tour["picks"] + tour["dropped"]) == list(
+        range(8))
+    assert all(0 < tour["duration_s"] <= tour["battery_s"] for tour in tours)
+    assert not (project / "plans/0610/missions").exists()
     import rasterio
 
     with rasterio.open(project / "plans/0610/forecast_std.tif") as tif:

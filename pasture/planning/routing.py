@@ -153,3 +153,33 @@ def route_day(points_m: np.ndarray, gains: np.ndarray, airframe: Airframe,
         weakest = min(kept, key=lambda pick: (gains[pick], -pick))
         kept.remove(weakest)
         dropped.append(weakest)
+
+
+@dataclass(frozen=True)
+class DayTour:
+    """One robot's tour on one date: `picks` index the plan's rows in flight order."""
+
+    date: str
+    robot: int
+    picks: tuple[int, ...]
+    dropped: tuple[int, ...]
+    length_m: float
+    duration_s: float
+
+
+def plan_tours(dates: np.ndarray, robots: np.ndarray, points_m: np.ndarray,
+               airframes: Callable[[int], Airframe], router: Router) -> list[DayTour]:
+    """Every robot's tour on every date of a plan whose rows (picks, in the order the policy
+    chose them) have a date, a robot and a point in plot metres. A policy chooses its best
+    picks first, so a pick's gain is taken from its place in the plan: a battery that cannot
+    fly them all drops the last chosen."""
+    dates, robots = np.asarray(dates), np.asarray(robots, np.int64)
+    points_m = np.asarray(points_m, np.float64).reshape(-1, 2)
+    tours = []
+    for date, robot in sorted({(str(d), int(r)) for d, r in zip(dates, robots, strict=True)}):
+        rows = np.flatnonzero((dates.astype(str) == date) & (robots == robot))
+        tour = route_day(points_m[rows], -rows.astype(np.float64), airframes(robot), router)
+        tours.append(DayTour(date, robot, tuple(int(rows[k]) for k in tour.order),
+                             tuple(int(rows[k]) for k in tour.dropped), tour.length_m,
+                             tour.duration_s))
+    return tours
