@@ -118,7 +118,8 @@ def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
     """`tours.json` (every tour in plot metres: picks in flight order as plan rows, dropped
     picks, length, duration) in `out`; where the field has a CRS also, per date and robot,
     `missions/<date>/robot<r>.plan` and `.waypoints`, and `tours.geojson` (one LineString a
-    tour). `points_m` are the plan rows' points in plot metres."""
+    tour; none for a robot whose picks were all dropped). `points_m` are the plan rows' points
+    in plot metres."""
     points_m = np.asarray(points_m, np.float64).reshape(-1, 2)
     summary = [{"date": tour.date, "robot": tour.robot, "picks": list(tour.picks),
                 "dropped": list(tour.dropped), "length_m": round(tour.length_m, 3),
@@ -130,6 +131,8 @@ def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
         return
     features = []
     for tour in tours:
+        if not tour.picks:                     # every pick dropped: this robot stays grounded
+            continue
         airframe = airframes(tour.robot)
         launch, *picks = to_wgs84(np.vstack([airframe.launch_m, points_m[list(tour.picks)]]),
                                   georeference)

@@ -105,3 +105,12 @@ def test_a_mapped_plan_gets_a_mission_per_robot_and_day_within_its_battery(tmp_p
                                atol=1e-8)
     assert (tours_dir / "missions/2020-06-03/robot0.waypoints").read_text().startswith(
         "QGC WPL 110")
+    # a robot whose every pick is out of its battery's reach stays on the ground
+    short = Airframe(1.0, 2.0, 5.0, (0.0, 0.0))
+    grounded = plan_tours(np.array(["2020-06-02"]), np.array([0]), np.array([[9.0, 4.0]]),
+                          lambda _robot: short, get_router("exact"))
+    write_tour_files(tmp_path, grounded, np.array([[9.0, 4.0]]), lambda _robot: short, 3.0,
+                     georeference)
+    assert json.loads((tmp_path / "tours.json").read_text())["tours"][0]["dropped"] == [0]
+    assert not (tmp_path / "missions").exists()
+    assert json.loads((tmp_path / "tours.geojson").read_text())["features"] == []
