@@ -1,4 +1,5 @@
-"""Robot teams in and deployment plans out: a team CSV (`noise_mm`, `cost` per robot); a plan
+"""Robot teams in and deployment plans out: a team CSV (`noise_mm`, `cost` per robot, and
+optionally its airframe: `speed_m_s`, `hover_s`, `battery_s`); a plan
 as CSV, as RFC 7946 GeoJSON in WGS 84 when the field's CRS is known (`plan.geojson`, which GIS
 tools and web maps place correctly) or else as `plan.local.json` (field metres from the plot
 corner: not GeoJSON, so nothing puts it on a map by mistake), and the forecast it was planned on
@@ -7,6 +8,7 @@ as GeoTIFFs (`forecast_mean.tif`, `forecast_std.tif`, one band per horizon day).
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +19,7 @@ from adapters.tables import staged_outputs, write_json
 from pasture.errors import InputError
 from pasture.grid import FieldGrid
 from pasture.planning.problem import Plan, PlanningError, Robots
+from pasture.planning.routing import Airframe
 
 GEOJSON_DECIMALS = 8    # about 1 mm of longitude or latitude
 
@@ -50,6 +53,29 @@ def read_team(path: Path) -> Robots:
     try:
         return Robots(table["noise_mm"].to_numpy(float), table["cost"].to_numpy(float))
     except (PlanningError, ValueError) as exc:
+        raise InputError(str(path), str(exc)) from None
+
+
+#: Optional team CSV columns that override the `flight` section's airframe per robot.
+AIRFRAME_COLUMNS = ("speed_m_s", "hover_s", "battery_s")
+
+
+def read_airframes(path: Path, default: Airframe) -> list[Airframe]:
+    """Each team robot's airframe: `default` with the robot's own `speed_m_s`, `hover_s` or
+    `battery_s` where the team CSV has those columns (a heterogeneous fleet). `read_team`
+    has checked the file."""
+    table = pd.read_csv(path)
+    columns = [column for column in AIRFRAME_COLUMNS if column in table.columns]
+    values = {column: pd.to_numeric(table[column], errors="coerce") for column in columns}
+    for column, numbers in values.items():
+        if numbers.isna().any():
+            row = int(numbers.isna().to_numpy().argmax())
+            raise InputError(str(path), f"column {column}: {table[column].iloc[row]!r} is not "
+                             "a number", line=row + 2)
+    try:
+        return [replace(default, **{column: float(values[column].iloc[robot])
+                                    for column in columns}) for robot in range(len(table))]
+    except ValueError as exc:
         raise InputError(str(path), str(exc)) from None
 
 

@@ -105,7 +105,8 @@ def _main(argv: list[str] | None) -> int:
     plan.add_argument("--w1", type=float, default=None,
                       help="waiting penalty (default: the first plan.paper.w1)")
     plan.add_argument("--team", type=Path, default=None,
-                      help="CSV of robots (noise_mm, cost); default: a random team per params")
+                      help="CSV of robots (noise_mm, cost; optional speed_m_s, hover_s, "
+                           "battery_s over params' flight); default: a random team per params")
     plan.add_argument("--out", type=Path, required=True, help="folder for the plan files")
     monitor = commands.add_parser("monitor", help="the monitoring season of one pasture")
     monitor_commands = monitor.add_subparsers(dest="monitor_command", required=True,

@@ -22,7 +22,7 @@ import torch
 from adapters import catalog
 from adapters.georeference import GEOREFERENCE_FILE, field_georeference
 from adapters.ground_station import write_tour_files
-from adapters.missions import plan_table, read_team, write_plan_files
+from adapters.missions import plan_table, read_airframes, read_team, write_plan_files
 from adapters.model_store import load_world, spread_scale
 from adapters.params import Params
 from adapters.tables import open_heightmaps
@@ -40,6 +40,7 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
         raise InputError("pasture plan", f"--days {days} and --per-day {per_day} must be at "
                          "least 1")
     chosen_team = read_team(team) if team else None     # a bad team file fails first
+    team_fleet = read_airframes(team, params.flight.airframe()) if team else None
     try:
         maps = open_heightmaps(catalog.HEIGHTMAPS)
     except FileNotFoundError as exc:
@@ -77,15 +78,14 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
                                       catalog.PERCEPTION / GEOREFERENCE_FILE)
     flight = params.flight
     points = table[["x_m", "y_m"]].to_numpy(np.float64)
-    airframe = flight.airframe()
+    fleet = team_fleet or [flight.airframe()] * len(robots)
     tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(), points,
-                       lambda _robot: airframe, get_router(flight.router))
+                       fleet.__getitem__, get_router(flight.router))
     write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
                                   "per_day": per_day}, georeference, maps.grid,
                      (mean, std, horizon_days),
-                     lambda folder: write_tour_files(folder, tours, points,
-                                                     lambda _robot: airframe, flight.height_m,
-                                                     georeference))
+                     lambda folder: write_tour_files(folder, tours, points, fleet.__getitem__,
+                                                     flight.height_m, georeference))
     return table
 
 

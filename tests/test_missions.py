@@ -114,3 +114,28 @@ def test_a_mapped_plan_gets_a_mission_per_robot_and_day_within_its_battery(tmp_p
     assert json.loads((tmp_path / "tours.json").read_text())["tours"][0]["dropped"] == [0]
     assert not (tmp_path / "missions").exists()
     assert json.loads((tmp_path / "tours.geojson").read_text())["features"] == []
+
+
+def test_a_team_file_may_give_each_robot_its_own_airframe(tmp_path):
+    from adapters.missions import read_airframes, read_team
+    from pasture.errors import InputError
+    from pasture.planning.routing import Airframe
+
+    default = Airframe(3.0, 5.0, 900.0, (-2.0, -2.0))
+    team = tmp_path / "team.csv"
+    team.write_text("noise_mm,cost,speed_m_s,battery_s\n2.0,1.0,6.0,300\n4.0,0.5,1.5,1200\n")
+    assert len(read_team(team)) == 2
+    fast, slow = read_airframes(team, default)
+    assert (fast.speed_m_s, fast.battery_s, fast.hover_s) == (6.0, 300.0, 5.0)
+    assert (slow.speed_m_s, slow.battery_s, slow.launch_m) == (1.5, 1200.0, (-2.0, -2.0))
+    plain = tmp_path / "plain.csv"
+    plain.write_text("noise_mm,cost\n2.0,1.0\n")
+    assert read_airframes(plain, default) == [default]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("noise_mm,cost,battery_s\n2.0,1.0,300\n2.0,1.0,lots\n")
+    with pytest.raises(InputError, match=r"bad.csv:3: column battery_s: 'lots' is not a number"):
+        read_airframes(bad, default)
+    zero = tmp_path / "zero.csv"
+    zero.write_text("noise_mm,cost,speed_m_s\n2.0,1.0,0\n")
+    with pytest.raises(InputError, match=r"zero.csv.*speed > 0"):
+        read_airframes(zero, default)
