@@ -3,8 +3,8 @@
 export, read into the daily yield table.
 
 One checkpoint is read (`growth.apsim.checkpoint`, APSIM's latest run is `Current`); optional
-columns (harvest, LAI, soil water, simulation name) may be absent and are then listed. Every sqlite or CSV
-failure is an `InputError` naming the file, never a traceback.
+columns (harvest, LAI, soil water, simulation name) may be absent and are then listed. Every
+sqlite or CSV failure is an `InputError` naming the file, never a traceback.
 """
 
 from __future__ import annotations

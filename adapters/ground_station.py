@@ -46,9 +46,15 @@ class Mission:
     hover_s: float
     speed_m_s: float
 
+    @property
+    def home(self) -> tuple[float, float]:
+        """The launch point's latitude and longitude, rounded as every file writes them."""
+        lon, lat = (round(float(v), COORDINATE_DECIMALS) for v in self.launch_lonlat)
+        return lat, lon
+
     def items(self) -> list[MissionItem]:
         """Take-off, a waypoint per pick holding `hover_s`, return to launch."""
-        lon0, lat0 = (round(float(v), COORDINATE_DECIMALS) for v in self.launch_lonlat)
+        lat0, lon0 = self.home
         items = [MissionItem(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT,
                              (0.0, 0.0, 0.0, float("nan"), lat0, lon0, self.height_m))]
         for lon, lat in np.round(np.asarray(self.lonlat, np.float64).reshape(-1, 2),
@@ -64,7 +70,6 @@ class Mission:
 def qgc_plan(mission: Mission) -> dict[str, object]:
     """QGroundControl's Plan file (fileType "Plan", version 1; mission version 2) of simple
     items; an unset yaw (NaN) is written as null, as QGroundControl writes it."""
-    lon0, lat0 = mission.launch_lonlat
     items = [{"type": "SimpleItem", "autoContinue": True, "command": item.command,
               "doJumpId": number, "frame": item.frame,
               "params": [None if np.isnan(value) else value for value in item.params],
@@ -74,8 +79,7 @@ def qgc_plan(mission: Mission) -> dict[str, object]:
             "mission": {"version": 2, "firmwareType": FIRMWARE_GENERIC,
                         "vehicleType": VEHICLE_QUADROTOR, "cruiseSpeed": mission.speed_m_s,
                         "hoverSpeed": mission.speed_m_s, "globalPlanAltitudeMode": 1,
-                        "plannedHomePosition": [round(float(lat0), COORDINATE_DECIMALS),
-                                                round(float(lon0), COORDINATE_DECIMALS), 0.0],
+                        "plannedHomePosition": [*mission.home, 0.0],
                         "items": items},
             "geoFence": {"circles": [], "polygons": [], "version": 2},
             "rallyPoints": {"points": [], "version": 2}}
@@ -84,10 +88,8 @@ def qgc_plan(mission: Mission) -> dict[str, object]:
 def waypoint_text(mission: Mission) -> str:
     """The MAVLink plain-text mission: `QGC WPL 110`, then tab-separated items from 0 (the
     home position, absolute frame, current) with param1..7 and autocontinue."""
-    lon0, lat0 = mission.launch_lonlat
     home = MissionItem(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL,
-                       (0.0, 0.0, 0.0, 0.0, round(float(lat0), COORDINATE_DECIMALS),
-                        round(float(lon0), COORDINATE_DECIMALS), 0.0))
+                       (0.0, 0.0, 0.0, 0.0, *mission.home, 0.0))
     lines = ["QGC WPL 110"]
     for number, item in enumerate([home, *mission.items()]):
         values = "\t".join(_number(value) for value in item.params)
@@ -97,7 +99,7 @@ def waypoint_text(mission: Mission) -> str:
 
 def tour_feature(mission: Mission, properties: dict[str, object]) -> dict[str, object]:
     """The tour as an RFC 7946 LineString Feature: launch, the picks in order, launch."""
-    launch = [round(float(v), COORDINATE_DECIMALS) for v in mission.launch_lonlat]
+    launch = list(reversed(mission.home))
     picks = np.round(np.asarray(mission.lonlat, np.float64).reshape(-1, 2),
                      COORDINATE_DECIMALS).tolist()
     return {"type": "Feature",
@@ -109,7 +111,6 @@ def _number(value: float) -> str:
     """A parameter as the text format writes it: an unset value (NaN) as 0, which the older
     readers of this format parse where some do not parse `nan`."""
     return "0" if np.isnan(value) else repr(float(value))
-
 
 
 def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,

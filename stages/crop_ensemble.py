@@ -3,9 +3,9 @@ day of every year (`pasture.history.ensemble`), for every lead the sequences rea
 
 Members are the training years (a training year's origins leave its own year out), so a
 validation or test forecast uses no held-out weather; they are weighted by their soil water on
-the origin day (`crop_ensemble.soil_water_bandwidth`) where the yield table has it. Writes the ensemble's mean and spread
-per site, origin and lead, and its field-mean errors against the shifted climatology on the
-held-out years (metrics/crop_ensemble.json).
+the origin day (`crop_ensemble.soil_water_bandwidth`) where the yield table has it. Writes the
+ensemble's mean and spread per site, origin and lead, and its field-mean errors against the
+shifted climatology on the held-out years (metrics/crop_ensemble.json).
 """
 
 from __future__ import annotations
@@ -94,7 +94,7 @@ def main(params: Params) -> None:
     metrics = {
         "members": int((history.groupby("year")["split"].first() == "train").sum()),
         "weighted_by_soil_water": {site: bool(bandwidth is not None
-                                              and np.isfinite(g.soil_water).all())
+                                              and np.isfinite(g.soil_water).any())
                                    for site, g in growth.items()},
         "leads": leads,
         "mowing_days": {site: [int(day) for day in g.mowing_days] for site, g in growth.items()},

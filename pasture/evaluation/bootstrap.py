@@ -75,9 +75,9 @@ def headline_intervals(totals: Mapping[str, Mapping[str, np.ndarray]], years: np
     """`model`'s RMSE, skill (1 - its RMSE over the best of `baselines`, that baseline fixed by
     the point estimate) and 90% coverage (also each year's, whose range says how far a year's
     coverage may stray by chance: its forecasts' errors come in weather episodes), each with
-    its bootstrap range, and the paired
-    bootstrap p-value of its mean squared error against the best baseline and each of
-    `references` (per-forecast totals of every forecaster, `years` per forecast)."""
+    its bootstrap range, and the paired bootstrap p-value of its mean squared error against the
+    best baseline and each of `references` (per-forecast totals of every forecaster, `years`
+    per forecast)."""
     indices = block_resamples(years, block, draws, rng)
     everything = np.arange(len(years))
     rmse = {name: pooled_rmse(totals[name]) for name in [model, *baselines, *references]}

@@ -113,6 +113,7 @@ class GrowthYears:
             member_water = self.soil_water[member_rows][:, days - 1].T      # (origins, members)
             origin_water = self.soil_water[origin_year - self.years[0], days - 1]
             valid = np.ones(state.shape, dtype=bool)
+            weighed: np.ndarray | None = None      # the valid members the weights are for
             for lead in range(1, leads + 1):
                 inside = position < flat_growth.size
                 step = flat_growth[np.minimum(position, flat_growth.size - 1)]
@@ -122,11 +123,12 @@ class GrowthYears:
                 calendar_day = (days - 1 + lead) % DAYS_IN_YEAR + 1
                 cut = mowing[calendar_day][:, None]
                 state = np.where(cut, np.minimum(state, self.residual_kg_ha), state)
-                count = valid.sum(axis=1)
-                weight = np.zeros(state.shape)
-                some = count > 0
-                weight[some] = soil_water_weights(member_water[some], origin_water[some],
-                                                  soil_water_bandwidth, valid[some])
+                some = valid.any(axis=1)
+                if weighed is None or not np.array_equal(valid, weighed):  # members ran out
+                    weight = np.zeros(state.shape)
+                    weight[some] = soil_water_weights(member_water[some], origin_water[some],
+                                                      soil_water_bandwidth, valid[some])
+                    weighed = valid.copy()
                 heights = to_height(state)
                 centre = (weight * heights).sum(axis=1)
                 spread = np.where(valid, heights - centre[:, None], 0.0)
