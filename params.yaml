@@ -298,6 +298,9 @@ flight:                           # how a robot flies a day's picks (`pasture pl
                                   # fit are dropped, lowest gain first, and listed
   height_m: 3.0                   # above the launch point
   launch_m: [-2.0, -2.0]          # plot metres (outside the plot corner)
+  launch_points: null             # or a GeoJSON file of launch Points on the map (WGS 84):
+                                  # one for every robot, and/or Points with a `robot` property
+                                  # for robots launched elsewhere (a field with a CRS only)
 
 monitor:                          # the monitoring flow (`pasture monitor run | serve`)
   folder: data/monitor            # <folder>/<pasture>/: inbox/ (drop flights here), state.sqlite,
@@ -307,7 +310,10 @@ monitor:                          # the monitoring flow (`pasture monitor run | 
   season: {start: "05-01", end: "09-30"}   # flights outside count against no budget
   budget: {days: 20, per_day: 16} # deployment days over the season; picks a day
   policy: intermittent_submodular
-  robot_noise_mm: 4.0             # the team: per_day robots of this noise
+  robot_noise_mm: 4.0             # the team's measurement noise
+  robots: 4                       # team size: each flies a tour of per_day / robots picks a
+                                  # day (null: per_day robots, one pick each); airframes and
+                                  # launch from the flight section
   flight_noise_mm: 5.0            # error of a perceived map (metrics/perception.json: ~4-6 mm)
   statistic: 99.5                 # per-cell statistic of a flight's heightmap (perceive.statistics)
   mc_samples: 10

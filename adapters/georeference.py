@@ -95,35 +95,80 @@ def resolve(plot: PlotParams, grid: FieldGrid, cloud_crs: str | None,
         raise InputError(plot.outline, str(exc)) from None
 
 
-def read_outline(path: Path, target_crs: str | None) -> np.ndarray:
-    """The exterior ring of the one Polygon in a GeoJSON file, in `target_crs`. RFC 7946 files
-    are WGS 84 longitude/latitude; a legacy `crs` member names another CRS."""
-    import pyproj
-
+def _read_geojson(path: Path, what: str) -> tuple[list[dict], str | None]:
+    """A GeoJSON file's features (a bare geometry counts as one) and the CRS a legacy `crs`
+    member names (None: RFC 7946's WGS 84)."""
     try:
         data = json.loads(path.read_text())
     except FileNotFoundError:
-        raise InputError(str(path), "no such plot outline (perceive.plot.outline)") from None
+        raise InputError(str(path), f"no such {what}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(str(path), f"not JSON ({exc})") from None
-    features = data.get("features", [data]) if isinstance(data, dict) else []
-    geometries = [f.get("geometry", f) for f in features if isinstance(f, dict)]
+    if not isinstance(data, dict):
+        raise InputError(str(path), f"not a GeoJSON object; expected a {what}")
+    features = [f for f in data.get("features", [data]) if isinstance(f, dict)]
+    named = data.get("crs", {}).get("properties", {}).get("name")
+    return features, named
+
+
+def _transform(path: Path, xy: np.ndarray, named: str | None, target_crs: str) -> np.ndarray:
+    import pyproj
+
+    source_crs = _crs(named, str(path)) if named else pyproj.CRS.from_epsg(4326)
+    transformer = pyproj.Transformer.from_crs(source_crs, _crs(target_crs, str(path)),
+                                              always_xy=True)
+    x, y = transformer.transform(xy[:, 0], xy[:, 1])
+    return np.column_stack([x, y])
+
+
+def read_outline(path: Path, target_crs: str | None) -> np.ndarray:
+    """The exterior ring of the one Polygon in a GeoJSON file, in `target_crs`. RFC 7946 files
+    are WGS 84 longitude/latitude; a legacy `crs` member names another CRS."""
+    features, named = _read_geojson(path, "plot outline (perceive.plot.outline)")
+    geometries = [f.get("geometry", f) for f in features]
     polygons = [g for g in geometries if isinstance(g, dict) and g.get("type") == "Polygon"]
     if len(polygons) != 1:
         raise InputError(str(path), f"expected one Polygon (the plot), found {len(polygons)}")
     ring = np.asarray(polygons[0]["coordinates"][0], np.float64)[:, :2]
-    named = data.get("crs", {}).get("properties", {}).get("name") if isinstance(data, dict) \
-        else None
-    source_crs = _crs(named, str(path)) if named else pyproj.CRS.from_epsg(4326)
     if target_crs is None:
         if named is None:
             raise InputError(str(path), "the outline is WGS 84 (RFC 7946) but the clouds carry "
                              "no CRS; set perceive.plot.crs to the clouds' CRS")
         return ring
-    transformer = pyproj.Transformer.from_crs(source_crs, _crs(target_crs, str(path)),
-                                              always_xy=True)
-    x, y = transformer.transform(ring[:, 0], ring[:, 1])
-    return np.column_stack([x, y])
+    return _transform(path, ring, named, target_crs)
+
+
+def read_launch_points(path: Path, georeference: Georeference) -> dict[int | None, tuple[float,
+                                                                                     float]]:
+    """Launch points from a GeoJSON file of Point features, in plot metres: a Point with a
+    `robot` property (a whole number) is that robot's, one without is every other robot's.
+    Coordinates are WGS 84 (RFC 7946) or in the CRS a legacy `crs` member names."""
+    features, named = _read_geojson(path, "launch points file (flight.launch_points)")
+    if georeference.crs_wkt is None:
+        raise InputError(str(path), "the field has no CRS, so map coordinates cannot be placed "
+                         "on it; give flight.launch_m in plot metres instead")
+    launches: dict[int | None, tuple[float, float]] = {}
+    for number, feature in enumerate(features, start=1):
+        geometry = feature.get("geometry", feature)
+        if not isinstance(geometry, dict) or geometry.get("type") != "Point":
+            kind = geometry.get("type") if isinstance(geometry, dict) else None
+            raise InputError(str(path), f"feature {number}: a {kind} geometry; expected Points "
+                             "(launch points)")
+        robot = (feature.get("properties") or {}).get("robot")
+        if robot is not None and (not isinstance(robot, int) or isinstance(robot, bool)
+                                  or robot < 0):
+            raise InputError(str(path), f"feature {number}: property robot {robot!r} is not a "
+                             "robot number (a whole number >= 0)")
+        if robot in launches:
+            whose = "every robot" if robot is None else f"robot {robot}"
+            raise InputError(str(path), f"feature {number}: a second launch point for {whose}")
+        xy = np.asarray(geometry["coordinates"], np.float64)[None, :2]
+        mapped = _transform(path, xy, named, georeference.crs_wkt)
+        plot = georeference.frame.to_plot(np.column_stack([mapped, [0.0]]))[0]
+        launches[robot] = (round(float(plot[0]), 3), round(float(plot[1]), 3))
+    if not launches:
+        raise InputError(str(path), "no launch points; expected Point features")
+    return launches
 
 
 def to_wgs84(xy: np.ndarray, georeference: Georeference) -> np.ndarray:

@@ -115,9 +115,10 @@ def _number(value: float) -> str:
 
 def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
                      airframes: Callable[[int], Airframe], height_m: float,
-                     georeference: Georeference) -> None:
+                     georeference: Georeference, routing: dict[str, object]) -> None:
     """`tours.json` (every tour in plot metres: picks in flight order as plan rows, dropped
-    picks, length, duration) in `out`; where the field has a CRS also, per date and robot,
+    picks, length, duration, launch point; and `routing`, what the batteries cost the plan) in
+    `out`; where the field has a CRS also, per date and robot,
     `missions/<date>/robot<r>.plan` and `.waypoints`, and `tours.geojson` (one LineString a
     tour; none for a robot whose picks were all dropped). `points_m` are the plan rows' points
     in plot metres."""
@@ -125,9 +126,11 @@ def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
     summary = [{"date": tour.date, "robot": tour.robot, "picks": list(tour.picks),
                 "dropped": list(tour.dropped), "length_m": round(tour.length_m, 3),
                 "duration_s": round(tour.duration_s, 1),
-                "battery_s": airframes(tour.robot).battery_s} for tour in tours]
+                "battery_s": airframes(tour.robot).battery_s,
+                "launch_m": list(airframes(tour.robot).launch_m)} for tour in tours]
     (out / TOURS_FILE).write_text(json.dumps({"coordinates": "plot metres; picks are rows of "
-                                              "plan.csv", "tours": summary}, indent=1))
+                                              "plan.csv", "routing": routing, "tours": summary},
+                                             indent=1))
     if georeference.crs_wkt is None:
         return
     features = []

@@ -1,5 +1,5 @@
 """Robot teams in and deployment plans out: a team CSV (`noise_mm`, `cost` per robot, and
-optionally its airframe: `speed_m_s`, `hover_s`, `battery_s`); a plan
+optionally `picks_per_day` and its airframe: `speed_m_s`, `hover_s`, `battery_s`); a plan
 as CSV, as RFC 7946 GeoJSON in WGS 84 when the field's CRS is known (`plan.geojson`, which GIS
 tools and web maps place correctly) or else as `plan.local.json` (field metres from the plot
 corner: not GeoJSON, so nothing puts it on a map by mistake), and the forecast it was planned on
@@ -25,7 +25,8 @@ GEOJSON_DECIMALS = 8    # about 1 mm of longitude or latitude
 
 
 def read_team(path: Path) -> Robots:
-    """A team CSV: one robot per row, columns `noise_mm` and `cost` (numbers)."""
+    """A team CSV: one robot per row, columns `noise_mm` and `cost` (numbers) and optionally
+    `picks_per_day`, the picks the robot measures on one day's tour (default 1)."""
     try:
         table = pd.read_csv(path)
     except FileNotFoundError:
@@ -50,8 +51,18 @@ def read_team(path: Path) -> Robots:
             row = int(values.isna().to_numpy().argmax())
             raise InputError(str(path), f"column {column}: {table[column].iloc[row]!r} is not "
                              "a number", line=row + 2)
+    capacity = None
+    if "picks_per_day" in table.columns:
+        counts = pd.to_numeric(table["picks_per_day"], errors="coerce")
+        whole = counts.notna() & (counts == counts.round()) & (counts >= 1)
+        if not whole.all():
+            row = int((~whole).to_numpy().argmax())
+            value = str(table["picks_per_day"].iloc[row])
+            raise InputError(str(path), f"column picks_per_day: {value!r} is not a whole number "
+                             ">= 1", line=row + 2)
+        capacity = counts.to_numpy(np.int64)
     try:
-        return Robots(table["noise_mm"].to_numpy(float), table["cost"].to_numpy(float))
+        return Robots(table["noise_mm"].to_numpy(float), table["cost"].to_numpy(float), capacity)
     except (PlanningError, ValueError) as exc:
         raise InputError(str(path), str(exc)) from None
 

@@ -548,6 +548,8 @@ class FlightParams(Section):
     height_m: float = Field(gt=0, description="flight height above the launch point")
     launch_m: tuple[float, float] = Field(description="launch point in plot metres (x along "
                                           "rows, y along columns from the plot corner)")
+    launch_points: str | None = Field(description="GeoJSON of launch Points (WGS 84; a "
+                                      "`robot` property: that robot's) over launch_m")
 
     def airframe(self) -> Airframe:
         return Airframe(self.speed_m_s, self.hover_s, self.battery_s, self.launch_m)
@@ -693,6 +695,8 @@ class MonitorParams(Section):
     budget: MonitorBudgetParams
     policy: PolicyName
     robot_noise_mm: float = Field(ge=0)
+    robots: int | None = Field(ge=1, description="team size, sharing a day's picks on their "
+                               "tours (None: per_day robots, one pick each)")
     flight_noise_mm: float = Field(gt=0, description="error of a perceived map")
     statistic: Literal["max"] | float
     mc_samples: int = Field(ge=2)

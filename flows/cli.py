@@ -105,8 +105,12 @@ def _main(argv: list[str] | None) -> int:
     plan.add_argument("--w1", type=float, default=None,
                       help="waiting penalty (default: the first plan.paper.w1)")
     plan.add_argument("--team", type=Path, default=None,
-                      help="CSV of robots (noise_mm, cost; optional speed_m_s, hover_s, "
-                           "battery_s over params' flight); default: a random team per params")
+                      help="CSV of robots (noise_mm, cost; optional picks_per_day, and "
+                           "speed_m_s, hover_s, battery_s over params' flight); default: a "
+                           "random team per params")
+    plan.add_argument("--robots", type=int, default=None,
+                      help="size of the random team, its robots sharing each day's picks on "
+                           "their tours (default: per-day x days robots, one pick each)")
     plan.add_argument("--out", type=Path, required=True, help="folder for the plan files")
     monitor = commands.add_parser("monitor", help="the monitoring season of one pasture")
     monitor_commands = monitor.add_subparsers(dest="monitor_command", required=True,
@@ -145,7 +149,7 @@ def _main(argv: list[str] | None) -> int:
             raise UsageError(str(exc)) from None
         w1 = args.w1 if args.w1 is not None else params.plan.paper.w1[0]
         table = write_plan(params, args.origin, args.days, args.per_day, args.policy, w1,
-                           args.team, args.out)
+                           args.team, args.out, team_size=args.robots)
         print(describe(table))
         return 0
     if args.command == "monitor":

@@ -7,12 +7,15 @@ where the field is on the map (the `perceive` stage's georeference, or `perceive
 CRS), in WGS 84 (`plan.geojson`); the forecast as GeoTIFFs on the same spot. Each robot's
 picks of a day are routed into a tour within its battery (`flight` in params.yaml):
 `tours.json`, and where the field is on the map the ground-station missions per robot and day
-(`missions/<date>/robot<r>.plan` and `.waypoints`) and `tours.geojson`.
+(`missions/<date>/robot<r>.plan` and `.waypoints`) and `tours.geojson`. `tours.json` also
+says what the batteries cost the plan: the picks dropped and the objective's value before and
+after (`routing`).
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,25 +23,35 @@ import pandas as pd
 import torch
 
 from adapters import catalog
-from adapters.georeference import GEOREFERENCE_FILE, field_georeference
+from adapters.georeference import (
+    GEOREFERENCE_FILE,
+    Georeference,
+    field_georeference,
+    read_launch_points,
+)
 from adapters.ground_station import write_tour_files
 from adapters.missions import plan_table, read_airframes, read_team, write_plan_files
 from adapters.model_store import load_world, spread_scale
-from adapters.params import Params
+from adapters.params import FlightParams, Params
 from adapters.tables import open_heightmaps
 from pasture.errors import InputError
+from pasture.planning.objectives import Objective
 from pasture.planning.policies import get_policy
-from pasture.planning.problem import Budget, Instance, PlanningError
-from pasture.planning.routing import get_router, plan_tours
+from pasture.planning.problem import Budget, Instance, Plan, PlanningError, shared_picks
+from pasture.planning.routing import Airframe, DayTour, flown_picks, get_router, plan_tours
 from pasture.planning.trials import horizon_forecast, random_team
 
 
 def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str, w1: float,
-               team: Path | None, out: Path, seed: int = 0) -> pd.DataFrame:
+               team: Path | None, out: Path, seed: int = 0,
+               team_size: int | None = None) -> pd.DataFrame:
+    """The plan, its forecast and its tours in `out`. Without a `team` file the team is random
+    (plan.robots): `team_size` robots sharing each day's picks, or the paper's team of
+    `per_day * days` robots measuring once each."""
     settings, alpha = params.plan, params.sequences.alpha
-    if days < 1 or per_day < 1:
-        raise InputError("pasture plan", f"--days {days} and --per-day {per_day} must be at "
-                         "least 1")
+    if days < 1 or per_day < 1 or (team_size is not None and team_size < 1):
+        raise InputError("pasture plan", f"--days {days}, --per-day {per_day} and --robots "
+                         f"{team_size} must be at least 1")
     chosen_team = read_team(team) if team else None     # a bad team file fails first
     team_fleet = read_airframes(team, params.flight.airframe()) if team else None
     try:
@@ -64,29 +77,60 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
         torch.Generator().manual_seed(seed))
     rng = np.random.default_rng(seed)
     robots = chosen_team if chosen_team is not None else random_team(
-        tuple(settings.robots.noise_mm), tuple(settings.robots.cost), per_day * days, rng)
+        tuple(settings.robots.noise_mm), tuple(settings.robots.cost), team_size or per_day * days,
+        rng, shared_picks(per_day, team_size) if team_size else 1)
     try:
         instance = Instance(mean, std**2, robots, Budget(per_day, days), world.cell_m)
     except PlanningError as exc:
         raise InputError("pasture plan", str(exc)) from None
     chosen = get_policy(policy)
-    plan = chosen.plan(instance, settings.build_objectives(w1)[chosen.objective], rng)
+    objective = settings.build_objectives(w1)[chosen.objective]
+    plan = chosen.plan(instance, objective, rng)
     horizon_dates = dates.to_numpy()[frames[alpha:2 * alpha]]
     horizon_days = [str(pd.Timestamp(day).date()) for day in horizon_dates]
     table = plan_table(plan, mean, std, horizon_days, robots, world.cell_m)
     georeference = field_georeference(params.perceive.plot, maps.grid,
                                       catalog.PERCEPTION / GEOREFERENCE_FILE)
-    flight = params.flight
+    fleet = fleet_airframes(params.flight, team_fleet, len(robots), georeference)
+    tours, routing = route_plan(params.flight, fleet, table, instance, plan, objective)
     points = table[["x_m", "y_m"]].to_numpy(np.float64)
-    fleet = team_fleet or [flight.airframe()] * len(robots)
-    tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(), points,
-                       fleet.__getitem__, get_router(flight.router))
     write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
                                   "per_day": per_day}, georeference, maps.grid,
                      (mean, std, horizon_days),
                      lambda folder: write_tour_files(folder, tours, points, fleet.__getitem__,
-                                                     flight.height_m, georeference))
+                                                     params.flight.height_m, georeference,
+                                                     routing))
     return table
+
+
+def fleet_airframes(flight: FlightParams, team_fleet: list[Airframe] | None, robots: int,
+                    georeference: Georeference) -> list[Airframe]:
+    """Each robot's airframe: the team file's, else the flight section's; launched from the
+    flight section's launch points file where it gives one (per robot or for all)."""
+    fleet = team_fleet or [flight.airframe()] * robots
+    if flight.launch_points is None:
+        return fleet
+    launches = read_launch_points(Path(flight.launch_points), georeference)
+    return [replace(airframe, launch_m=launches.get(robot, launches.get(None,
+                                                                         airframe.launch_m)))
+            for robot, airframe in enumerate(fleet)]
+
+
+def route_plan(flight: FlightParams, fleet: list[Airframe], table: pd.DataFrame,
+               instance: Instance, plan: Plan,
+               objective: Objective) -> tuple[list[DayTour], dict[str, object]]:
+    """Every robot's tour of every day of a plan (rows of `table`, the plan's picks in order),
+    and what the battery cost the plan: the picks dropped and the objective before and
+    after."""
+    tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(),
+                       table[["x_m", "y_m"]].to_numpy(np.float64), fleet.__getitem__,
+                       get_router(flight.router))
+    flown = flown_picks(len(table), tours)
+    routing = {"router": flight.router, "objective": objective.name,
+               "picks_planned": int(len(table)), "picks_dropped": int((~flown).sum()),
+               "utility_planned": round(float(objective.value(instance, plan)), 6),
+               "utility_flown": round(float(objective.value(instance, plan.subset(flown))), 6)}
+    return tours, routing
 
 
 def describe(table: pd.DataFrame) -> str:

@@ -19,7 +19,10 @@ Steps (each a Prefect task, in order; `STEPS`):
 4. `plan`: the next deployments under the season's remaining budget (deployment days already
    flown in the season count), the policy by name; no budget left: nothing planned.
 5. `export`: `missions/<date>/`: plan.csv, plan.geojson (WGS 84, where the CRS is known) or
-   plan.local.json, forecast_mean.tif and forecast_std.tif, report.md.
+   plan.local.json, forecast_mean.tif and forecast_std.tif, report.md, and each robot's tour
+   of each day (`flight` in params.yaml; the plan step routed them): tours.json and, where the
+   CRS is known, the ground-station missions `missions/<date>/robot<r>.plan` and `.waypoints`
+   and tours.geojson (`flows.deployment`, as `pasture plan` writes them).
 6. `publish`: an MLflow run (once per pasture and date) and, inside a Prefect run, the report
    as a markdown artifact.
 
@@ -44,12 +47,14 @@ from prefect.cache_policies import NO_CACHE
 
 from adapters import catalog
 from adapters.georeference import Georeference, resolve
+from adapters.ground_station import write_tour_files
 from adapters.missions import PLAN_COLUMNS, plan_table, write_plan_files
 from adapters.monitor_store import FlightRecord, MonitorStore, file_sha256
 from adapters.params import Params, PlotParams, load_params
 from adapters.pointclouds import SUFFIXES, BoundedReader, flight_date
 from adapters.quiet import native_stdout_silenced
 from adapters.tables import staged_outputs
+from flows.deployment import fleet_airframes, route_plan
 from pasture.errors import InputError
 from pasture.grid import FieldGrid
 from pasture.monitoring.nowcast import (
@@ -62,7 +67,15 @@ from pasture.monitoring.nowcast import (
 from pasture.perception.flight import process_flight
 from pasture.perception.processing import PointCloudError
 from pasture.planning.policies import get_policy
-from pasture.planning.problem import Budget, Instance, Plan, PlanningError, Robots
+from pasture.planning.problem import (
+    Budget,
+    Instance,
+    Plan,
+    PlanningError,
+    Robots,
+    shared_picks,
+)
+from pasture.planning.routing import Airframe, DayTour
 from pasture.prediction.sequences import calendar_days
 
 PARTIAL_SUFFIXES = (".part", ".tmp", ".crdownload")   # files still being copied in
@@ -303,7 +316,9 @@ class MonitorRun:
                       days: int) -> tuple[pd.DataFrame, dict[str, object]]:
         settings = self.params.monitor
         per_day = settings.budget.per_day
-        robots = Robots(np.full(per_day, settings.robot_noise_mm), np.ones(per_day))
+        size = settings.robots or per_day
+        robots = Robots(np.full(size, settings.robot_noise_mm), np.ones(size),
+                        np.full(size, shared_picks(per_day, size)))
         cell_m = self.grid.square_cell_m
         try:
             instance = Instance(mean, std**2, robots, Budget(per_day, days), cell_m)
@@ -312,11 +327,21 @@ class MonitorRun:
         policy = get_policy(settings.policy)
         objectives = self.params.plan.build_objectives(self.params.plan.paper.w1[0])
         rng = np.random.default_rng([settings.seed, self.as_of.toordinal()])
-        plan: Plan = policy.plan(instance, objectives[policy.objective], rng)
+        objective = objectives[policy.objective]
+        plan: Plan = policy.plan(instance, objective, rng)
         table = plan_table(plan, mean, std, dates, robots, cell_m)
+        tours, routing = route_plan(self.params.flight, self._fleet(size), table, instance, plan,
+                                    objective)
         flown = sorted(set(table["date"]))
         return table, {"status": "planned", "picks": int(len(table)), "deployment_days":
-                       flown, "horizon_days": len(dates), "days_allowed": days}
+                       flown, "horizon_days": len(dates), "days_allowed": days,
+                       "routing": routing, "tours": [asdict(tour) for tour in tours]}
+
+    def _fleet(self, robots: int) -> list[Airframe]:
+        return fleet_airframes(self.params.flight, None, robots, self._georeference())
+
+    def _georeference(self) -> Georeference:
+        return Georeference.from_json(self.store.get_meta("georeference"))
 
     # --- 5. export ----------------------------------------------------------------------------
     def export(self) -> dict[str, object]:
@@ -326,12 +351,21 @@ class MonitorRun:
             return {"status": "nothing to export"}
         dates, mean, std, _ = stored
         summary, picks = planned
-        place = self.store.get_meta("georeference")
-        georeference = Georeference.from_json(place)
+        georeference = self._georeference()
         table = picks if len(picks) else pd.DataFrame(columns=PLAN_COLUMNS)
+        write_tours = None
+        if summary.get("tours"):
+            tours = [DayTour(t["date"], t["robot"], tuple(t["picks"]), tuple(t["dropped"]),
+                             t["length_m"], t["duration_s"]) for t in summary["tours"]]
+            fleet = self._fleet(max(t.robot for t in tours) + 1)
+            points = table[["x_m", "y_m"]].to_numpy(np.float64)
+
+            def write_tours(out: Path) -> None:
+                write_tour_files(out, tours, points, fleet.__getitem__,
+                                 self.params.flight.height_m, georeference, summary["routing"])
         write_plan_files(table, folder, {"pasture": self.pasture, "as_of": self.day,
                                          "policy": summary["policy"]},
-                         georeference, self.grid, (mean, std, dates))
+                         georeference, self.grid, (mean, std, dates), write_tours)
         with staged_outputs() as outputs:
             outputs.path(folder / "report.md").write_text(self.markdown())
         files = sorted(p.name for p in folder.iterdir())
@@ -414,9 +448,18 @@ class MonitorRun:
                          f"{summary['days_flown']} of {summary['budget_days']} deployment days "
                          f"flown in the season {summary['season']}.")
             if len(picks):
+                flown = pd.Series(0, index=sorted(set(picks["date"])))
+                for tour in summary.get("tours", []):
+                    flown[tour["date"]] += len(tour["picks"])
                 per_day = picks.groupby("date").size()
-                lines += ["", "| date | picks |", "|---|---|"]
-                lines += [f"| {day} | {count} |" for day, count in per_day.items()]
+                lines += ["", "| date | picks | flown (battery) |", "|---|---|---|"]
+                lines += [f"| {day} | {count} | {flown[day]} |" for day, count in per_day.items()]
+                routing = summary.get("routing")
+                if routing:
+                    lines += ["", f"Routing ({routing['router']}): {routing['picks_dropped']} of "
+                              f"{routing['picks_planned']} picks dropped for the batteries; "
+                              f"{routing['objective']} {routing['utility_planned']:g} planned, "
+                              f"{routing['utility_flown']:g} flown."]
         return "\n".join(lines) + "\n"
 
     def run_steps(self) -> dict[str, object]:

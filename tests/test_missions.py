@@ -92,9 +92,12 @@ def test_a_mapped_plan_gets_a_mission_per_robot_and_day_within_its_battery(tmp_p
     write_plan_files(table.assign(predicted_mm=100.0), tours_dir, {}, georeference, GRID,
                      forecast(), lambda out: write_tour_files(out, tours, points,
                                                                lambda _robot: airframe, 3.0,
-                                                               georeference))
-    summary = json.loads((tours_dir / "tours.json").read_text())["tours"]
+                                                               georeference, {"router": "x"}))
+    written = json.loads((tours_dir / "tours.json").read_text())
+    assert written["routing"] == {"router": "x"}
+    summary = written["tours"]
     assert [entry["dropped"] for entry in summary] == [[3], [], []]
+    assert summary[0]["launch_m"] == [0.0, 0.0]
     assert all(entry["duration_s"] <= entry["battery_s"] for entry in summary)
     plan = json.loads((tours_dir / "missions/2020-06-02/robot0.plan").read_text())
     assert [item["command"] for item in plan["mission"]["items"]] == [22, 16, 16, 20]
@@ -110,7 +113,7 @@ def test_a_mapped_plan_gets_a_mission_per_robot_and_day_within_its_battery(tmp_p
     grounded = plan_tours(np.array(["2020-06-02"]), np.array([0]), np.array([[9.0, 4.0]]),
                           lambda _robot: short, get_router("exact"))
     write_tour_files(tmp_path, grounded, np.array([[9.0, 4.0]]), lambda _robot: short, 3.0,
-                     georeference)
+                     georeference, {})
     assert json.loads((tmp_path / "tours.json").read_text())["tours"][0]["dropped"] == [0]
     assert not (tmp_path / "missions").exists()
     assert json.loads((tmp_path / "tours.geojson").read_text())["features"] == []
@@ -139,3 +142,85 @@ def test_a_team_file_may_give_each_robot_its_own_airframe(tmp_path):
     zero.write_text("noise_mm,cost,speed_m_s\n2.0,1.0,0\n")
     with pytest.raises(InputError, match=r"zero.csv.*speed > 0"):
         read_airframes(zero, default)
+
+
+def test_a_team_file_may_let_each_robot_measure_several_picks_a_day(tmp_path):
+    from adapters.missions import read_team
+    from pasture.errors import InputError
+
+    team = tmp_path / "team.csv"
+    team.write_text("noise_mm,cost,picks_per_day\n2.0,1.0,8\n4.0,0.5,3\n")
+    assert read_team(team).capacity.tolist() == [8, 3]
+    plain = tmp_path / "plain.csv"
+    plain.write_text("noise_mm,cost\n2.0,1.0\n")
+    assert read_team(plain).capacity.tolist() == [1]
+    for value in ("2.5", "0", "many"):
+        bad = tmp_path / "bad.csv"
+        bad.write_text(f"noise_mm,cost,picks_per_day\n2.0,1.0,1\n2.0,1.0,{value}\n")
+        with pytest.raises(InputError, match=rf"bad.csv:3: column picks_per_day: '{value}' is "
+                                             "not a whole number >= 1"):
+            read_team(bad)
+
+
+def test_launch_points_on_the_map_become_plot_metres_per_robot(tmp_path):
+    import pyproj
+
+    from adapters.georeference import read_launch_points, to_wgs84
+    from pasture.errors import InputError
+
+    georeference = Georeference(PlotFrame(*UTM_ORIGIN, 30.0),
+                                pyproj.CRS.from_user_input(UTM_15N).to_wkt())
+    everyone, second = to_wgs84(np.array([[-3.0, -1.5], [12.0, 6.0]]), georeference)
+    points = tmp_path / "launch.geojson"
+    points.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": list(everyone)},
+         "properties": {}},
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": list(second)},
+         "properties": {"robot": 2}}]}))
+    launches = read_launch_points(points, georeference)
+    assert launches == {None: pytest.approx((-3.0, -1.5), abs=1e-3),
+                        2: pytest.approx((12.0, 6.0), abs=1e-3)}
+    with pytest.raises(InputError, match="the field has no CRS"):
+        read_launch_points(points, Georeference(PlotFrame(0, 0, 0), None))
+    line = tmp_path / "line.geojson"
+    line.write_text(json.dumps({"type": "LineString", "coordinates": [list(everyone)] * 2}))
+    with pytest.raises(InputError, match="line.geojson: feature 1: a LineString geometry"):
+        read_launch_points(line, georeference)
+    twice = tmp_path / "twice.geojson"
+    twice.write_text(json.dumps({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": list(second)},
+         "properties": {"robot": 1}}] * 2}))
+    with pytest.raises(InputError, match="feature 2: a second launch point for robot 1"):
+        read_launch_points(twice, georeference)
+
+
+def test_routing_reports_the_picks_a_battery_drops_and_the_utility_left(tmp_path):
+    from adapters.params import load_params
+    from flows.deployment import route_plan
+    from adapters.missions import plan_table
+    from pasture.planning.objectives import VarianceReduction
+    from pasture.planning.policies import get_policy
+    from pasture.planning.problem import Budget, Instance, Robots
+    from pasture.planning.routing import flown_picks
+
+    rng = np.random.default_rng(3)
+    variance = rng.uniform(10, 400, (4, 20, 10))
+    team = Robots(np.full(2, 3.0), np.ones(2), np.array([4, 4]))
+    instance = Instance(np.full_like(variance, 100.0), variance, team, Budget(8, 2), 0.5)
+    objective = VarianceReduction(footprint_m=1.0, tau_days=2.0, reference_mm=10.0,
+                                  emphasis_days=None)
+    plan = get_policy("intermittent_submodular").plan(instance, objective, rng)
+    assert len(plan) == 16 and np.bincount(plan.robot).max() == 8
+    dates = ["2020-06-02", "2020-06-03", "2020-06-04", "2020-06-05"]
+    table = plan_table(plan, instance.mean_mm, np.sqrt(variance), dates, team, 0.5)
+    flight = load_params().flight.model_copy(update={"router": "exact", "battery_s": 16.0,
+                                                     "speed_m_s": 2.0, "hover_s": 2.0})
+    tours, routing = route_plan(flight, [flight.airframe()] * 2, table, instance, plan,
+                                objective)
+    flown = flown_picks(len(table), tours)
+    assert routing["picks_dropped"] == sum(len(t.dropped) for t in tours) == (~flown).sum() > 0
+    assert all(len(t.picks) + len(t.dropped) == 4 and t.duration_s <= 16.0 for t in tours)
+    assert routing["utility_planned"] == pytest.approx(objective.value(instance, plan), abs=1e-6)
+    assert routing["utility_flown"] == pytest.approx(
+        objective.value(instance, plan.subset(flown)), abs=1e-6)
+    assert routing["utility_flown"] < routing["utility_planned"]

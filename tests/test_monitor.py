@@ -109,7 +109,7 @@ def project(tmp_path, registry, monkeypatch) -> Path:
                                     "extent_y_m": GRID.extent_y_m}
     params["perceive"]["plot"] |= {"origin_m": list(UTM_ORIGIN), "crs": None}
     params["monitor"] |= {"budget": {"days": 3, "per_day": 4}, "statistic": 99.0,
-                          "mc_samples": 4}
+                          "mc_samples": 4, "robots": 2}
     (tmp_path / PARAMS_FILE).write_text(yaml.safe_dump(params, sort_keys=False))
     monkeypatch.chdir(tmp_path)
     return tmp_path
@@ -196,6 +196,22 @@ def test_a_plan_within_the_budget_goes_to_wgs84_mission_files(project):
 
     with rasterio.open(mission / "forecast_std.tif") as raster:
         assert raster.count == ALPHA and raster.crs.to_epsg() == 32615
+    # two robots share each day's 4 picks: a tour of up to 2 a robot, as ground-station files
+    tours = json.loads((mission / "tours.json").read_text())
+    assert tours["routing"]["picks_planned"] == plan["picks"] == plan["routing"]["picks_planned"]
+    assert sorted(pick for tour in tours["tours"] for pick in tour["picks"] + tour["dropped"]) \
+        == list(range(plan["picks"]))
+    assert max(len(tour["picks"]) for tour in tours["tours"]) == 2
+    for tour in tours["tours"]:
+        assert tour["duration_s"] <= tour["battery_s"]
+        items = json.loads((mission / "missions" / tour["date"] / f"robot{tour['robot']}.plan"
+                            ).read_text())["mission"]["items"]
+        assert [item["command"] for item in items] == [22] + [16] * len(tour["picks"]) + [20]
+        assert (mission / "missions" / tour["date"] / f"robot{tour['robot']}.waypoints"
+                ).read_text().startswith("QGC WPL 110\n")
+    lines = json.loads((mission / "tours.geojson").read_text())["features"]
+    assert len(lines) == len(tours["tours"])
+    assert "picks dropped for the batteries" in (mission / "report.md").read_text()
 
 
 def test_refiled_and_late_flights_are_not_ingested_twice(project):

@@ -608,12 +608,13 @@ def test_the_gp_comparison_crosses_forecasters_and_placements_on_the_plan_trials
 def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     project, env, home = project
     command = [sys.executable, "-m", "flows.cli", "plan", "--origin", "2020-06-10", "--days",
-               "2", "--per-day", "4", "--out", "plans/0610"]
+               "2", "--per-day", "4", "--robots", "2", "--out", "plans/0610"]
     result = subprocess.run(command, cwd=project, env=env, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     table = pd.read_csv(project / "plans/0610/plan.csv")
     assert len(table) == 8 and table["date"].nunique() <= 2
-    assert table.groupby("date")["robot"].nunique().tolist() == [4] * table["date"].nunique()
+    # two robots share a day's four picks: each flies a tour of two
+    assert (table.groupby(["date", "robot"]).size() == 2).all()
     assert ((table["x_m"] > 0) & (table["x_m"] < 12) & (table["y_m"] > 0)
             & (table["y_m"] < 10)).all()
     assert (pd.to_datetime(table["date"]) > pd.Timestamp("2020-06-10")).all()
@@ -623,7 +624,11 @@ def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     np.testing.assert_allclose([f["geometry"]["coordinates"] for f in features],
                                table[["x_m", "y_m"]].to_numpy(), atol=1e-4)
     # a tour per robot and day within the battery; ground-station missions need a CRS
-    tours = json.loads((project / "plans/0610/tours.json").read_text())["tours"]
+    routed = json.loads((project / "plans/0610/tours.json").read_text())
+    assert routed["routing"]["picks_planned"] == 8 and routed["routing"]["picks_dropped"] == 0
+    assert routed["routing"]["utility_flown"] == routed["routing"]["utility_planned"]
+    tours = routed["tours"]
+    assert [len(tour["picks"]) for tour in tours] == [2] * len(tours)
     assert sorted(pick for tour in tours for pick in tour["picks"] + tour["dropped"]) == list(
         range(8))
     assert all(0 < tour["duration_s"] <= tour["battery_s"] for tour in tours)

@@ -41,11 +41,12 @@ def variance_reduction(**changes) -> VarianceReduction:
 
 
 def instance(days=4, rows=5, cols=6, per_day=2, deployment_days=2, robots=None, seed=0,
-             cell_m=0.1) -> Instance:
+             cell_m=0.1, picks_per_day=None) -> Instance:
     rng = np.random.default_rng(seed)
     variance = rng.uniform(10, 400, (days, rows, cols))
     count = robots or per_day * deployment_days
-    team = Robots(rng.uniform(1, 8, count), rng.uniform(0.5, 1.5, count))
+    capacity = None if picks_per_day is None else np.full(count, picks_per_day)
+    team = Robots(rng.uniform(1, 8, count), rng.uniform(0.5, 1.5, count), capacity)
     return Instance(rng.uniform(50, 200, (days, rows, cols)), variance, team,
                     Budget(per_day, deployment_days), cell_m)
 
@@ -129,6 +130,35 @@ def test_variance_reduction_greedy_keeps_its_bound_against_brute_force(seed, per
     _, optimum = brute_force(problem, objective)
     assert value <= optimum + 1e-9
     assert value >= optimum / (1 + per_day) - 1e-9
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_robots_measuring_several_picks_a_day_keep_the_greedy_bound(seed):
+    problem = instance(days=2, rows=2, cols=2, per_day=3, deployment_days=1, robots=2, seed=seed,
+                       cell_m=0.2, picks_per_day=2)
+    objective = variance_reduction(footprint_m=0.2, tau_days=1.0)
+    plan = greedy(problem, objective).plan
+    check_plan(plan, problem)
+    assert len(plan) == 3 and sorted(np.bincount(plan.robot).tolist()) == [1, 2]
+    _, optimum = brute_force(problem, objective)
+    value = objective.value(problem, plan)
+    assert optimum / 4 - 1e-9 <= value <= optimum + 1e-9
+
+
+def test_a_robot_stays_next_in_line_until_its_day_is_full():
+    problem = instance(days=3, per_day=5, deployment_days=2, robots=3, picks_per_day=2)
+    oracle = Feasibility(problem, np.array([1, 2, 0]))
+    assert [oracle.take(0) for _ in range(4)] == [1, 1, 2, 2]
+    assert oracle.take(0, from_back=True) == 0 and not oracle.open_days()[0]
+    assert oracle.take(2, from_back=True) == 0           # a new day: every robot free again
+    with pytest.raises(PlanningError, match="robot 1 breaks the budget or the robot's 2 picks"):
+        check_plan(Plan.of([(0, 0, 0, 1), (0, 1, 0, 1), (0, 2, 0, 1)]), problem)
+    check_plan(Plan.of([(0, 0, 0, 1), (0, 1, 0, 1), (0, 2, 0, 2)]), problem)
+    with pytest.raises(PlanningError, match="team of 2 measures 4"):
+        instance(per_day=5, robots=2, picks_per_day=2)
+    with pytest.raises(PlanningError, match="whole numbers >= 1"):
+        Robots(np.ones(2), np.ones(2), np.array([1, 0]))
 
 
 def test_variance_reduction_is_monotone_and_submodular_on_random_sets():

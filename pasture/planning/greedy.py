@@ -3,6 +3,7 @@ submodular, and a brute force that gives the optimum of tiny instances."""
 
 from __future__ import annotations
 
+import collections
 import itertools
 from dataclasses import dataclass
 
@@ -110,7 +111,7 @@ def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:
                                       range(len(instance.robots))))
     if len(elements) > 40:
         raise PlanningError(f"brute force over {len(elements)} elements is too large")
-    budget = instance.budget
+    budget, capacity = instance.budget, instance.robots.capacity
     most = budget.per_day * budget.days
     best_plan, best_value = Plan.of([]), objective.value(instance, Plan.of([]))
     for size in range(1, most + 1):
@@ -119,7 +120,8 @@ def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:
             per_day = np.bincount(day, minlength=days)
             if per_day.max() > budget.per_day or (per_day > 0).sum() > budget.days:
                 continue
-            if len({(e[0], e[3]) for e in subset}) < size:
+            tours = collections.Counter((e[0], e[3]) for e in subset)
+            if any(count > capacity[robot] for (_, robot), count in tours.items()):
                 continue
             plan = Plan.of(list(subset))
             value = objective.value(instance, plan)

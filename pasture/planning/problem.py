@@ -2,8 +2,9 @@
 
 The ground set is V = locations x robots x days of the horizon: element (t, row, col, r) is
 "robot r measures cell (row, col) on day t". Constraints: at most `per_day` picks on a day, picks
-on at most `days` distinct days, and each robot flies at most once a day. There are at least
-`per_day` robots, so the robot rule decides who flies, never how many.
+on at most `days` distinct days, and each robot measures at most its `picks_per_day` a day (one
+tour: 1 for the paper's team, where every robot measures once). The team can always take a
+day's `per_day` picks, so the robot rule decides who measures, never how many.
 """
 
 from __future__ import annotations
@@ -19,11 +20,13 @@ class PlanningError(ValueError):
 
 @dataclass(frozen=True)
 class Robots:
-    """A heterogeneous team: per robot a sensing noise (mm, standard deviation) and a cost
-    weight (the paper's random per-robot weights; 1 is an average robot)."""
+    """A heterogeneous team: per robot a sensing noise (mm, standard deviation), a cost
+    weight (the paper's random per-robot weights; 1 is an average robot) and how many picks it
+    measures on one day's tour (None: one each, the paper's team)."""
 
     noise_mm: np.ndarray
     cost: np.ndarray
+    picks_per_day: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         noise, cost = np.asarray(self.noise_mm, float), np.asarray(self.cost, float)
@@ -34,9 +37,23 @@ class Robots:
             raise PlanningError("robots: noise_mm must be finite and >= 0")
         if not (np.isfinite(cost).all() and (cost > 0).all()):
             raise PlanningError("robots: cost weights must be finite and > 0")
+        if self.picks_per_day is not None:
+            capacity = np.asarray(self.picks_per_day)
+            if capacity.shape != noise.shape:
+                raise PlanningError(f"robots: picks_per_day must give one count per robot, got "
+                                    f"{capacity.shape} for {len(noise)} robots")
+            if not (np.issubdtype(capacity.dtype, np.integer) and (capacity >= 1).all()):
+                raise PlanningError("robots: picks_per_day must be whole numbers >= 1")
 
     def __len__(self) -> int:
         return len(self.noise_mm)
+
+    @property
+    def capacity(self) -> np.ndarray:
+        """Picks each robot may measure on one day."""
+        if self.picks_per_day is None:
+            return np.ones(len(self), np.int64)
+        return np.asarray(self.picks_per_day, np.int64)
 
 
 @dataclass(frozen=True)
@@ -82,9 +99,10 @@ class Instance:
         if self.budget.days > variance.shape[0]:
             raise PlanningError(f"budget: {self.budget.days} deployment days but the horizon "
                                 f"has only {variance.shape[0]}")
-        if len(self.robots) < self.budget.per_day:
+        if self.robots.capacity.sum() < self.budget.per_day:
             raise PlanningError(f"budget: {self.budget.per_day} picks a day need at least as "
-                                f"many robots, the team has {len(self.robots)}")
+                                f"many robots (or picks per robot), the team of "
+                                f"{len(self.robots)} measures {self.robots.capacity.sum()}")
         if self.cell_m <= 0:
             raise PlanningError(f"cell size must be positive, got {self.cell_m}")
 
@@ -110,26 +128,34 @@ class Plan:
         array = np.asarray(picks, dtype=np.int64).reshape(-1, 4)
         return cls(*(array[:, k].copy() for k in range(4)))
 
+    def subset(self, keep: np.ndarray) -> Plan:
+        """The picks where `keep` (one bool a pick) holds, in their order."""
+        keep = np.asarray(keep, bool)
+        return Plan(self.day[keep], self.row[keep], self.col[keep], self.robot[keep])
+
 
 @dataclass
 class Feasibility:
     """The constraint oracle, built up pick by pick. Robots are handed out per day in
     `robot_order` (an objective's preference), from the front or, where an objective prefers
-    it, from the back, so a day's free robots stay a contiguous run of that order."""
+    it, from the back, so a day's free robots stay a contiguous run of that order; a robot
+    with room for more picks that day stays next in line until it is full."""
 
     instance: Instance
     robot_order: np.ndarray
     counts: np.ndarray = field(init=False)
     front: np.ndarray = field(init=False)
     back: np.ndarray = field(init=False)
-    used: set = field(init=False)
+    taken: dict[tuple[int, int], int] = field(init=False)
+    capacity: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         days = self.instance.shape[0]
         self.counts = np.zeros(days, dtype=np.int64)
         self.front = np.zeros(days, dtype=np.int64)
         self.back = np.full(days, len(self.robot_order) - 1, dtype=np.int64)
-        self.used = set()
+        self.taken = {}
+        self.capacity = self.instance.robots.capacity
 
     @property
     def days_used(self) -> int:
@@ -144,7 +170,10 @@ class Feasibility:
         return open_
 
     def can_add(self, day: int, robot: int) -> bool:
-        return bool(self.open_days()[day]) and (day, robot) not in self.used
+        return bool(self.open_days()[day]) and not self._full(day, robot)
+
+    def _full(self, day: int, robot: int) -> bool:
+        return self.taken.get((day, robot), 0) >= self.capacity[robot]
 
     def next_robot(self, day: int, from_back: bool = False) -> int:
         """The day's next free robot in order (from the back: the last). A day with no free
@@ -155,13 +184,13 @@ class Feasibility:
     def add(self, day: int, robot: int) -> None:
         if not self.can_add(day, robot):
             raise PlanningError(f"pick on day {day} by robot {robot} breaks the budget or the "
-                                "once-a-day rule")
+                                f"robot's {self.capacity[robot]} picks a day")
         self.counts[day] += 1
-        self.used.add((day, robot))
+        self.taken[day, robot] = self.taken.get((day, robot), 0) + 1
         order = self.robot_order
-        while self.front[day] <= self.back[day] and (day, int(order[self.front[day]])) in self.used:
+        while self.front[day] <= self.back[day] and self._full(day, int(order[self.front[day]])):
             self.front[day] += 1
-        while self.back[day] >= self.front[day] and (day, int(order[self.back[day]])) in self.used:
+        while self.back[day] >= self.front[day] and self._full(day, int(order[self.back[day]])):
             self.back[day] -= 1
 
     def take(self, day: int, from_back: bool = False) -> int:
@@ -179,6 +208,11 @@ def replay(state, plan: Plan):
     return state
 
 
+def shared_picks(per_day: int, robots: int) -> int:
+    """Picks a day each of `robots` must measure at most for the team to take `per_day`."""
+    return -(-per_day // robots)
+
+
 def quietest_first(instance: Instance) -> np.ndarray:
     """Robots by measurement noise, lowest first: the order of the information objectives,
     whose gain grows with a robot's quality."""
@@ -187,7 +221,7 @@ def quietest_first(instance: Instance) -> np.ndarray:
 
 def check_plan(plan: Plan, instance: Instance) -> None:
     """Raise `PlanningError` unless every pick is inside the instance and the plan keeps every
-    constraint (per-day budget, deployment days, robot once a day)."""
+    constraint (per-day budget, deployment days, each robot's picks a day)."""
     days, rows, cols = instance.shape
     for name, values, limit in (("day", plan.day, days), ("row", plan.row, rows),
                                 ("col", plan.col, cols), ("robot", plan.robot,

@@ -183,3 +183,11 @@ def plan_tours(dates: np.ndarray, robots: np.ndarray, points_m: np.ndarray,
                              tuple(int(rows[k]) for k in tour.dropped), tour.length_m,
                              tour.duration_s))
     return tours
+
+
+def flown_picks(count: int, tours: Sequence[DayTour]) -> np.ndarray:
+    """Whether each of a plan's `count` rows is flown: in a tour, not dropped for a battery."""
+    flown = np.zeros(count, bool)
+    for tour in tours:
+        flown[list(tour.picks)] = True
+    return flown

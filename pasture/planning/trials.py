@@ -58,9 +58,11 @@ class Outcome:
 
 
 def random_team(noise_mm: tuple[float, float], cost: tuple[float, float], count: int,
-                rng: np.random.Generator) -> Robots:
-    """`count` robots with noise and cost weight drawn uniformly from the ranges."""
-    return Robots(rng.uniform(*noise_mm, count), rng.uniform(*cost, count))
+                rng: np.random.Generator, picks_per_day: int = 1) -> Robots:
+    """`count` robots with noise and cost weight drawn uniformly from the ranges, each
+    measuring up to `picks_per_day` picks a day."""
+    capacity = None if picks_per_day == 1 else np.full(count, picks_per_day)
+    return Robots(rng.uniform(*noise_mm, count), rng.uniform(*cost, count), capacity)
 
 
 def deployment_outcome(trial: Trial, plan: Plan, forecast_next: NextForecast,
