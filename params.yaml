@@ -291,7 +291,8 @@ season:                           # the closed-loop season (stage `season`): sch
 
 flight:                           # how a robot flies a day's picks (`pasture plan --out` writes
                                   # a tour and ground-station missions per robot and day)
-  router: ortools                 # ortools | nearest_neighbour | exact (at most 8 picks)
+  router: pyvrp                   # pyvrp | ortools | nearest_neighbour | exact (<= 8 picks);
+                                  # pyvrp: as short, 5x faster (bench/routing.py)
   speed_m_s: 3.0
   hover_s: 5.0                    # over each pick, measuring
   battery_s: 900.0                # flight time with the reserve taken off; picks that do not

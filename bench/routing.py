@@ -1,6 +1,7 @@
 """Routing speed and quality: a day of 64 picks for 8 robots (8 picks each, on a 100 m x 100 m
-paddock, launch at a corner), routed by OR-Tools and, as the baseline in the same process, by
-nearest neighbour; the tour lengths against the brute-force optimum (`exact`, 8 picks).
+paddock, launch at a corner), routed by OR-Tools and, as the baselines in the same process, by
+nearest neighbour and by PyVRP (the default router); the tour lengths against the brute-force
+optimum (`exact`, 8 picks).
 
 Prints the seconds per day for each router and each one's mean and worst gap to the optimum
 over `--days` random days; its last line is one JSON object of these figures.
@@ -27,15 +28,15 @@ def main() -> None:
     rng = np.random.default_rng(0)
     airframe = Airframe(speed_m_s=5.0, hover_s=10.0, battery_s=1e6, launch_m=(0.0, 0.0))
     launch = np.asarray(airframe.launch_m)
-    seconds: dict[str, list[float]] = {"ortools": [], "nearest_neighbour": []}
-    gaps: dict[str, list[float]] = {"ortools": [], "nearest_neighbour": []}
+    routers = {name: get_router(name) for name in ("ortools", "nearest_neighbour", "pyvrp")}
+    seconds: dict[str, list[float]] = {name: [] for name in routers}
+    gaps: dict[str, list[float]] = {name: [] for name in routers}
     for _ in range(arguments.days):
         day = rng.uniform(0.0, SIDE_M, (ROBOTS, PICKS_PER_ROBOT, 2))
         gains = np.ones(PICKS_PER_ROBOT)
         optimum = [tour_length(picks, launch, get_router("exact")(picks, launch))
                    for picks in day]
-        for name in seconds:
-            router = get_router(name)
+        for name, router in routers.items():
             started = time.perf_counter()
             tours = [route_day(picks, gains, airframe, router) for picks in day]
             seconds[name].append(time.perf_counter() - started)
@@ -48,8 +49,9 @@ def main() -> None:
         print(f"{name}: {entry['seconds_per_day']:.3f} s a day of {ROBOTS * PICKS_PER_ROBOT} "
               f"picks for {ROBOTS} robots; gap to the optimum mean {entry['mean_gap']:.2%}, "
               f"worst {entry['worst_gap']:.2%}")
-    ratio = figures["ortools"]["seconds_per_day"] / figures["nearest_neighbour"]["seconds_per_day"]
-    print(f"ortools takes x{ratio:.0f} the nearest-neighbour time")
+    for baseline in ("nearest_neighbour", "pyvrp"):
+        ratio = figures["ortools"]["seconds_per_day"] / figures[baseline]["seconds_per_day"]
+        print(f"ortools takes x{ratio:.2f} the {baseline} time")
     print(json.dumps(figures | {"days": arguments.days}))
 
 

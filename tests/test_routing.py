@@ -22,22 +22,29 @@ LAUNCH = np.array([0.0, 0.0])
 
 def test_a_square_is_flown_round_its_perimeter():
     square = np.array([[10.0, 0.0], [0.0, 10.0], [10.0, 10.0]])      # launch at a corner
-    for name in ("ortools", "exact", "nearest_neighbour"):
+    for name in ("pyvrp", "ortools", "exact", "nearest_neighbour"):
         order = get_router(name)(square, LAUNCH)
         assert sorted(order) == [0, 1, 2]
         assert tour_length(square, LAUNCH, order) == pytest.approx(40.0)
 
 
+@pytest.mark.parametrize("router", ["pyvrp", "ortools"])
 @pytest.mark.parametrize("seed", range(12))
-def test_ortools_finds_the_brute_force_optimum_on_small_instances(seed):
+def test_the_solvers_find_the_brute_force_optimum_on_small_instances(seed, router):
     rng = np.random.default_rng(seed)
     picks = rng.uniform(0.0, 100.0, (int(rng.integers(3, EXACT_MAX_PICKS + 1)), 2))
     launch = rng.uniform(0.0, 100.0, 2)
     best = tour_length(picks, launch, get_router("exact")(picks, launch))
-    solved = get_router("ortools")(picks, launch)
+    solved = get_router(router)(picks, launch)
     assert sorted(solved) == list(range(len(picks)))
     assert tour_length(picks, launch, solved) == pytest.approx(best, rel=1e-6)
-    assert get_router("ortools")(picks, launch) == solved             # the same tour again
+    assert get_router(router)(picks, launch) == solved               # the same tour again
+
+
+@pytest.mark.parametrize("router", ["pyvrp", "ortools"])
+def test_a_single_pick_or_none_needs_no_solver(router):
+    assert get_router(router)(np.array([[3.0, 4.0]]), LAUNCH) == [0]
+    assert get_router(router)(np.empty((0, 2)), LAUNCH) == []
 
 
 @settings(max_examples=40, deadline=None)
@@ -78,7 +85,7 @@ def test_a_battery_too_small_for_any_pick_drops_them_all():
 
 
 def test_bad_routing_inputs_are_named():
-    with pytest.raises(UnknownMethodError, match="unknown router 'tsp'; known: ortools"):
+    with pytest.raises(UnknownMethodError, match="unknown router 'tsp'; known: pyvrp, ortools"):
         get_router("tsp")
     with pytest.raises(ValueError, match="at most 8 picks, got 9"):
         get_router("exact")(np.zeros((9, 2)), LAUNCH)

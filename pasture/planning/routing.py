@@ -3,9 +3,13 @@ at each to measure, and back, within its battery (flight-time) limit.
 
 A router (`get_router`) orders a set of points into the shortest closed tour from the launch
 point:
+- `pyvrp` (the default): PyVRP's iterated local search for a fixed number of iterations from a
+  fixed seed, so the same picks give the same tour. Chosen over OR-Tools on `bench/routing.py`:
+  both found the brute-force optimum of every 8-pick tour tried, PyVRP in a fifth of the time
+  (a day of 64 picks for 8 robots: 0.06 s against 0.30 s), and on single tours of 16 to 64
+  picks it was 6 to 9 times faster and as short or shorter on 13 of 15;
 - `ortools`: OR-Tools' routing solver (cheapest-arc start, then guided local search for a fixed
-  number of solutions, so the same picks give the same tour); on 30 random 8-pick instances it
-  found the brute-force optimum every time;
+  number of solutions);
 - `nearest_neighbour`: always fly to the closest unvisited pick. No solver needed, and never
   shorter than the optimum; choose it by name, nothing falls back to it unasked;
 - `exact`: every order tried (up to `EXACT_MAX_PICKS` picks), the reference the others are
@@ -30,6 +34,8 @@ EXACT_MAX_PICKS = 8
 #: Solutions OR-Tools' guided local search visits before it stops (a count, not a time limit,
 #: so the result does not depend on the machine's speed).
 ORTOOLS_SOLUTIONS = 40
+#: Iterations of PyVRP's search (a count, for the same reason).
+PYVRP_ITERATIONS = 200
 
 Router = Callable[[np.ndarray, np.ndarray], list[int]]
 
@@ -123,8 +129,36 @@ def ortools(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
     return order
 
 
+def pyvrp(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
+    """PyVRP's iterated local search on millimetre-rounded distances, one vehicle from the
+    launch, for `PYVRP_ITERATIONS` iterations from seed 0."""
+    try:
+        from pyvrp import Model
+        from pyvrp.stop import MaxIterations
+    except ImportError:
+        raise ImportError("the pyvrp router needs the `pyvrp` package (pip install pyvrp), or "
+                          "choose the ortools router") from None
+    if len(points_m) < 2:
+        return list(range(len(points_m)))
+    nodes = np.vstack([launch_m, points_m])
+    distance = np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=2) * 1000.0
+                       ).astype(np.int64)
+    model = Model()
+    locations = [model.add_location(x=float(x), y=float(y)) for x, y in nodes]
+    model.add_depot(locations[0])
+    for location in locations[1:]:
+        model.add_client(location)
+    model.add_vehicle_type(num_available=1)
+    for i, start in enumerate(locations):
+        for j, end in enumerate(locations):
+            if i != j:
+                model.add_edge(start, end, distance=int(distance[i, j]))
+    result = model.solve(stop=MaxIterations(PYVRP_ITERATIONS), seed=0, display=False)
+    return [visit.idx for visit in result.best.routes()[0].schedule() if visit.is_client()]
+
+
 ROUTERS: Registry[Router] = Registry("router", {
-    "ortools": ortools, "nearest_neighbour": nearest_neighbour, "exact": exact})
+    "pyvrp": pyvrp, "ortools": ortools, "nearest_neighbour": nearest_neighbour, "exact": exact})
 
 
 def get_router(name: str) -> Router:
