@@ -293,6 +293,8 @@ flight:                           # how a robot flies a day's picks (`pasture pl
                                   # a tour and ground-station missions per robot and day)
   router: pyvrp                   # pyvrp | ortools | nearest_neighbour | exact (<= 8 picks);
                                   # pyvrp: as short, 5x faster (bench/routing.py)
+  fallback: nearest_neighbour     # flies a tour the router fails on (not installed, no
+                                  # tour found), marked in tours.json; null: an error
   speed_m_s: 3.0
   hover_s: 5.0                    # over each pick, measuring
   battery_s: 900.0                # flight time with the reserve taken off; picks that do not

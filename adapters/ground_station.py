@@ -117,7 +117,8 @@ def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
                      airframes: Callable[[int], Airframe], height_m: float,
                      georeference: Georeference, routing: dict[str, object]) -> None:
     """`tours.json` (every tour in plot metres: picks in flight order as plan rows, dropped
-    picks, length, duration, launch point; and `routing`, what the batteries cost the plan) in
+    picks, length, duration, launch point, why the fallback router flew it if it did; and
+    `routing`, what the batteries cost the plan) in
     `out`; where the field has a CRS also, per date and robot,
     `missions/<date>/robot<r>.plan` and `.waypoints`, and `tours.geojson` (one LineString a
     tour; none for a robot whose picks were all dropped). `points_m` are the plan rows' points
@@ -127,7 +128,8 @@ def write_tour_files(out: Path, tours: list[DayTour], points_m: np.ndarray,
                 "dropped": list(tour.dropped), "length_m": round(tour.length_m, 3),
                 "duration_s": round(tour.duration_s, 1),
                 "battery_s": airframes(tour.robot).battery_s,
-                "launch_m": list(airframes(tour.robot).launch_m)} for tour in tours]
+                "launch_m": list(airframes(tour.robot).launch_m),
+                "fallback": tour.fallback} for tour in tours]
     (out / TOURS_FILE).write_text(json.dumps({"coordinates": "plot metres; picks are rows of "
                                               "plan.csv", "routing": routing, "tours": summary},
                                              indent=1))

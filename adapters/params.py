@@ -542,6 +542,8 @@ PLAN_OBJECTIVES = ("paper", "variance_reduction")   # objectives the plan sectio
 
 class FlightParams(Section):
     router: RouterName
+    fallback: RouterName | None = Field(description="router of a tour the router fails on "
+                                        "(None: the failure is an error)")
     speed_m_s: float = Field(gt=0, description="cruise speed between picks")
     hover_s: float = Field(ge=0, description="hover at each pick to measure")
     battery_s: float = Field(gt=0, description="flight time a battery gives, reserve taken off")

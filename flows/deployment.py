@@ -122,11 +122,14 @@ def route_plan(flight: FlightParams, fleet: list[Airframe], table: pd.DataFrame,
     """Every robot's tour of every day of a plan (rows of `table`, the plan's picks in order),
     and what the battery cost the plan: the picks dropped and the objective before and
     after."""
+    fallback = get_router(flight.fallback) if flight.fallback else None
     tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(),
                        table[["x_m", "y_m"]].to_numpy(np.float64), fleet.__getitem__,
-                       get_router(flight.router))
+                       get_router(flight.router), fallback)
     flown = flown_picks(len(table), tours)
-    routing = {"router": flight.router, "objective": objective.name,
+    routing = {"router": flight.router, "fallback": flight.fallback,
+               "fallback_tours": sum(tour.fallback is not None for tour in tours),
+               "objective": objective.name,
                "picks_planned": int(len(table)), "picks_dropped": int((~flown).sum()),
                "utility_planned": round(float(objective.value(instance, plan)), 6),
                "utility_flown": round(float(objective.value(instance, plan.subset(flown))), 6)}

@@ -355,8 +355,8 @@ class MonitorRun:
         table = picks if len(picks) else pd.DataFrame(columns=PLAN_COLUMNS)
         write_tours = None
         if summary.get("tours"):
-            tours = [DayTour(t["date"], t["robot"], tuple(t["picks"]), tuple(t["dropped"]),
-                             t["length_m"], t["duration_s"]) for t in summary["tours"]]
+            tours = [DayTour(**(t | {"picks": tuple(t["picks"]), "dropped": tuple(t["dropped"])}))
+                     for t in summary["tours"]]
             fleet = self._fleet(max(t.robot for t in tours) + 1)
             points = table[["x_m", "y_m"]].to_numpy(np.float64)
 

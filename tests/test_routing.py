@@ -94,3 +94,23 @@ def test_bad_routing_inputs_are_named():
                   get_router("exact"))
     with pytest.raises(ValueError, match="speed > 0"):
         Airframe(0.0, 1.0, 10.0, (0.0, 0.0))
+
+
+def test_a_failing_solver_hands_the_tour_to_the_fallback_and_says_why():
+    from pasture.planning.routing import RoutingError, plan_tours
+
+    def unavailable(points, launch):
+        raise RoutingError("the solver is down")
+
+    picks = np.array([[10.0, 0.0], [0.0, 10.0], [10.0, 10.0], [2.0, 3.0]])
+    airframe = Airframe(5.0, 1.0, 1e6, (0.0, 0.0))
+    with pytest.raises(RoutingError, match="the solver is down"):
+        route_day(picks, np.ones(4), airframe, unavailable)
+    tour = route_day(picks, np.ones(4), airframe, unavailable, get_router("nearest_neighbour"))
+    assert tour.fallback == "the solver is down"
+    assert list(tour.order) == get_router("nearest_neighbour")(picks, LAUNCH)
+    assert route_day(picks, np.ones(4), airframe, get_router("pyvrp"),
+                     get_router("nearest_neighbour")).fallback is None
+    tours = plan_tours(np.array(["d1", "d1", "d2"]), np.array([0, 0, 1]), picks[:3],
+                       lambda _robot: airframe, unavailable, get_router("nearest_neighbour"))
+    assert [t.fallback for t in tours] == ["the solver is down"] * 2

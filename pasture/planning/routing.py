@@ -11,7 +11,8 @@ point:
 - `ortools`: OR-Tools' routing solver (cheapest-arc start, then guided local search for a fixed
   number of solutions);
 - `nearest_neighbour`: always fly to the closest unvisited pick. No solver needed, and never
-  shorter than the optimum; choose it by name, nothing falls back to it unasked;
+  shorter than the optimum: the fallback where a solver fails, if one is asked for (each tour
+  it flies says so and why);
 - `exact`: every order tried (up to `EXACT_MAX_PICKS` picks), the reference the others are
   tested against.
 
@@ -40,6 +41,10 @@ PYVRP_ITERATIONS = 200
 Router = Callable[[np.ndarray, np.ndarray], list[int]]
 
 
+class RoutingError(RuntimeError):
+    """A solver that is not installed or found no tour: what a fallback router takes over."""
+
+
 @dataclass(frozen=True)
 class Airframe:
     """One robot's flight: cruise speed, hover per measurement, battery and launch point."""
@@ -66,6 +71,7 @@ class Tour:
     length_m: float
     duration_s: float
     dropped: tuple[int, ...]          # picks left out to fit the battery, first dropped first
+    fallback: str | None = None       # why the fallback router flew it (None: the router did)
 
 
 def tour_length(points_m: np.ndarray, launch_m: np.ndarray, order: Sequence[int]) -> float:
@@ -100,8 +106,8 @@ def ortools(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
     try:
         from ortools.constraint_solver import pywrapcp, routing_enums_pb2
     except ImportError:
-        raise ImportError("the ortools router needs the `ortools` package (pip install "
-                          "ortools), or choose the nearest_neighbour router") from None
+        raise RoutingError("the ortools router needs the `ortools` package (pip install "
+                           "ortools)") from None
     if len(points_m) < 2:
         return list(range(len(points_m)))
     nodes = np.vstack([launch_m, points_m])
@@ -120,6 +126,8 @@ def ortools(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
         routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
     search.solution_limit = ORTOOLS_SOLUTIONS
     solution = model.SolveWithParameters(search)
+    if solution is None:
+        raise RoutingError(f"OR-Tools found no tour of {len(points_m)} picks")
     order, index = [], model.Start(0)
     while not model.IsEnd(index):
         node = manager.IndexToNode(index)
@@ -136,8 +144,8 @@ def pyvrp(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
         from pyvrp import Model
         from pyvrp.stop import MaxIterations
     except ImportError:
-        raise ImportError("the pyvrp router needs the `pyvrp` package (pip install pyvrp), or "
-                          "choose the ortools router") from None
+        raise RoutingError("the pyvrp router needs the `pyvrp` package (pip install "
+                           "pyvrp)") from None
     if len(points_m) < 2:
         return list(range(len(points_m)))
     nodes = np.vstack([launch_m, points_m])
@@ -154,6 +162,8 @@ def pyvrp(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
             if i != j:
                 model.add_edge(start, end, distance=int(distance[i, j]))
     result = model.solve(stop=MaxIterations(PYVRP_ITERATIONS), seed=0, display=False)
+    if not result.is_feasible():
+        raise RoutingError(f"PyVRP found no feasible tour of {len(points_m)} picks")
     return [visit.idx for visit in result.best.routes()[0].schedule() if visit.is_client()]
 
 
@@ -166,10 +176,11 @@ def get_router(name: str) -> Router:
 
 
 def route_day(points_m: np.ndarray, gains: np.ndarray, airframe: Airframe,
-              router: Router) -> Tour:
+              router: Router, fallback: Router | None = None) -> Tour:
     """The tour of one robot's picks (`points_m` (P, 2), their `gains` (P,)) within its
     battery: picks are dropped lowest gain first (of equal gains, the later pick) until the
-    routed tour fits."""
+    routed tour fits. Where the router fails (`RoutingError`), `fallback` routes the tour and
+    the tour says why; without one the error stands."""
     points_m = np.asarray(points_m, np.float64).reshape(-1, 2)
     gains = np.asarray(gains, np.float64)
     if len(gains) != len(points_m):
@@ -177,13 +188,20 @@ def route_day(points_m: np.ndarray, gains: np.ndarray, airframe: Airframe,
     launch = np.asarray(airframe.launch_m, np.float64)
     kept = list(range(len(points_m)))
     dropped: list[int] = []
+    reason = None
     while True:
-        local = router(points_m[kept], launch)
+        try:
+            local = router(points_m[kept], launch)
+        except RoutingError as error:
+            if fallback is None:
+                raise
+            router, reason = fallback, str(error)
+            local = router(points_m[kept], launch)
         order = tuple(kept[k] for k in local)
         length = tour_length(points_m, launch, order)
         duration = airframe.duration_s(length, len(order))
         if duration <= airframe.battery_s or not kept:
-            return Tour(order, length, duration, tuple(dropped))
+            return Tour(order, length, duration, tuple(dropped), reason)
         weakest = min(kept, key=lambda pick: (gains[pick], -pick))
         kept.remove(weakest)
         dropped.append(weakest)
@@ -199,10 +217,12 @@ class DayTour:
     dropped: tuple[int, ...]
     length_m: float
     duration_s: float
+    fallback: str | None = None
 
 
 def plan_tours(dates: np.ndarray, robots: np.ndarray, points_m: np.ndarray,
-               airframes: Callable[[int], Airframe], router: Router) -> list[DayTour]:
+               airframes: Callable[[int], Airframe], router: Router,
+               fallback: Router | None = None) -> list[DayTour]:
     """Every robot's tour on every date of a plan whose rows (picks, in the order the policy
     chose them) have a date, a robot and a point in plot metres. A policy chooses its best
     picks first, so a pick's gain is taken from its place in the plan: a battery that cannot
@@ -212,10 +232,11 @@ def plan_tours(dates: np.ndarray, robots: np.ndarray, points_m: np.ndarray,
     tours = []
     for date, robot in sorted({(str(d), int(r)) for d, r in zip(dates, robots, strict=True)}):
         rows = np.flatnonzero((dates.astype(str) == date) & (robots == robot))
-        tour = route_day(points_m[rows], -rows.astype(np.float64), airframes(robot), router)
+        tour = route_day(points_m[rows], -rows.astype(np.float64), airframes(robot), router,
+                         fallback)
         tours.append(DayTour(date, robot, tuple(int(rows[k]) for k in tour.order),
                              tuple(int(rows[k]) for k in tour.dropped), tour.length_m,
-                             tour.duration_s))
+                             tour.duration_s, tour.fallback))
     return tours
 
 
