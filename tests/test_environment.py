@@ -15,7 +15,8 @@ def test_every_state_path_is_inside_the_repository():
     values = environment.hermetic_environment(REPO_ROOT)
     assert values["MLFLOW_TRACKING_URI"] == f"sqlite:///{REPO_ROOT}/mlflow.db"
     for name in ("PREFECT_HOME", "DVC_SITE_CACHE_DIR", "PASTURE_PCSE_HOME", "MPLCONFIGDIR",
-                 "XDG_CACHE_HOME", "PASTURE_MLFLOW_ARTIFACT_ROOT", "SQLITE_TMPDIR"):
+                 "XDG_CACHE_HOME", "PASTURE_MLFLOW_ARTIFACT_ROOT", "SQLITE_TMPDIR",
+                 "DASK_TEMPORARY_DIRECTORY", "DASK_CONFIG"):
         assert values[name].startswith(str(REPO_ROOT) + "/"), name
     assert values["MLFLOW_DISABLE_TELEMETRY"] == "true" and values["DVC_NO_ANALYTICS"] == "1"
 
