@@ -234,6 +234,7 @@ stages:
       - adapters/model_store.py
       - adapters/model_registry.py
       - adapters/params.py
+      - adapters/runner.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
@@ -343,9 +344,11 @@ stages:
       - adapters/figures.py
       - adapters/model_store.py
       - adapters/params.py
+      - adapters/runner.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - adapters/trials.py
       - stages/__init__.py
       - stages/plan.py
     params:
@@ -383,6 +386,7 @@ stages:
       - adapters/figures.py
       - adapters/model_store.py
       - adapters/params.py
+      - adapters/runner.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py

@@ -322,5 +322,15 @@ monitor:                          # the monitoring flow (`pasture monitor run | 
   mc_samples: 10
   seed: 17
 
+runner:                           # where fan-out work runs (plan and gp trials, evaluate's
+                                  # forecasts); results are identical on every runner, so no
+                                  # stage declares it and changing it reruns nothing
+  kind: local                     # local: each stage's process pool (plan.workers, ...);
+                                  # dask: a Dask cluster (README: Running on a Dask cluster)
+  address: null                   # dask: a running scheduler, tcp://host:8786; null: a
+                                  # LocalCluster started by each stage on this machine
+  workers: 2                      # that LocalCluster's worker processes
+  threads_per_worker: 1           # tasks at once in each worker (each trial uses one thread)
+
 tracking:
   experiment: pasture             # MLflow experiment of the stages that log runs

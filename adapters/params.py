@@ -705,6 +705,29 @@ class MonitorParams(Section):
     seed: int = Field(ge=0)
 
 
+DaskAddress = Annotated[str, Field(pattern=r"^(tcp|tls)://[^\s/:]+:\d{1,5}$")]
+
+
+class RunnerParams(Section):
+    """Where the fan-out work runs (the plan and gp trials, evaluate's forecasts): the stages'
+    local process pools or a Dask cluster. No stage declares it as a DVC param: the runner
+    changes where a result is computed, never the result, so changing it reruns nothing."""
+
+    kind: Literal["local", "dask"]
+    address: DaskAddress | None = Field(description="dask: a running scheduler, "
+                                        "tcp://host:8786 (null: a LocalCluster per stage)")
+    workers: int = Field(ge=1, description="dask LocalCluster: worker processes")
+    threads_per_worker: int = Field(ge=1, description="dask LocalCluster: tasks at once in "
+                                    "each worker process")
+
+    @model_validator(mode="after")
+    def _address_only_for_dask(self) -> RunnerParams:
+        if self.address is not None and self.kind != "dask":
+            raise ValueError(f"address {self.address!r} is read only with kind: dask (kind is "
+                             f"{self.kind!r})")
+        return self
+
+
 class TrackingParams(Section):
     experiment: str = Field(min_length=1)
 
@@ -725,6 +748,7 @@ class Params(Section):
     season: SeasonParams
     monitor: MonitorParams
     flight: FlightParams
+    runner: RunnerParams
     tracking: TrackingParams
 
     @model_validator(mode="after")

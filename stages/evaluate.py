@@ -14,9 +14,8 @@ versions it scored and moves the `champion` alias (adapters/model_registry.py ha
 from __future__ import annotations
 
 import sys
-from contextlib import nullcontext
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,7 @@ from adapters.model_store import (
     single_torch_thread,
 )
 from adapters.params import Params
+from adapters.runner import open_executor
 from adapters.stage import Progress, run
 from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_csv, write_json
 from adapters.model_registry import publish_evaluation
@@ -300,10 +300,8 @@ def main(params: Params, tracked: StageRun) -> None:
     results, figures, curves = {}, {}, {}
     baselines = [*BASELINES.names(), CROP_ENSEMBLE,
                  *(f"gp_{kernel}" for kernel in params.gp.kernels)]
-    workers = params.evaluate.workers
-    pool = (ProcessPoolExecutor(workers, initializer=single_torch_thread) if workers > 1
-            else nullcontext())
-    with pool as executor:
+    # the forecasts run on evaluate.workers local processes or the Dask cluster of `runner`
+    with open_executor(params.runner, params.evaluate.workers, single_torch_thread) as executor:
         for delta in params.sequences.deltas:
             results[f"delta_{delta}"], figures[delta], curves[delta] = score_delta(
                 params, maps, ensemble, delta, rng, executor)

@@ -25,6 +25,7 @@ from adapters.fanout import map_items
 from adapters.figures import gp_figures
 from adapters.model_store import load_gp, spread_scale, worker_world
 from adapters.params import Params
+from adapters.runner import open_executor
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
@@ -166,8 +167,9 @@ def main(params: Params, tracked: StageRun) -> None:
             for d in draws]
     started = time.perf_counter()
     progress = Progress(len(jobs), "gp trials")
-    results = map_items(run_job, jobs, comparison.workers, done=progress.advance,
-                        cost=picks)
+    with open_executor(params.runner, comparison.workers) as executor:   # params `runner`
+        results = map_items(run_job, jobs, executor=executor, done=progress.advance,
+                            cost=picks)
     timings = {"seconds_all_trials": time.perf_counter() - started}
     table = pd.DataFrame([row for result in results for row in result.rows])
     metrics: dict[str, object] = {"trials": len(draws), "kernel": comparison.kernel,

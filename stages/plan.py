@@ -7,16 +7,18 @@ intermittent policies save at the heuristic's error. Writes data/plan/ (trials.p
 budget_curve.parquet), metrics/plan.json, plots/plan/ and one MLflow run; timings go to the
 log and MLflow only.
 
-Trials run on a plain process pool (`plan.workers`), not as Prefect tasks: a DVC stage is a
-subprocess of `dvc repro` (under the pipeline flow's task or not), and a flow started inside it
-would need a Prefect API of its own, a temporary server in the stage and in every worker.
+Trials run where params `runner` says: a plain process pool (`plan.workers`) or a Dask cluster,
+through the Dask client's executor (adapters/runner.py), not as Prefect tasks on Prefect's
+DaskTaskRunner: a DVC stage is a subprocess of `dvc repro` (under the pipeline flow's task or
+not), and a flow started inside it would need a Prefect API of its own, a temporary server in
+the stage and in every worker. `pasture trials` runs the same trials (adapters/trials.py) as
+Prefect tasks, on the same runner as a DaskTaskRunner. Either way the results are identical.
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -24,43 +26,17 @@ import pandas as pd
 from adapters import catalog
 from adapters.fanout import map_items
 from adapters.figures import plan_figures
-from adapters.model_store import spread_scale, worker_world
+from adapters.model_store import spread_scale
 from adapters.params import Params
+from adapters.runner import open_executor
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
-from pasture.errors import InputError
+from adapters.trials import picks, plan_jobs, run_job
 from pasture.planning.comparison import days_saved, paired_tests, policy_summary
 from pasture.planning.greedy import greedy
 from pasture.planning.problem import Budget, Instance
-from pasture.planning.trials import (
-    TrialDraw,
-    TrialResult,
-    TrialSettings,
-    draw_trials,
-    monte_carlo_trial,
-    random_team,
-)
-from pasture.prediction.sequences import window_starts
-
-
-@dataclass(frozen=True)
-class TrialJob:
-    draw: TrialDraw
-    settings: TrialSettings
-    model: str
-    keep_maps: bool = False
-
-
-def picks(job: TrialJob) -> int:
-    """A trial's plan size, which its cost grows with: the pool starts the largest first."""
-    return job.draw.days * job.draw.per_day
-
-
-def run_job(job: TrialJob) -> TrialResult:
-    world = worker_world(catalog.TRAINED_MODEL(model=job.model, delta=job.settings.delta),
-                         catalog.HEIGHTMAPS)
-    return monte_carlo_trial(job.draw, world, job.settings, job.keep_maps)
+from pasture.planning.trials import random_team
 
 
 def largest_plan_seconds(params: Params, mean: np.ndarray, std: np.ndarray,
@@ -80,30 +56,16 @@ def largest_plan_seconds(params: Params, mean: np.ndarray, std: np.ndarray,
 
 
 def main(params: Params, tracked: StageRun) -> None:
-    settings, alpha = params.plan, params.sequences.alpha
+    settings = params.plan
     maps = open_heightmaps(catalog.HEIGHTMAPS)
-    starts = window_starts(maps.index, "test", 3 * alpha, settings.delta)
-    if len(starts) == 0:
-        raise InputError(str(catalog.HEIGHTMAPS / "index.parquet"), f"the test years hold no "
-                         f"run of {3 * alpha} frames at stride {settings.delta} (inputs, "
-                         "horizon, after)")
-    if max(settings.budget.days[1], *settings.budget_curve.days) > alpha:
-        raise InputError("params.yaml", f"plan.budget.days and plan.budget_curve.days must "
-                         f"not exceed the horizon of {alpha} days")
     scale = spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta)
-    trial_settings = settings.build_trial_settings(scale)
-    curve_settings = settings.build_trial_settings(scale, settings.paper.w1[:1])
-    draws = draw_trials(settings.trials, starts, tuple(settings.budget.days),
-                        settings.budget.per_day, settings.seed)
-    jobs = [TrialJob(d, trial_settings, settings.model, keep_maps=d.index == 0) for d in draws]
-    jobs += [TrialJob(TrialDraw(d.index, d.start, days, settings.budget_curve.per_day, d.seed),
-                      curve_settings, settings.model)
-             for d in draws[:settings.budget_curve.instances]
-             for days in settings.budget_curve.days]
+    model = catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta)
+    jobs = plan_jobs(params, maps, model, catalog.HEIGHTMAPS, scale)
     started = time.perf_counter()
-    results = map_items(run_job, jobs, settings.workers, cost=picks)
+    with open_executor(params.runner, settings.workers) as executor:
+        results = map_items(run_job, jobs, executor=executor, cost=picks)
     timings = {"seconds_all_trials": time.perf_counter() - started}
-    trials, curve_results = results[:len(draws)], results[len(draws):]
+    trials, curve_results = results[:settings.trials], results[settings.trials:]
     timings |= largest_plan_seconds(params, trials[0].mean_mm, trials[0].std_mm,
                                     maps.grid.square_cell_m)
     print("plan: " + ", ".join(f"{k} {v:.2f}" for k, v in timings.items()), file=sys.stderr)
