@@ -7,6 +7,8 @@
     pasture profile paper            `dvc exp run -S` arguments of profiles/paper.yaml
     pasture plan --origin 2020-07-01 --days 6 --per-day 16 --out plans/0701
                                      a deployment plan and its forecast maps for a day
+    pasture trials --out trials.parquet
+                                     the plan stage's trials as Prefect tasks on params' runner
     pasture monitor run --pasture north [--date 2020-07-01]
                                      one monitoring run: new flights -> forecast -> mission
     pasture monitor serve --pasture north --cron "0 6 * * *"
@@ -112,6 +114,10 @@ def _main(argv: list[str] | None) -> int:
                       help="size of the random team, its robots sharing each day's picks on "
                            "their tours (default: per-day x days robots, one pick each)")
     plan.add_argument("--out", type=Path, required=True, help="folder for the plan files")
+    trials = commands.add_parser("trials", help="the plan stage's trials as a Prefect flow on "
+                                 "the runner of params.yaml (runner: kind dask: a Dask cluster)")
+    trials.add_argument("--out", type=Path, required=True,
+                        help="parquet file for the trial rows (as data/plan/trials.parquet)")
     monitor = commands.add_parser("monitor", help="the monitoring season of one pasture")
     monitor_commands = monitor.add_subparsers(dest="monitor_command", required=True,
                                               parser_class=OneLineParser)
@@ -151,6 +157,18 @@ def _main(argv: list[str] | None) -> int:
         table = write_plan(params, args.origin, args.days, args.per_day, args.policy, w1,
                            args.team, args.out, team_size=args.robots)
         print(describe(table))
+        return 0
+    if args.command == "trials":
+        from adapters.params import ParamsError, load_params
+        from flows.trials import plan_trials
+
+        try:
+            params = load_params()
+        except ParamsError as exc:
+            raise UsageError(str(exc)) from None
+        table = plan_trials(params, args.out)
+        print(f"{params.plan.trials} trials ({len(table)} rows) on runner "
+              f"{params.runner.kind}: {args.out}")
         return 0
     if args.command == "monitor":
         return _monitor(args)
