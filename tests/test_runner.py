@@ -1,6 +1,7 @@
 """The runner of params `runner`: the plan stage's trials give identical results in this
 process, on the local process pool, on a 2-worker Dask LocalCluster and as Prefect tasks on
-Prefect's DaskTaskRunner; the section's bad values are named."""
+Prefect's DaskTaskRunner, and so do evaluate's tiled forecasts; the section's bad values are
+named."""
 
 from __future__ import annotations
 
@@ -17,14 +18,20 @@ import torch
 import yaml
 
 from adapters import catalog
-from adapters.fanout import map_items
-from adapters.model_store import save_trained
+from adapters.fanout import map_items, stream_items
+from adapters.model_store import (
+    ForecastJob,
+    run_forecast_job,
+    save_trained,
+    single_torch_thread,
+)
 from adapters.params import ParamsError, RunnerParams, parse_params
 from adapters.runner import open_executor
 from adapters.tables import grid_metadata, write_parquet
 from adapters.trials import TrialJob, picks, run_job
 from pasture.grid import FieldGrid
 from pasture.planning.trials import TrialDraw, TrialResult
+from pasture.prediction.tiling import Tiling
 from pasture.prediction.registry import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 from tests.conftest import REPO_ROOT, project_environment
@@ -60,10 +67,15 @@ def write_world(root: Path) -> tuple[Path, Path]:
 
 
 @pytest.fixture(scope="module")
-def trial_jobs(tmp_path_factory) -> list[TrialJob]:
+def stored_world(tmp_path_factory) -> tuple[Path, Path]:
+    return write_world(tmp_path_factory.mktemp("world"))
+
+
+@pytest.fixture(scope="module")
+def trial_jobs(stored_world) -> list[TrialJob]:
     """Four small trials of the plan stage's kind (budgets of different sizes, one keeping its
     maps), on a model and heightmaps stored as the stage's are."""
-    model, maps = write_world(tmp_path_factory.mktemp("world"))
+    model, maps = stored_world
     trial = settings(small_world()).trial
     draws = [TrialDraw(index=k, start=1 + k % 2, days=1 + k % 2, per_day=2 + k, seed=10 + k)
              for k in range(4)]
@@ -104,6 +116,22 @@ def test_the_trials_are_identical_on_a_local_pool_and_a_two_worker_dask_cluster(
                          in_process)
         workers = executor._client.scheduler_info()["workers"]
         assert len(workers) == 2
+
+
+def test_tiled_forecasts_are_identical_on_a_two_worker_dask_cluster(stored_world):
+    """evaluate's jobs: MC dropout forecasts of overlapping tiles, streamed as the stage does,
+    on workers that run the stage pool's initializer (one torch thread)."""
+    model, maps = stored_world
+    jobs = [ForecastJob(model, maps, start, 4, 2, Tiling(tile=4, stride=2, pad=2), seed=3)
+            for start in range(3)]
+    expected = list(stream_items(run_forecast_job, jobs, None, ahead=1))
+    with open_executor(DASK, 1, single_torch_thread) as executor:
+        got = list(stream_items(run_forecast_job, jobs, executor, ahead=2))
+    for forecast, want in zip(got, expected, strict=True):
+        assert forecast.start == want.start
+        for name in ("truth_mm", "mean_mm", "std_mm"):
+            assert np.array_equal(getattr(forecast, name), getattr(want, name)), name
+    assert not np.array_equal(expected[0].mean_mm, expected[1].mean_mm)   # not all the same
 
 
 def test_one_local_worker_means_this_process():
