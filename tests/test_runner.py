@@ -56,8 +56,8 @@ def write_world(root: Path) -> tuple[Path, Path]:
     maps.mkdir(parents=True)
     frames = len(world.heights_mm)
     dates = pd.date_range("2020-06-01", periods=frames, freq="D")
-    index = pd.DataFrame({"frame": np.arange(frames), "date": dates, "split": "test",
-                          "doy": dates.day_of_year})
+    index = pd.DataFrame({"frame": np.arange(frames), "date": dates, "site": "small",
+                          "split": "test", "doy": dates.day_of_year})
     write_parquet(index, maps / "index.parquet",
                   metadata={"grid": grid_metadata(FieldGrid(SIDE, SIDE, 2.0, 2.0))})
     heights = world.heights_mm.astype(np.float32)
