@@ -19,7 +19,7 @@ from pasture.prediction.mc_dropout import (
     naive_mc_forecast,
 )
 from pasture.prediction.registry import MODELS, SequenceShape, build_model
-from pasture.prediction.tiling import Tiling, blend_window
+from pasture.prediction.tiling import Blender, Tiling, blend_window
 from pasture.registry import UnknownMethodError
 
 # small architectures; the other hyperparameters as the former config defaults
@@ -204,3 +204,76 @@ def test_the_spread_of_a_uniform_field_is_uniform_away_from_its_edges(name):
     assert float(spread.mean()) > 1e-3
     assert float((spread.amax(dim=(1, 2)) - spread.amin(dim=(1, 2))).max()) < 1e-4 * float(
         spread.mean())
+
+
+def _reference_tiled_forecast(model, inputs, future, samples, tiling, generator):
+    """The all-windows path: every window stacked, forecast at once, then blended."""
+    windows = tiling.split(inputs)
+    per_window = future.repeat_interleave(windows.shape[0] // inputs.shape[0], dim=0)
+    if samples == 0:
+        mean, variance = deterministic_forecast(model, windows, per_window), None
+    else:
+        mean, variance = mc_forecast(model, windows, per_window, samples, 4, generator)
+    return tiling.blend(mean, variance, *inputs.shape[-2:])
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_a_tiled_forecast_in_one_batch_of_windows_equals_the_all_windows_path(name):
+    torch.manual_seed(5)
+    model = trained_like(name, dropout=0.3)
+    inputs, future = torch.randn(2, 3, 1, 40, 36), torch.zeros(2, 2, 0)
+    tiling = Tiling(tile=16, stride=12, pad=4)
+    count = len(tiling.layout(40, 36))
+    expected = _reference_tiled_forecast(model, inputs, future, 6, tiling,
+                                         torch.Generator().manual_seed(9))
+    for at_once in (None, count, count + 5):
+        mean, variance = forecast_field(model, inputs, future, samples=6, chunk=4,
+                                        tiling=tiling, generator=torch.Generator().manual_seed(9),
+                                        windows_at_once=at_once)
+        torch.testing.assert_close(mean, expected[0], rtol=0, atol=1e-6)
+        torch.testing.assert_close(variance, expected[1], rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("at_once", [1, 2, 3, 7, 100])
+def test_the_batch_of_windows_does_not_change_a_deterministic_tiled_forecast(at_once):
+    torch.manual_seed(6)
+    model = trained_like("simvp", dropout=0.3)
+    inputs, future = torch.randn(1, 3, 1, 30, 45), torch.zeros(1, 2, 0)
+    tiling = Tiling(tile=16, stride=8, pad=8)
+    expected, _ = _reference_tiled_forecast(model, inputs, future, 0, tiling, None)
+    mean, variance = forecast_field(model, inputs, future, samples=0, chunk=1, tiling=tiling,
+                                    windows_at_once=at_once)
+    assert variance is None
+    torch.testing.assert_close(mean, expected, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("at_once", [1, 4, 9])
+def test_blending_windows_in_batches_gives_the_blend_of_all_of_them(at_once):
+    """The blended sums are added window by window in the same order whatever the batches,
+    so mean and spread are the same numbers."""
+    generator = torch.Generator().manual_seed(2)
+    tiling = Tiling(tile=8, stride=6, pad=2)
+    corners = tiling.layout(20, 17)
+    mean = torch.rand(2 * len(corners), 3, 8, 8, generator=generator)
+    variance = torch.rand(2 * len(corners), 3, 8, 8, generator=generator)
+    expected = tiling.blend(mean, variance, 20, 17)
+    blender = Blender(tiling, 20, 17)
+    by_window = (mean.unflatten(0, (2, -1)), variance.unflatten(0, (2, -1)))
+    for start in range(0, len(corners), at_once):
+        part = slice(start, start + at_once)
+        blender.add(corners[part], by_window[0][:, part].flatten(0, 1),
+                    by_window[1][:, part].flatten(0, 1))
+    blended = blender.result()
+    assert torch.equal(blended[0], expected[0]) and torch.equal(blended[1], expected[1])
+
+
+def test_an_mc_forecast_in_batches_of_windows_keeps_the_spread_of_the_all_windows_path():
+    torch.manual_seed(7)
+    model = trained_like("simvp", dropout=0.3)
+    inputs, future = torch.randn(1, 3, 1, 32, 32), torch.zeros(1, 2, 0)
+    tiling = Tiling(tile=16, stride=8, pad=8)
+    _, expected = _reference_tiled_forecast(model, inputs, future, 200, tiling,
+                                            torch.Generator().manual_seed(1))
+    _, variance = forecast_field(model, inputs, future, samples=200, chunk=50, tiling=tiling,
+                                 generator=torch.Generator().manual_seed(2), windows_at_once=3)
+    assert 0.8 < float(variance.mean() / expected.mean()) < 1.25

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from pasture.prediction.layers import dropout_generator
-from pasture.prediction.tiling import Tiling
+from pasture.prediction.tiling import Blender, Tiling
 
 
 class RunningMoments:
@@ -101,23 +101,41 @@ def naive_mc_forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tens
 def forecast_field(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor,
                    samples: int, chunk: int, tiling: Tiling | None,
                    generator: torch.Generator | None = None,
+                   windows_at_once: int | None = None,
                    ) -> tuple[torch.Tensor, torch.Tensor | None]:
     """A whole field (B, T_in, C, M, N): mean and variance (None with `samples` 0, the
     deterministic forecast, which needs no `generator`), either fully convolutional (`tiling`
-    None) or by blended windows."""
-    rows, cols = inputs.shape[-2:]
-    if tiling is not None:
-        windows = tiling.split(inputs)
-        per_window = future.repeat_interleave(windows.shape[0] // inputs.shape[0], dim=0)
-        inputs_used, future_used = windows, per_window
-    else:
-        inputs_used, future_used = inputs, future
-    if samples == 0:
-        mean, variance = deterministic_forecast(model, inputs_used, future_used), None
-    else:
-        if generator is None:
-            raise ValueError("an MC dropout forecast needs a torch.Generator for its masks")
-        mean, variance = mc_forecast(model, inputs_used, future_used, samples, chunk, generator)
+    None) or by blended windows.
+
+    With `windows_at_once`, the windows are forecast that many at a time and blended into the
+    field's sums as they come, so memory is bounded by the field, not by its window count.
+    At least as many as the field has gives the numbers of all windows at once; fewer give the
+    same deterministic forecast, while each batch's dropout masks are drawn in turn from
+    `generator` (other masks, the same distribution)."""
+    if samples != 0 and generator is None:
+        raise ValueError("an MC dropout forecast needs a torch.Generator for its masks")
+    if windows_at_once is not None and windows_at_once < 1:
+        raise ValueError(f"windows_at_once must be >= 1 or None, got {windows_at_once}")
     if tiling is None:
-        return mean, variance
-    return tiling.blend(mean, variance, rows, cols)
+        return _forecast(model, inputs, future, samples, chunk, generator)
+    rows, cols = inputs.shape[-2:]
+    corners = tiling.layout(rows, cols)
+    padded = tiling.padded(inputs)
+    step = len(corners) if windows_at_once is None else windows_at_once
+    blender = Blender(tiling, rows, cols)
+    for start in range(0, len(corners), step):
+        batch = corners[start:start + step]
+        windows = tiling.windows(padded, batch)
+        per_window = future.repeat_interleave(len(batch), dim=0)
+        mean, variance = _forecast(model, windows, per_window, samples, chunk, generator)
+        blender.add(batch, mean, variance)
+        del windows, mean, variance
+    return blender.result()
+
+
+def _forecast(model: nn.Module, inputs: torch.Tensor, future: torch.Tensor, samples: int,
+              chunk: int, generator: torch.Generator | None,
+              ) -> tuple[torch.Tensor, torch.Tensor | None]:
+    if samples == 0:
+        return deterministic_forecast(model, inputs, future), None
+    return mc_forecast(model, inputs, future, samples, chunk, generator)

@@ -61,39 +61,73 @@ class Tiling:
         padded = F.pad(flat, (self.pad,) * 4, mode=mode)
         return padded.reshape(*shape[:-2], *padded.shape[-2:])
 
+    def windows(self, padded: torch.Tensor, corners: list[tuple[int, int]]) -> torch.Tensor:
+        """The windows at `corners` of an already padded (B, ..., M', N') map, stacked as
+        (B * len(corners), ..., tile, tile), window index fastest."""
+        size_r = min(self.tile, padded.shape[-2])
+        size_c = min(self.tile, padded.shape[-1])
+        windows = [padded[..., r:r + size_r, c:c + size_c] for r, c in corners]
+        return torch.stack(windows, dim=1).flatten(0, 1)
+
     def split(self, maps: torch.Tensor) -> torch.Tensor:
         """(B, ..., M, N) to windows (B * W, ..., tile, tile), window index fastest."""
         rows, cols = maps.shape[-2:]
-        padded = self._pad(maps)
-        size_r = min(self.tile, padded.shape[-2])
-        size_c = min(self.tile, padded.shape[-1])
-        windows = [padded[..., r:r + size_r, c:c + size_c] for r, c in self.layout(rows, cols)]
-        return torch.stack(windows, dim=1).flatten(0, 1)
+        return self.windows(self._pad(maps), self.layout(rows, cols))
+
+    def padded(self, maps: torch.Tensor) -> torch.Tensor:
+        """The reflect-padded map the windows are cut from (`windows` takes it)."""
+        return self._pad(maps)
 
     def blend(self, mean: torch.Tensor, variance: torch.Tensor | None, rows: int,
               cols: int) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Window forecasts (B * W, T, tile, tile) back to (B, T, rows, cols)."""
-        corners = self.layout(rows, cols)
+        blender = Blender(self, rows, cols)
+        blender.add(self.layout(rows, cols), mean, variance)
+        return blender.result()
+
+
+class Blender:
+    """The blended sums of a field's window forecasts, added a batch of windows at a time:
+    memory is the padded field's sums (float64), never all windows at once, and adding the
+    windows in any batches gives the numbers `Tiling.blend` gives for all of them."""
+
+    def __init__(self, tiling: Tiling, rows: int, cols: int) -> None:
+        self.tiling, self.rows, self.cols = tiling, rows, cols
+        self.padded_shape = (rows + 2 * tiling.pad, cols + 2 * tiling.pad)
+        self.total: torch.Tensor | None = None
+        self.second: torch.Tensor | None = None
+        self.weights = torch.zeros(self.padded_shape, dtype=torch.float64)
+
+    def add(self, corners: list[tuple[int, int]], mean: torch.Tensor,
+            variance: torch.Tensor | None) -> None:
+        """Window forecasts (B * len(corners), T, tile, tile), window index fastest."""
         size_r, size_c = mean.shape[-2:]
         weight = torch.as_tensor(blend_window(max(size_r, size_c))[:size_r, :size_c],
                                  dtype=torch.float64)
         mean = mean.double().unflatten(0, (-1, len(corners)))
-        batch, steps = mean.shape[0], mean.shape[2]
-        padded = (rows + 2 * self.pad, cols + 2 * self.pad)
-        total = mean.new_zeros(batch, steps, *padded)
-        second = mean.new_zeros(batch, steps, *padded) if variance is not None else None
-        weights = mean.new_zeros(padded)
+        if self.total is None:
+            batch, steps = mean.shape[0], mean.shape[2]
+            self.total = mean.new_zeros(batch, steps, *self.padded_shape)
+            if variance is not None:
+                self.second = mean.new_zeros(batch, steps, *self.padded_shape)
         if variance is not None:
             variance = variance.double().unflatten(0, (-1, len(corners)))
         for index, (r, c) in enumerate(corners):
             cells = (..., slice(r, r + size_r), slice(c, c + size_c))
-            total[cells] += weight * mean[:, index]
-            if second is not None:
-                second[cells] += weight * (variance[:, index] + mean[:, index] ** 2)
-            weights[cells] += weight
-        inside = (..., slice(self.pad, self.pad + rows), slice(self.pad, self.pad + cols))
-        blended = total[inside] / weights[inside]
-        if second is None:
+            self.total[cells] += weight * mean[:, index]
+            if self.second is not None:
+                self.second[cells] += weight * (variance[:, index] + mean[:, index] ** 2)
+            self.weights[cells] += weight
+
+    def result(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Blended mean and variance (B, T, rows, cols); the variance None without one."""
+        if self.total is None:
+            raise ValueError("no window forecasts were added")
+        pad = self.tiling.pad
+        inside = (..., slice(pad, pad + self.rows), slice(pad, pad + self.cols))
+        blended = self.total[inside] / self.weights[inside]
+        if self.second is None:
             return blended, None
-        blended_variance = torch.clamp(second[inside] / weights[inside] - blended**2, min=0.0)
+        blended_variance = torch.clamp(self.second[inside] / self.weights[inside] - blended**2,
+                                       min=0.0)
         return blended, blended_variance
