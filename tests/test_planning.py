@@ -280,3 +280,76 @@ def test_simulated_measurements_read_the_footprint_mean_with_robot_noise():
     many = Plan.of([(1, 2, 2, 1)] * 4000)
     values = simulate_measurements(many, truth, robots, 0, np.random.default_rng(1)).value_mm
     assert np.std(values) == pytest.approx(5.0, rel=0.05)
+
+
+class _DenseOnly:
+    """An objective's gain state without `choose`: the greedy then takes the argmax over
+    every candidate, the reference the block search must reproduce."""
+
+    def __init__(self, state) -> None:
+        self._state = state
+
+    def gains(self, feasibility):
+        return self._state.gains(feasibility)
+
+    def add(self, *pick) -> None:
+        self._state.add(*pick)
+
+    def value(self) -> float:
+        return self._state.value()
+
+
+class _Dense:
+    def __init__(self, objective) -> None:
+        self._objective = objective
+        self.name, self.submodular = objective.name, objective.submodular
+
+    def robot_order(self, problem):
+        return self._objective.robot_order(problem)
+
+    def state(self, problem):
+        return _DenseOnly(self._objective.state(problem))
+
+
+def _blocky_instance(seed: int, uniform: bool) -> Instance:
+    """Fields larger than a block (32 cells), ragged at the edges, some with every variance
+    alike (ties everywhere, broken by index), and per-day budgets large enough that robots
+    of every cost fly."""
+    rng = np.random.default_rng(seed)
+    days, rows, cols = int(rng.integers(2, 6)), int(rng.integers(33, 80)), int(rng.integers(20, 70))
+    variance = (np.full((days, rows, cols), 30.0) if uniform
+                else rng.uniform(10, 400, (days, rows, cols)))
+    per_day, deployment_days = int(rng.integers(1, 12)), int(rng.integers(1, days + 1))
+    count = per_day * deployment_days
+    team = Robots(rng.uniform(1, 8, count), rng.choice([0.5, 1.0, 1.5], count))
+    return Instance(np.zeros_like(variance), variance, team, Budget(per_day, deployment_days),
+                    float(rng.choice([0.05, 0.1, 1.0])))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("uniform", [False, True])
+@pytest.mark.parametrize("objective", [paper_objective(), paper_objective(w1=0.0, w2=1.0),
+                                       variance_reduction(footprint_m=0.5, emphasis_days=3.0)],
+                         ids=["paper", "paper_near", "variance_reduction"])
+def test_the_block_search_makes_the_dense_greedys_picks(seed, uniform, objective):
+    """The block bounds only prune: same picks, robots and gains as the full argmax, with and
+    without filling the budget."""
+    problem = _blocky_instance(seed, uniform)
+    for fill in (True, False):
+        fast = greedy(problem, objective, fill_budget=fill)
+        dense = greedy(problem, _Dense(objective), fill_budget=fill)
+        for name in ("day", "row", "col", "robot"):
+            np.testing.assert_array_equal(getattr(fast.plan, name), getattr(dense.plan, name))
+        np.testing.assert_array_equal(fast.gains, dense.gains)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_paper_running_sums_give_the_objective_of_the_plan(seed):
+    """A and B are kept as a map plus a constant per day; replaying a plan gives f of it."""
+    problem = _blocky_instance(seed, uniform=False)
+    objective = paper_objective()
+    plan = greedy(problem, objective).plan
+    state = objective.state(problem)
+    for pick in zip(plan.day, plan.row, plan.col, plan.robot, strict=True):
+        state.add(*(int(v) for v in pick))
+    assert state.value() == pytest.approx(objective.value(problem, plan), rel=1e-9, abs=1e-9)

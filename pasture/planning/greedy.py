@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pasture.planning.objectives import Objective
+from pasture.planning.objectives import Objective, dense_choice
 from pasture.planning.problem import Feasibility, Instance, Plan, PlanningError
 
 
@@ -36,24 +36,22 @@ def greedy(instance: Instance, objective: Objective, lazy: bool = False,
         _lazy_picks(instance, objective, state, feasibility, picks, gains, fill_budget)
     else:
         variance = np.asarray(instance.variance_mm2)
+        choose = getattr(state, "choose", None)
         while True:
             open_days = feasibility.open_days()
             if not open_days.any():
                 break
-            gain, from_back = state.gains(feasibility)
-            gain[~open_days] = -np.inf
-            flat = int(np.argmax(gain))
-            best = float(gain.flat[flat])
-            if not np.isfinite(best) or (not fill_budget and best <= 0):
+            if choose is not None:
+                choice = choose(feasibility, open_days)
+            else:
+                choice = dense_choice(state, feasibility, open_days, variance)
+            if choice is None or (not fill_budget and choice.gain <= 0):
                 break
-            ties = gain >= best - 1e-12 * max(1.0, abs(best))
-            if np.count_nonzero(ties) > 1:
-                flat = int(np.argmax(np.where(ties, variance, -np.inf)))
-            day, row, col = np.unravel_index(flat, gain.shape)
-            robot = feasibility.take(int(day), bool(from_back[day, row, col]))
+            day, row, col = np.unravel_index(choice.flat, instance.shape)
+            robot = feasibility.take(int(day), choice.from_back)
             state.add(int(day), int(row), int(col), robot)
             picks.append((int(day), int(row), int(col), robot))
-            gains.append(float(best))
+            gains.append(choice.gain)
     return GreedyResult(Plan.of(picks), np.array(gains))
 
 

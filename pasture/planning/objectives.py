@@ -56,6 +56,110 @@ class GainState(Protocol):
         """f of the picks added so far."""
 
 
+class BlockChooser(Protocol):
+    """A gain state that finds the greedy's next pick without a pass over every candidate
+    (optional; `greedy` uses it where a state has it)."""
+
+    def choose(self, feasibility: Feasibility, open_days: np.ndarray) -> Choice | None:
+        """The pick the dense argmax with its tie rule would make over the open days, or None
+        where no open day has a finite gain."""
+
+
+@dataclass(frozen=True)
+class Choice:
+    flat: int            # index into (days, rows, cols)
+    gain: float
+    from_back: bool      # the pick's robot is its day's last in order
+
+
+TIE_TOLERANCE = 1e-12    # gains this close (relative, at least absolute) to the best tie
+
+
+def tie_threshold(best: float) -> float:
+    """Gains at or above this tie with `best`; the tie goes to the larger variance."""
+    return best - TIE_TOLERANCE * max(1.0, abs(best))
+
+
+def dense_choice(state: GainState, feasibility: Feasibility, open_days: np.ndarray,
+                 variance: np.ndarray) -> Choice | None:
+    """The greedy's pick from every candidate's gain on the open days: the largest; ties
+    (`tie_threshold`) go to the larger variance, then to the first index."""
+    gain, from_back = state.gains(feasibility)
+    gain[~open_days] = -np.inf
+    flat = int(np.argmax(gain))
+    best = float(gain.flat[flat])
+    if not np.isfinite(best):
+        return None
+    ties = gain >= tie_threshold(best)
+    if np.count_nonzero(ties) > 1:
+        flat = int(np.argmax(np.where(ties, variance, -np.inf)))
+    return Choice(flat, best, bool(from_back.flat[flat]))
+
+
+class BlockGrid:
+    """Square blocks over a (rows, cols) field: per-block maxima bound a block's gains, so the
+    argmax over millions of candidates visits the few blocks that can hold it."""
+
+    def __init__(self, rows: int, cols: int, size: int) -> None:
+        self.rows, self.cols, self.size = rows, cols, size
+
+    def reduce(self, maps: np.ndarray, ufunc: np.ufunc = np.maximum) -> np.ndarray:
+        """(..., rows, cols) to (..., block rows, block cols) by `ufunc` over each block; the
+        maps are the field or a block-aligned window of it (`cells_of`)."""
+        by_rows = ufunc.reduceat(maps, np.arange(0, maps.shape[-2], self.size), axis=-2)
+        return ufunc.reduceat(by_rows, np.arange(0, maps.shape[-1], self.size), axis=-1)
+
+    def cells(self, block_row: int, block_col: int) -> tuple[slice, slice]:
+        r, c = block_row * self.size, block_col * self.size
+        return slice(r, min(r + self.size, self.rows)), slice(c, min(c + self.size, self.cols))
+
+    def covering(self, rows: slice, cols: slice) -> tuple[slice, slice]:
+        """The blocks a window of cells touches."""
+        return (slice(rows.start // self.size, (rows.stop - 1) // self.size + 1),
+                slice(cols.start // self.size, (cols.stop - 1) // self.size + 1))
+
+    def cells_of(self, blocks: tuple[slice, slice]) -> tuple[slice, slice]:
+        return (slice(blocks[0].start * self.size, min(blocks[0].stop * self.size, self.rows)),
+                slice(blocks[1].start * self.size, min(blocks[1].stop * self.size, self.cols)))
+
+
+def choose_by_blocks(bounds: np.ndarray, exact, grid: BlockGrid,
+                     variance: np.ndarray) -> Choice | None:
+    """The dense greedy's pick from block bounds (days, block rows, block cols), each at least
+    the largest gain in its block (-inf: a closed day): blocks are evaluated exactly
+    (`exact(day, rows, cols)` -> gains and from-back flags of those cells) in decreasing order
+    of bound until no bound reaches the tie threshold of the best gain found, so the pick,
+    its gain and its tie-break (the larger variance, then the first index) are the dense
+    argmax's."""
+    order = np.argsort(-bounds, axis=None, kind="stable")
+    flat_bounds = bounds.ravel()
+    best = -np.inf
+    evaluated = []
+    for index in order:
+        bound = flat_bounds[index]
+        if bound == -np.inf or (np.isfinite(best) and bound < tie_threshold(best)):
+            break
+        day, block_row, block_col = np.unravel_index(index, bounds.shape)
+        rows, cols = grid.cells(int(block_row), int(block_col))
+        gains, from_back = exact(int(day), rows, cols)
+        evaluated.append((int(day), rows, cols, gains, from_back))
+        best = max(best, float(gains.max()))
+    if not np.isfinite(best):
+        return None
+    threshold = tie_threshold(best)
+    _, rows_total, cols_total = variance.shape
+    flats, backs = [], []
+    for day, rows, cols, gains, from_back in evaluated:
+        tied_r, tied_c = np.nonzero(gains >= threshold)
+        flats.append((day * rows_total + rows.start + tied_r) * cols_total + cols.start + tied_c)
+        backs.append(from_back[tied_r, tied_c])
+    flat, back = np.concatenate(flats), np.concatenate(backs)
+    # the dense rule: the larger variance among the ties, then the first index
+    tied_variance = variance.ravel()[flat]
+    first = np.lexsort((flat, -tied_variance))[0]
+    return Choice(int(flat[first]), best, bool(back[first]))
+
+
 class Objective(Protocol):
     """A set function over picks that a policy maximises or takes its robot order from."""
 
@@ -113,18 +217,27 @@ class PaperObjective:
         return PaperGains(self, instance)
 
 
+BLOCK_CELLS = 32     # side of the blocks whose bounds steer the argmax (speed, not results)
+
+
 class PaperGains:
     """Running sums for exact marginal gains of every candidate (t, row, col): with S of size
     k, P = sum_s a_s D_s (D_s = sum of d from s to the others), A(v) = sum_s a_s d(s, v) and
-    B(v) = sum_s d(s, v), f(S + v) = (P + A(v) + a_v B(v)) / k - w1 (W + t_v). Each pick costs
-    a few vectorised passes over the candidates."""
+    B(v) = sum_s d(s, v), f(S + v) = (P + A(v) + a_v B(v)) / k - w1 (W + t_v).
+
+    d is a spatial part plus a temporal one, so A and B are each an (M, N) field shared by
+    every day plus a constant per day: a pick updates two maps, not 2 T of them. The argmax
+    (`choose`) bounds each block of cells per day by its extremes of variance, A and B and
+    evaluates only the blocks that can hold the best gain or tie with it."""
 
     def __init__(self, objective: PaperObjective, instance: Instance) -> None:
         self.objective, self.instance = objective, instance
         days, rows, cols = instance.shape
         self.scaled = np.asarray(instance.variance_mm2, np.float64) / objective.variance_scale_mm**2
-        self.A = np.zeros((days, rows, cols))
-        self.B = np.zeros((days, rows, cols))
+        self.spatial_A = np.zeros((rows, cols))
+        self.spatial_B = np.zeros((rows, cols))
+        self.daily_A = np.zeros(days)
+        self.daily_B = np.zeros(days)
         self.P = 0.0
         self.W = 0.0
         self.k = 0
@@ -135,17 +248,28 @@ class PaperGains:
         self.time_gap = objective.w3 * np.abs(self.day_index[:, None] - self.day_index[None, :])
         self._robots: tuple[np.ndarray, np.ndarray] | None = None
         self._weights: tuple[np.ndarray, np.ndarray] | None = None
+        self.grid = BlockGrid(rows, cols, BLOCK_CELLS)
+        self._scaled_range: tuple[np.ndarray, np.ndarray] | None = None
 
     def value(self) -> float:
         first = self.P / (self.k - 1) if self.k >= 2 else 0.0
         return first - self.objective.w1 * self.W
 
-    def _day_weights(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
-        """a = scaled variance / cost of each day's cheapest and dearest free robot, updated
-        only on the days whose robots changed."""
+    def _sums(self, day, rows, cols) -> tuple[np.ndarray, np.ndarray]:
+        """A and B of the cells (rows, cols) on `day` (a day index or (days, 1, 1))."""
+        return (self.spatial_A[rows, cols] + self.daily_A[day],
+                self.spatial_B[rows, cols] + self.daily_B[day])
+
+    def _day_robot_costs(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
         cost = self.instance.robots.cost
         front = np.array([cost[feasibility.next_robot(t)] for t in self.day_index])
         back = np.array([cost[feasibility.next_robot(t, from_back=True)] for t in self.day_index])
+        return front, back
+
+    def _day_weights(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
+        """a = scaled variance / cost of each day's cheapest and dearest free robot, updated
+        only on the days whose robots changed."""
+        front, back = self._day_robot_costs(feasibility)
         if self._weights is None:
             self._weights = (self.scaled / front[:, None, None], self.scaled / back[:, None, None])
         else:
@@ -155,33 +279,77 @@ class PaperGains:
         self._robots = (front, back)
         return self._weights
 
+    def _offset(self) -> np.ndarray:
+        """What each day adds to (A + a B) / k: P / k, less the waiting and f(S)."""
+        waiting = self.objective.w1 * (self.W + self.day_index)
+        return self.P / self.k - waiting - self.value()
+
     def gains(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
         """Exact gains of every candidate with the best free robot of its day, and whether that
         robot comes from the back of the day's order (the gain is linear in 1 / cost, so the
         best robot is the cheapest where B >= 0 and the dearest where B < 0)."""
-        waiting = self.objective.w1 * (self.W + self.day_index)
         if self.k == 0:  # f({v}) = -w1 t_v: no other pick to average distances over
-            gains = np.broadcast_to(-waiting[:, None, None], self.A.shape).copy()
-            return gains, np.zeros(self.A.shape, dtype=bool)
+            waiting = self.objective.w1 * (self.W + self.day_index)
+            gains = np.broadcast_to(-waiting[:, None, None], self.scaled.shape).copy()
+            return gains, np.zeros(self.scaled.shape, dtype=bool)
         cheapest, dearest = self._day_weights(feasibility)
-        by_cheapest = cheapest * self.B
-        by_dearest = dearest * self.B
+        every = (self.day_index[:, None, None], slice(None), slice(None))
+        A, B = self._sums(*every)
+        by_cheapest = cheapest * B
+        by_dearest = dearest * B
         gains = np.maximum(by_cheapest, by_dearest)
-        gains += self.A
+        gains += A
         gains *= 1.0 / self.k
-        gains += (self.P / self.k - waiting - self.value())[:, None, None]
+        gains += self._offset()[:, None, None]
         return gains, by_dearest > by_cheapest
+
+    def choose(self, feasibility: Feasibility, open_days: np.ndarray) -> Choice | None:
+        """The dense argmax's pick (see `choose_by_blocks`). A block's gains are at most
+        (max over the two robots of s B bounded by the block's extremes of s and B, plus
+        max A) / k + the day's offset; a relative slack covers rounding."""
+        variance = np.asarray(self.instance.variance_mm2)
+        if self.k == 0:
+            return dense_choice(self, feasibility, open_days, variance)
+        if self._scaled_range is None:
+            self._scaled_range = (self.grid.reduce(self.scaled, np.minimum),
+                                  self.grid.reduce(self.scaled, np.maximum))
+        front, back = self._day_robot_costs(feasibility)
+        offset = self._offset()
+        low_s, high_s = self._scaled_range
+        most_A = self.grid.reduce(self.spatial_A)[None] + self.daily_A[:, None, None]
+        most_B = self.grid.reduce(self.spatial_B)[None] + self.daily_B[:, None, None]
+        product = np.where(most_B >= 0, high_s * most_B, low_s * most_B)
+        robot_term = np.maximum(product / front[:, None, None], product / back[:, None, None])
+        raw = robot_term + most_A
+        bounds = raw / self.k + offset[:, None, None]
+        slack = 1e-9 * (np.abs(robot_term) + np.abs(most_A)) / self.k + 1e-9 * np.abs(
+            offset)[:, None, None] + 1e-300
+        bounds += slack
+        bounds[~open_days] = -np.inf
+
+        def exact(day: int, rows: slice, cols: slice) -> tuple[np.ndarray, np.ndarray]:
+            A, B = self._sums(day, rows, cols)
+            scaled = self.scaled[day, rows, cols]
+            by_cheapest = scaled / front[day] * B
+            by_dearest = scaled / back[day] * B
+            gains = np.maximum(by_cheapest, by_dearest)
+            gains += A
+            gains *= 1.0 / self.k
+            gains += offset[day]
+            return gains, by_dearest > by_cheapest
+
+        return choose_by_blocks(bounds, exact, self.grid, variance)
 
     def add(self, day: int, row: int, col: int, robot: int) -> None:
         a = self.scaled[day, row, col] / self.instance.robots.cost[robot]
-        self.P += self.A[day, row, col] + a * self.B[day, row, col]
+        A, B = self._sums(day, row, col)
+        self.P += A + a * B
         rows, cols = self.instance.shape[1:]
         spatial = self.log_gap[np.abs(np.arange(rows) - row)][:, np.abs(np.arange(cols) - col)]
-        temporal = self.time_gap[day][:, None, None]
-        self.A += a * spatial
-        self.A += a * temporal
-        self.B += spatial
-        self.B += temporal
+        self.spatial_A += a * spatial
+        self.spatial_B += spatial
+        self.daily_A += a * self.time_gap[day]
+        self.daily_B += self.time_gap[day]
         self.W += day
         self.k += 1
 
@@ -245,10 +413,16 @@ class VarianceGains:
         self.half = len(self.kernel_1d) // 2
         self.time_kernel = objective.time_kernel(instance.shape[0])
         self.potential = self._mix(self._spread(self.variance))
+        self.grid = BlockGrid(*instance.shape[1:], BLOCK_CELLS)
+        self._block_max: np.ndarray | None = None   # per day and block, once `choose` runs
 
-    def _spread(self, maps: np.ndarray) -> np.ndarray:
-        """Correlate every day's map with the footprint (zero beyond the field)."""
-        out = ndimage.correlate1d(maps, self.kernel_1d, axis=1, mode="constant")
+    def _spread(self, maps: np.ndarray, columns: slice = slice(None)) -> np.ndarray:
+        """Correlate every day's map with the footprint (zero beyond the field). `columns`:
+        the only ones where `maps` may be non-zero; the first pass runs on them alone (the
+        others stay exact zeros), the same numbers in less time."""
+        out = np.zeros_like(maps)
+        out[..., columns] = ndimage.correlate1d(maps[..., columns], self.kernel_1d, axis=1,
+                                                mode="constant")
         return ndimage.correlate1d(out, self.kernel_1d, axis=2, mode="constant")
 
     def _mix(self, maps: np.ndarray) -> np.ndarray:
@@ -299,7 +473,30 @@ class VarianceGains:
                                     window[0].stop - patch[0].start),
                  slice(window[1].start - patch[1].start, window[1].stop - patch[1].start))
         change[inner] = -removed
-        self.potential[(slice(None), *patch)] += self._mix(self._spread(change))
+        self.potential[(slice(None), *patch)] += self._mix(self._spread(change, inner[2]))
+        if self._block_max is not None:
+            blocks = self.grid.covering(*patch)
+            self._block_max[(slice(None), *blocks)] = self.grid.reduce(
+                self.potential[(slice(None), *self.grid.cells_of(blocks))])
+
+    def choose(self, feasibility: Feasibility, open_days: np.ndarray) -> Choice | None:
+        """The dense argmax's pick (see `choose_by_blocks`): a gain is q of its day's next
+        robot times G, so q times each block's largest G is the block's largest gain
+        exactly; the block maxima are kept up to date over each pick's patch."""
+        if self._block_max is None:
+            self._block_max = self.grid.reduce(self.potential)
+        noise = self.instance.robots.noise_mm
+        quality = self.objective.quality(
+            np.array([noise[feasibility.next_robot(t)] for t in range(self.instance.shape[0])]))
+        bounds = quality[:, None, None] * self._block_max
+        bounds[~open_days] = -np.inf
+        no_robot_from_back = np.zeros((self.grid.size, self.grid.size), bool)
+
+        def exact(day: int, rows: slice, cols: slice) -> tuple[np.ndarray, np.ndarray]:
+            gains = quality[day] * self.potential[day, rows, cols]
+            return gains, no_robot_from_back[:gains.shape[0], :gains.shape[1]]
+
+        return choose_by_blocks(bounds, exact, self.grid, np.asarray(self.instance.variance_mm2))
 
 
 OBJECTIVES: Registry[type] = Registry("deployment objective", {
