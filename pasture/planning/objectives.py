@@ -420,9 +420,12 @@ class VarianceGains:
         """Correlate every day's map with the footprint (zero beyond the field). `columns`:
         the only ones where `maps` may be non-zero; the first pass runs on them alone (the
         others stay exact zeros), the same numbers in less time."""
-        out = np.zeros_like(maps)
-        out[..., columns] = ndimage.correlate1d(maps[..., columns], self.kernel_1d, axis=1,
-                                                mode="constant")
+        if columns == slice(None):
+            out = ndimage.correlate1d(maps, self.kernel_1d, axis=1, mode="constant")
+        else:
+            out = np.zeros_like(maps)
+            out[..., columns] = ndimage.correlate1d(maps[..., columns], self.kernel_1d, axis=1,
+                                                    mode="constant")
         return ndimage.correlate1d(out, self.kernel_1d, axis=2, mode="constant")
 
     def _mix(self, maps: np.ndarray) -> np.ndarray:
