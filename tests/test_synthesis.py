@@ -106,3 +106,29 @@ def test_shape_mismatches_are_refused():
     with pytest.raises(ValueError, match="non-finite"):
         synthesize_into(np.array([1, np.nan, 1, 1, 1.0]), np.ones((5, 3)), maps, 0, 1,
                         np.random.default_rng(0), out, out.copy())
+
+
+class _Sizes:
+    """An output that keeps only the number of days of each block written to it."""
+
+    def __init__(self, shape) -> None:
+        self.shape, self.blocks = shape, []
+
+    def __setitem__(self, days: slice, block: np.ndarray) -> None:
+        self.blocks.append(block.shape[0])
+
+
+def test_a_year_goes_out_a_chunk_of_days_at_a_time_and_need_not_be_kept():
+    """A large field's year is made chunk by chunk into any writer (here one that keeps
+    nothing): the per-day means are those of the stored maps."""
+    history = np.linspace(30, 150, 50)
+    grid = FieldGrid(40, 30, 10.0, 10.0)
+    noisy, truth, stored = synthesize(history, grid=grid, chunk_days=16)
+    rng = np.random.default_rng(5)
+    maps = basis_maps(grid, BASES)
+    weights = basis_weights(len(history), BASES, 2.0, 22.0, rng)
+    sizes = (_Sizes(noisy.shape), _Sizes(truth.shape))
+    result = synthesize_into(history, weights, maps, 5.0, 3.0, rng, *sizes, chunk_days=16)
+    assert sizes[0].blocks == sizes[1].blocks == [16, 16, 16, 2]
+    np.testing.assert_array_equal(result.noisy_mean_mm, stored.noisy_mean_mm)
+    np.testing.assert_array_equal(result.truth_mean_mm, stored.truth_mean_mm)

@@ -25,11 +25,13 @@ I(A; V \\ A) under a fitted GP kernel's prior, submodular, planned by the lazy g
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 from scipy import ndimage
+from threadpoolctl import ThreadpoolController
 
 from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.problem import Feasibility, Instance, Plan, quietest_first, replay
@@ -476,7 +478,9 @@ class VarianceGains:
                                     window[0].stop - patch[0].start),
                  slice(window[1].start - patch[1].start, window[1].stop - patch[1].start))
         change[inner] = -removed
-        self.potential[(slice(None), *patch)] += self._mix(self._spread(change, inner[2]))
+        spread = self._spread(change, inner[2])
+        with _one_blas_thread():
+            self.potential[(slice(None), *patch)] += self._mix(spread)
         if self._block_max is not None:
             blocks = self.grid.covering(*patch)
             self._block_max[(slice(None), *blocks)] = self.grid.reduce(
@@ -500,6 +504,17 @@ class VarianceGains:
             return gains, no_robot_from_back[:gains.shape[0], :gains.shape[1]]
 
         return choose_by_blocks(bounds, exact, self.grid, np.asarray(self.instance.variance_mm2))
+
+
+@functools.cache
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """A patch's day mixing is a product of a few thousand flops: BLAS threads cost more than
+    they give there (x3 on 2 busy cores), and one thread gives the same bits."""
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 OBJECTIVES: Registry[type] = Registry("deployment objective", {
