@@ -20,8 +20,9 @@ Steps:
               default airframe of params flight, launch outside the field corner)
 
 Baselines in the same run, at `--baseline-side` (300): the forecast with every window at once
-(the former path: peak memory ratio), and the greedy with the former full argmax and, for the
-paper objective, the former (days, rows, cols) running sums (time ratio).
+(the former path: peak memory ratio), and the former greedy (time ratio): the full argmax over
+every candidate each pick, with the paper objective's former (days, rows, cols) running sums
+and variance reduction's former patch update.
 Run: `python bench/scale.py [--sides 100 300 1000] [--baseline-side 300]`.
 """
 
@@ -42,7 +43,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:   # the step processes run this file as a script
     sys.path.insert(0, str(ROOT))
 
-from pasture.planning.objectives import PaperGains, PaperObjective  # noqa: E402 (no torch)
+from pasture.planning.objectives import (  # noqa: E402 (no torch)
+    PaperGains,
+    PaperObjective,
+    VarianceGains,
+)
 
 CELL_M, HORIZON, PER_DAY, DAYS, TEAM = 0.1, 15, 64, 12, 64
 TILE, STRIDE, PAD, WINDOWS_AT_ONCE, MC_SAMPLES, MC_CHUNK = 64, 48, 16, 8, 10, 10
@@ -181,21 +186,28 @@ class Former:
     def state(self, problem):
         if isinstance(self.objective, PaperObjective):
             return FullSumsPaper(self.objective, problem)
-        return FullArgmax(self.objective.state(problem))
+        return FormerVarianceGains(self.objective, problem)
 
 
-class FullArgmax:
-    def __init__(self, state) -> None:
-        self.state = state
+class FormerVarianceGains(VarianceGains):
+    """Each pick's patch spread over all its columns and mixed over days on every BLAS
+    thread, and the argmax over every candidate."""
 
-    def gains(self, feasibility):
-        return self.state.gains(feasibility)
+    choose = None
 
-    def add(self, *pick) -> None:
-        self.state.add(*pick)
-
-    def value(self) -> float:
-        return self.state.value()
+    def add(self, day: int, row: int, col: int, robot: int) -> None:
+        quality = float(self.objective.quality(self.instance.robots.noise_mm[robot]))
+        window, rho = self._rho(day, row, col, quality)
+        region = (slice(None), *window)
+        patch = self._window(row, col, 2 * self.half)
+        change = np.zeros_like(self.variance[(slice(None), *patch)])
+        removed = self.variance[region] * self.remaining[region] * rho
+        self.remaining[region] *= 1.0 - rho
+        inner = (slice(None), slice(window[0].start - patch[0].start,
+                                    window[0].stop - patch[0].start),
+                 slice(window[1].start - patch[1].start, window[1].stop - patch[1].start))
+        change[inner] = -removed
+        self.potential[(slice(None), *patch)] += self._mix(self._spread(change))
 
 
 class FullSumsPaper(PaperGains):
