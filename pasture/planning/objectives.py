@@ -40,7 +40,9 @@ from pasture.registry import Registry
 
 class GainState(Protocol):
     """What the greedy keeps per plan being built: every candidate's exact gain, updated pick
-    by pick (running sums or patches, never a recomputation of f)."""
+    by pick (running sums or patches, never a recomputation of f). A state may also have
+    `choose(feasibility, open_days) -> Choice | None`, the pick `dense_choice` would make
+    found without a pass over every candidate; the greedy then uses it."""
 
     def gains(self, feasibility: Feasibility) -> tuple[np.ndarray, np.ndarray]:
         """(days, rows, cols) gains of every candidate with the best free robot of its day,
@@ -58,17 +60,10 @@ class GainState(Protocol):
         """f of the picks added so far."""
 
 
-class BlockChooser(Protocol):
-    """A gain state that finds the greedy's next pick without a pass over every candidate
-    (optional; `greedy` uses it where a state has it)."""
-
-    def choose(self, feasibility: Feasibility, open_days: np.ndarray) -> Choice | None:
-        """The pick the dense argmax with its tie rule would make over the open days, or None
-        where no open day has a finite gain."""
-
-
 @dataclass(frozen=True)
 class Choice:
+    """The greedy's next pick and its gain."""
+
     flat: int            # index into (days, rows, cols)
     gain: float
     from_back: bool      # the pick's robot is its day's last in order
