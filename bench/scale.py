@@ -14,10 +14,11 @@ Steps:
               default architecture (train.simvp: the plan stage's model; a ConvLSTM is ~10x
               slower a window on 2 CPUs)
   plan        the greedy over side x side x 15 candidates, 768 picks (64 a day on 12 days, a
-              team of 64), for `intermittent` (paper objective) and `intermittent_submodular`
-              (variance reduction, params plan.variance_reduction)
-  route       every robot's tour of each day of the `intermittent` plan (OR-Tools, the
-              default airframe of params flight, launch outside the field corner)
+              team of 8 robots measuring 8 picks each a day), for `intermittent` (paper
+              objective) and `intermittent_submodular` (variance reduction, params
+              plan.variance_reduction)
+  route       every robot's tour of each day of the `intermittent` plan (96 tours of 8 picks:
+              params flight's router and airframe, launch outside the field corner)
 
 Baselines in the same run, at `--baseline-side` (300): the forecast with every window at once
 (the former path: peak memory ratio), and the former greedy (time ratio): the full argmax over
@@ -49,7 +50,7 @@ from pasture.planning.objectives import (  # noqa: E402 (no torch)
     VarianceGains,
 )
 
-CELL_M, HORIZON, PER_DAY, DAYS, TEAM = 0.1, 15, 64, 12, 64
+CELL_M, HORIZON, PER_DAY, DAYS, TEAM = 0.1, 15, 64, 12, 8
 TILE, STRIDE, PAD, WINDOWS_AT_ONCE, MC_SAMPLES, MC_CHUNK = 64, 48, 16, 8, 10, 10
 STEPS = ("synthesis", "forecast", "plan_paper", "plan_submodular", "route")
 
@@ -118,14 +119,15 @@ def forecast_all_windows(side: int, _: Path) -> dict:
 
 
 def instance(side: int):
-    from pasture.planning.problem import Budget, Instance, Robots
+    from pasture.planning.problem import Budget, Instance, Robots, shared_picks
 
     rng = np.random.default_rng(0)
     x = np.linspace(0, 3 * side / 100, side)      # the same relief per metre at every side
     smooth = 1 + 0.5 * np.sin(x)[:, None] * np.cos(2 * x)[None, :]
     variance = np.stack([(5 + t) ** 2 * smooth for t in range(HORIZON)])
     variance *= rng.uniform(0.9, 1.1, variance.shape)
-    robots = Robots(rng.uniform(2, 8, TEAM), rng.uniform(0.5, 1.5, TEAM))
+    robots = Robots(rng.uniform(2, 8, TEAM), rng.uniform(0.5, 1.5, TEAM),
+                    np.full(TEAM, shared_picks(PER_DAY, TEAM)))
     mean = np.broadcast_to(np.float64(150.0), variance.shape)
     return Instance(mean, variance, robots, Budget(PER_DAY, DAYS), CELL_M)
 
@@ -306,12 +308,18 @@ def main() -> None:
                 print(f"{step:16s} side {side:5d}: {result['seconds']:8.2f} s, peak "
                       f"{result['peak_mb']:7.0f} MB (process start {result['start_mb']:.0f} MB)"
                       + (f", greedy {result['greedy_seconds']:.2f} s"
-                         if "greedy_seconds" in result else ""), flush=True)
+                         if "greedy_seconds" in result else "")
+                      + (f", {result['tours']} tours of {result['picks']} picks, "
+                         f"{result['dropped']} dropped" if "tours" in result else ""),
+                      flush=True)
             seconds = [row.get("greedy_seconds", row["seconds"]) for row in rows]
             figures["steps"][step] = {
                 "seconds": [round(value, 3) for value in seconds],
                 "peak_mb": [round(row["peak_mb"], 1) for row in rows],
                 "exponent": exponent(sides, seconds)}
+            if step == "route":
+                figures["steps"][step] |= {key: [row[key] for row in rows]
+                                           for key in ("tours", "dropped")}
             print(f"{step:16s} growth exponent in cells: {figures['steps'][step]['exponent']}")
         if arguments.baseline_side:
             figures["baselines"] = baselines(arguments.baseline_side, Path(folder))
