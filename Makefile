@@ -8,11 +8,11 @@ VENV := $(REPO)/.venv
 export PATH := $(VENV)/bin:$(PATH)
 INSTALLED := $(VENV)/.installed
 
-.PHONY: setup run run-paper test test-fast flow ui-prefect ui-mlflow bench clean
+.PHONY: setup run run-paper test test-fast flow ui-prefect ui-mlflow bench clean constraints
 
 setup: $(INSTALLED)
 
-$(INSTALLED): pyproject.toml tools/bootstrap.sh hermetic.env
+$(INSTALLED): pyproject.toml tools/bootstrap.sh tools/constraints.txt hermetic.env
 	bash tools/bootstrap.sh
 	touch $@
 
@@ -40,6 +40,13 @@ ui-prefect: $(INSTALLED)
 
 ui-mlflow: $(INSTALLED)
 	mlflow ui --host 127.0.0.1 --backend-store-uri "$(MLFLOW_TRACKING_URI)" --default-artifact-root "$(PASTURE_MLFLOW_ARTIFACT_ROOT)"
+
+# Pin every installed package (after changing pyproject.toml): the header stays, the rest is
+# what .venv holds now, less pip, uv and torch (pinned in pyproject.toml, a local CPU wheel).
+constraints: $(INSTALLED)
+	{ sed -n '/^#/p' tools/constraints.txt; uv pip freeze --python $(VENV)/bin/python \
+	    --exclude-editable | grep -vE '^(pip|uv|torch)=='; } > tools/constraints.txt.new
+	mv tools/constraints.txt.new tools/constraints.txt
 
 bench: $(INSTALLED)
 	for script in bench/*.py; do python "$$script"; done

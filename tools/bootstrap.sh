@@ -28,16 +28,17 @@ fi
 # every process compiles torch and mlflow from source where PYTHONDONTWRITEBYTECODE is set,
 # about 10 s a stage.
 # torch==2.13.0 is pinned in pyproject.toml: on this machine its CPU wheel lies in /opt/wheels.
+# tools/constraints.txt pins every other package to the version the pipeline's outputs came from.
 if .venv/bin/python -m pip install -qq "uv==$UV_VERSION"; then   # -qq: errors only
     links=()
     for folder in ${PIP_FIND_LINKS:-} $(.venv/bin/python -m pip config get global.find-links 2>/dev/null); do
         [ -d "$folder" ] && links+=(--find-links "$folder")
     done
     .venv/bin/python -m uv pip install --quiet --compile-bytecode --python .venv/bin/python \
-        "${links[@]}" -e ".[dev]"
+        "${links[@]}" -c tools/constraints.txt -e ".[dev]"
 else
     echo "uv $UV_VERSION is not available: installing with pip (a few minutes)" >&2
-    .venv/bin/python -m pip install --quiet -e ".[dev]"
+    .venv/bin/python -m pip install --quiet -c tools/constraints.txt -e ".[dev]"
 fi
 
 # `source .venv/bin/activate` also brings the hermetic environment (a block kept at its end).
