@@ -19,6 +19,7 @@ import numpy as np
 from pasture.planning.routing import Airframe, get_router, route_day, tour_length
 
 ROBOTS, PICKS_PER_ROBOT, SIDE_M = 8, 8, 100.0
+LONG_TOUR_PICKS, LONG_TOURS = (16, 32, 64), 5
 
 
 def main() -> None:
@@ -52,7 +53,32 @@ def main() -> None:
     for baseline in ("nearest_neighbour", "pyvrp"):
         ratio = figures["ortools"]["seconds_per_day"] / figures[baseline]["seconds_per_day"]
         print(f"ortools takes x{ratio:.2f} the {baseline} time")
+    figures["long_tours"] = long_tours(routers, launch)
     print(json.dumps(figures | {"days": arguments.days}))
+
+
+def long_tours(routers: dict, launch: np.ndarray) -> dict[str, dict[str, float]]:
+    """The two solvers on single tours too long to solve exactly (`LONG_TOURS` random tours of
+    each size): seconds a tour and how often PyVRP's is as short as OR-Tools' or shorter."""
+    figures = {}
+    for size in LONG_TOUR_PICKS:
+        seconds = {"ortools": 0.0, "pyvrp": 0.0}
+        lengths: dict[str, list[float]] = {"ortools": [], "pyvrp": []}
+        for seed in range(LONG_TOURS):
+            picks = np.random.default_rng(seed).uniform(0.0, SIDE_M, (size, 2))
+            for name in seconds:
+                started = time.perf_counter()
+                order = routers[name](picks, launch)
+                seconds[name] += (time.perf_counter() - started) / LONG_TOURS
+                lengths[name].append(tour_length(picks, launch, order))
+        as_short = int(np.sum(np.array(lengths["pyvrp"]) <= np.array(lengths["ortools"]) + 1e-6))
+        figures[str(size)] = {"ortools_s": round(seconds["ortools"], 4),
+                              "pyvrp_s": round(seconds["pyvrp"], 4),
+                              "pyvrp_as_short": as_short}
+        print(f"a tour of {size} picks: ortools {seconds['ortools']:.3f} s, pyvrp "
+              f"{seconds['pyvrp']:.3f} s (x{seconds['ortools'] / seconds['pyvrp']:.1f}); pyvrp "
+              f"as short or shorter on {as_short} of {LONG_TOURS}")
+    return figures
 
 
 if __name__ == "__main__":

@@ -6,8 +6,8 @@ point:
 - `pyvrp` (the default): PyVRP's iterated local search for a fixed number of iterations from a
   fixed seed, so the same picks give the same tour. Chosen over OR-Tools on `bench/routing.py`:
   both found the brute-force optimum of every 8-pick tour tried, PyVRP in a fifth of the time
-  (a day of 64 picks for 8 robots: 0.06 s against 0.30 s), and on single tours of 16 to 64
-  picks it was 6 to 9 times faster and as short or shorter on 13 of 15;
+  or less (a day of 64 picks for 8 robots: 0.03-0.06 s against 0.26-0.30 s), and on single
+  tours of 16 to 64 picks it was 6 to 9 times faster and as short or shorter on 14 of 15;
 - `ortools`: OR-Tools' routing solver (cheapest-arc start, then guided local search for a fixed
   number of solutions);
 - `nearest_neighbour`: always fly to the closest unvisited pick. No solver needed, and never
