@@ -134,6 +134,7 @@ def test_variance_reduction_greedy_keeps_its_bound_against_brute_force(seed, per
 
 @settings(max_examples=8, deadline=None)
 @given(seed=st.integers(0, 10_000))
+@example(seed=289)     # the greedy measures a cell twice with one robot: the optimum may too
 def test_robots_measuring_several_picks_a_day_keep_the_greedy_bound(seed):
     problem = instance(days=2, rows=2, cols=2, per_day=3, deployment_days=1, robots=2, seed=seed,
                        cell_m=0.2, picks_per_day=2)

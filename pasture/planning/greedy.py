@@ -103,7 +103,9 @@ def _lazy_picks(instance: Instance, objective: Objective, state, feasibility: Fe
 
 def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:
     """The best feasible plan by enumeration over the explicit ground set (days x cells x
-    robots): for instances of a few dozen elements only."""
+    robots): for instances of a few dozen elements only. A robot with room for several picks a
+    day may measure one cell twice that day (as two robots may), so elements may repeat up to
+    its picks a day."""
     days, rows, cols = instance.shape
     elements = list(itertools.product(range(days), range(rows), range(cols),
                                       range(len(instance.robots))))
@@ -113,7 +115,7 @@ def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:
     most = budget.per_day * budget.days
     best_plan, best_value = Plan.of([]), objective.value(instance, Plan.of([]))
     for size in range(1, most + 1):
-        for subset in itertools.combinations(elements, size):
+        for subset in itertools.combinations_with_replacement(elements, size):
             day = np.array([e[0] for e in subset])
             per_day = np.bincount(day, minlength=days)
             if per_day.max() > budget.per_day or (per_day > 0).sum() > budget.days:
