@@ -291,13 +291,19 @@ class PaperGains:
             return gains, np.zeros(self.scaled.shape, dtype=bool)
         cheapest, dearest = self._day_weights(feasibility)
         every = (self.day_index[:, None, None], slice(None), slice(None))
-        A, B = self._sums(*every)
+        return self._combine(cheapest, dearest, *self._sums(*every),
+                             self._offset()[:, None, None])
+
+    def _combine(self, cheapest: np.ndarray, dearest: np.ndarray, A: np.ndarray, B: np.ndarray,
+                 offset: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """Gains from the candidates' a with the cheapest and the dearest free robot, their A
+        and B and their day's offset, and where the dearest robot gives more."""
         by_cheapest = cheapest * B
         by_dearest = dearest * B
         gains = np.maximum(by_cheapest, by_dearest)
         gains += A
         gains *= 1.0 / self.k
-        gains += self._offset()[:, None, None]
+        gains += offset
         return gains, by_dearest > by_cheapest
 
     def choose(self, feasibility: Feasibility, open_days: np.ndarray) -> Choice | None:
@@ -325,15 +331,9 @@ class PaperGains:
         bounds[~open_days] = -np.inf
 
         def exact(day: int, rows: slice, cols: slice) -> tuple[np.ndarray, np.ndarray]:
-            A, B = self._sums(day, rows, cols)
             scaled = self.scaled[day, rows, cols]
-            by_cheapest = scaled / front[day] * B
-            by_dearest = scaled / back[day] * B
-            gains = np.maximum(by_cheapest, by_dearest)
-            gains += A
-            gains *= 1.0 / self.k
-            gains += offset[day]
-            return gains, by_dearest > by_cheapest
+            return self._combine(scaled / front[day], scaled / back[day],
+                                 *self._sums(day, rows, cols), offset[day])
 
         return choose_by_blocks(bounds, exact, self.grid, variance)
 

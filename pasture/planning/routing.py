@@ -101,6 +101,14 @@ def exact(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
                     key=lambda order: tour_length(points_m, launch_m, order)))
 
 
+def millimetre_distances(points_m: np.ndarray, launch_m: np.ndarray) -> np.ndarray:
+    """Whole millimetres between the launch (node 0) and the picks (nodes 1..P): the solvers
+    take integer costs."""
+    nodes = np.vstack([launch_m, points_m])
+    return np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=2) * 1000.0
+                   ).astype(np.int64)
+
+
 def ortools(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
     """OR-Tools' routing solver on millimetre-rounded distances, one vehicle from the launch."""
     try:
@@ -110,10 +118,8 @@ def ortools(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
                            "ortools)") from None
     if len(points_m) < 2:
         return list(range(len(points_m)))
-    nodes = np.vstack([launch_m, points_m])
-    distance = np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=2) * 1000.0
-                       ).astype(np.int64)
-    manager = pywrapcp.RoutingIndexManager(len(nodes), 1, 0)
+    distance = millimetre_distances(points_m, launch_m)
+    manager = pywrapcp.RoutingIndexManager(len(distance), 1, 0)
     model = pywrapcp.RoutingModel(manager)
 
     def cost(from_index: int, to_index: int) -> int:
@@ -148,10 +154,9 @@ def pyvrp(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
                            "pyvrp)") from None
     if len(points_m) < 2:
         return list(range(len(points_m)))
-    nodes = np.vstack([launch_m, points_m])
-    distance = np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=2) * 1000.0
-                       ).astype(np.int64)
+    distance = millimetre_distances(points_m, launch_m)
     model = Model()
+    nodes = np.vstack([launch_m, points_m])
     locations = [model.add_location(x=float(x), y=float(y)) for x, y in nodes]
     model.add_depot(locations[0])
     for location in locations[1:]:

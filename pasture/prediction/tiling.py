@@ -52,7 +52,8 @@ class Tiling:
         return [(r, c) for r in _positions(padded_r, self.tile, self.stride, self.pad + rows)
                 for c in _positions(padded_c, self.tile, self.stride, self.pad + cols)]
 
-    def _pad(self, maps: torch.Tensor) -> torch.Tensor:
+    def padded(self, maps: torch.Tensor) -> torch.Tensor:
+        """The reflect-padded map the windows are cut from (`windows` takes it)."""
         if not self.pad:
             return maps
         shape = maps.shape
@@ -72,11 +73,7 @@ class Tiling:
     def split(self, maps: torch.Tensor) -> torch.Tensor:
         """(B, ..., M, N) to windows (B * W, ..., tile, tile), window index fastest."""
         rows, cols = maps.shape[-2:]
-        return self.windows(self._pad(maps), self.layout(rows, cols))
-
-    def padded(self, maps: torch.Tensor) -> torch.Tensor:
-        """The reflect-padded map the windows are cut from (`windows` takes it)."""
-        return self._pad(maps)
+        return self.windows(self.padded(maps), self.layout(rows, cols))
 
     def blend(self, mean: torch.Tensor, variance: torch.Tensor | None, rows: int,
               cols: int) -> tuple[torch.Tensor, torch.Tensor | None]:
