@@ -8,7 +8,7 @@ VENV := $(REPO)/.venv
 export PATH := $(VENV)/bin:$(PATH)
 INSTALLED := $(VENV)/.installed
 
-.PHONY: setup run run-paper test test-fast flow ui-prefect ui-mlflow bench clean constraints
+.PHONY: setup run run-paper test test-fast flow ui-prefect ui-mlflow bench clean constraints deps
 
 setup: $(INSTALLED)
 
@@ -47,6 +47,10 @@ constraints: $(INSTALLED)
 	{ sed -n '/^#/p' tools/constraints.txt; uv pip freeze --python $(VENV)/bin/python \
 	    --exclude-editable | grep -vE '^(pip|uv|torch)=='; } > tools/constraints.txt.new
 	mv tools/constraints.txt.new tools/constraints.txt
+
+# Rewrite each dvc.yaml stage's code deps from its imports (after adding or moving a module).
+deps: $(INSTALLED)
+	python tools/dvc_deps.py
 
 bench: $(INSTALLED)
 	for script in bench/*.py; do python "$$script"; done

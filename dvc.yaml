@@ -1,15 +1,16 @@
 # The pipeline DAG. `dvc repro` runs it; flows/pipeline.py runs the same stages as Prefect tasks.
 #
-# Code deps: every project module a stage's entry point imports, transitively (checked by
-# tests/test_architecture.py). Each stage validates the whole params.yaml, whose method names
-# come from the domain's registries, so every stage depends on the domain package `pasture`.
+# Code deps: exactly the project files a stage's entry point runs, read from its imports (the
+# registry getters' methods included); `make deps` writes them and tests/test_architecture.py
+# checks them, so an edit reruns only the stages that run the edited file. The params schema
+# reads method names from the light tables of pasture/registry.py, so validating params.yaml
+# makes no stage depend on domain code it does not run.
 # Data deps and outs are the paths of adapters/catalog.py; folders users choose are params.
 stages:
   weather:
     cmd: python -m stages.weather
     deps:
       - ${weather.input_dir}
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
@@ -17,6 +18,14 @@ stages:
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/lingra_parameters.py
+      - pasture/history/weather.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/weather.py
     params:
@@ -34,16 +43,26 @@ stages:
     deps:
       - data/interim/weather.parquet
       - data/raw/apsim
-      - pasture
       - adapters/__init__.py
       - adapters/apsim.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/params.py
       - adapters/pcse.py
+      - adapters/settings/__init__.py
+      - adapters/settings/growth.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/growth.py
+      - pasture/history/lingra.py
+      - pasture/history/lingra_parameters.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/growth.py
     params:
@@ -60,15 +79,24 @@ stages:
     cmd: python -m stages.height
     deps:
       - data/interim/yield.parquet
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/figures.py
       - adapters/params.py
+      - adapters/settings/__init__.py
+      - adapters/settings/height.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/height.py
+      - pasture/history/lingra_parameters.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/height.py
     params:
@@ -95,14 +123,26 @@ stages:
     deps:
       - data/interim/yield.parquet
       - data/processed/height.parquet
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/params.py
+      - adapters/settings/__init__.py
+      - adapters/settings/height.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/ensemble.py
+      - pasture/history/height.py
+      - pasture/history/lingra_parameters.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/crop_ensemble.py
     params:
@@ -119,7 +159,6 @@ stages:
     cmd: python -m stages.synthesize
     deps:
       - data/processed/height.parquet
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
@@ -128,6 +167,16 @@ stages:
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/lingra_parameters.py
+      - pasture/registry.py
+      - pasture/synthesis/__init__.py
+      - pasture/synthesis/gmm.py
+      - pasture/synthesis/gp.py
       - stages/__init__.py
       - stages/synthesize.py
     params:
@@ -151,17 +200,37 @@ stages:
     deps:
       - data/processed/heightmaps
       - data/interim/yield.parquet
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
-      - adapters/forecaster_pyfunc.py
-      - adapters/model_store.py
       - adapters/model_registry.py
+      - adapters/model_store.py
       - adapters/params.py
+      - adapters/settings/__init__.py
+      - adapters/settings/height.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/ensemble.py
+      - pasture/history/height.py
+      - pasture/history/lingra_parameters.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/convlstm.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/models.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/simvp.py
+      - pasture/prediction/tiling.py
+      - pasture/prediction/training.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/train.py
     params:
@@ -189,15 +258,36 @@ stages:
     cmd: python -m stages.gp_fit
     deps:
       - data/processed/heightmaps
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
-      - adapters/model_store.py
+      - adapters/gp_store.py
       - adapters/params.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/evaluation/__init__.py
+      - pasture/evaluation/forecasts.py
+      - pasture/evaluation/metrics.py
+      - pasture/gp/__init__.py
+      - pasture/gp/forecast.py
+      - pasture/gp/kernels.py
+      - pasture/gp/priors.py
+      - pasture/gp/regression.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/lingra_parameters.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/baselines.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/tiling.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/gp_fit.py
     params:
@@ -225,19 +315,47 @@ stages:
       - data/processed/crop_ensemble.parquet
       - data/models
       - data/gp/fits
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/fanout.py
       - adapters/figures.py
-      - adapters/model_store.py
+      - adapters/forecast_jobs.py
+      - adapters/gp_store.py
       - adapters/model_registry.py
+      - adapters/model_store.py
       - adapters/params.py
       - adapters/runner.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/evaluation/__init__.py
+      - pasture/evaluation/bootstrap.py
+      - pasture/evaluation/forecasts.py
+      - pasture/evaluation/metrics.py
+      - pasture/gp/__init__.py
+      - pasture/gp/forecast.py
+      - pasture/gp/kernels.py
+      - pasture/gp/priors.py
+      - pasture/gp/regression.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/lingra_parameters.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/baselines.py
+      - pasture/prediction/calibration.py
+      - pasture/prediction/convlstm.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/models.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/simvp.py
+      - pasture/prediction/tiling.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/evaluate.py
     params:
@@ -275,7 +393,6 @@ stages:
     cmd: python -m stages.lidar
     deps:
       - data/processed/heightmaps
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
@@ -285,6 +402,17 @@ stages:
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/lingra_parameters.py
+      - pasture/perception/__init__.py
+      - pasture/perception/lidar.py
+      - pasture/perception/pasture.py
+      - pasture/perception/simulation.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/lidar.py
     params:
@@ -300,7 +428,6 @@ stages:
       - ${perceive.input_dir}
       - data/processed/heightmaps
       - data/models
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
@@ -310,9 +437,41 @@ stages:
       - adapters/params.py
       - adapters/pointclouds.py
       - adapters/quiet.py
+      - adapters/settings/__init__.py
+      - adapters/settings/perception.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/evaluation/__init__.py
+      - pasture/evaluation/forecasts.py
+      - pasture/evaluation/metrics.py
+      - pasture/gp/__init__.py
+      - pasture/gp/forecast.py
+      - pasture/gp/kernels.py
+      - pasture/gp/priors.py
+      - pasture/gp/regression.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/lingra_parameters.py
+      - pasture/perception/__init__.py
+      - pasture/perception/flight.py
+      - pasture/perception/placement.py
+      - pasture/perception/processing.py
+      - pasture/perception/quality.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/baselines.py
+      - pasture/prediction/convlstm.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/models.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/simvp.py
+      - pasture/prediction/tiling.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/perceive.py
     params:
@@ -336,19 +495,57 @@ stages:
       - data/processed/heightmaps
       - data/models
       - metrics/evaluate.json
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/fanout.py
       - adapters/figures.py
+      - adapters/forecast_jobs.py
+      - adapters/gp_store.py
       - adapters/model_store.py
       - adapters/params.py
       - adapters/runner.py
+      - adapters/settings/__init__.py
+      - adapters/settings/planning.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
       - adapters/trials.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/evaluation/__init__.py
+      - pasture/evaluation/forecasts.py
+      - pasture/evaluation/metrics.py
+      - pasture/gp/__init__.py
+      - pasture/gp/forecast.py
+      - pasture/gp/kernels.py
+      - pasture/gp/priors.py
+      - pasture/gp/regression.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/lingra_parameters.py
+      - pasture/planning/__init__.py
+      - pasture/planning/comparison.py
+      - pasture/planning/greedy.py
+      - pasture/planning/mutual_information.py
+      - pasture/planning/objectives.py
+      - pasture/planning/policies.py
+      - pasture/planning/problem.py
+      - pasture/planning/routing.py
+      - pasture/planning/trials.py
+      - pasture/planning/update.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/baselines.py
+      - pasture/prediction/convlstm.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/models.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/simvp.py
+      - pasture/prediction/tiling.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/plan.py
     params:
@@ -378,18 +575,59 @@ stages:
       - data/models
       - data/gp/fits
       - metrics/evaluate.json
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/fanout.py
       - adapters/figures.py
+      - adapters/forecast_jobs.py
+      - adapters/gp_store.py
       - adapters/model_store.py
       - adapters/params.py
       - adapters/runner.py
+      - adapters/settings/__init__.py
+      - adapters/settings/planning.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - adapters/trials.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/evaluation/__init__.py
+      - pasture/evaluation/forecasts.py
+      - pasture/evaluation/metrics.py
+      - pasture/gp/__init__.py
+      - pasture/gp/forecast.py
+      - pasture/gp/kernels.py
+      - pasture/gp/priors.py
+      - pasture/gp/regression.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/lingra_parameters.py
+      - pasture/planning/__init__.py
+      - pasture/planning/comparison.py
+      - pasture/planning/greedy.py
+      - pasture/planning/mi_check.py
+      - pasture/planning/mutual_information.py
+      - pasture/planning/objectives.py
+      - pasture/planning/pipelines.py
+      - pasture/planning/policies.py
+      - pasture/planning/problem.py
+      - pasture/planning/routing.py
+      - pasture/planning/trials.py
+      - pasture/planning/update.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/baselines.py
+      - pasture/prediction/convlstm.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/models.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/simvp.py
+      - pasture/prediction/tiling.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/gp.py
     params:
@@ -424,16 +662,55 @@ stages:
       - data/models
       - metrics/evaluate.json
       - metrics/perception.json
-      - pasture
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
       - adapters/figures.py
       - adapters/model_store.py
       - adapters/params.py
+      - adapters/settings/__init__.py
+      - adapters/settings/perception.py
+      - adapters/settings/planning.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/days.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/gp/kernels.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/crop_prior.py
+      - pasture/history/lingra_parameters.py
+      - pasture/monitoring/__init__.py
+      - pasture/monitoring/nowcast.py
+      - pasture/monitoring/season.py
+      - pasture/perception/__init__.py
+      - pasture/perception/flight.py
+      - pasture/perception/lidar.py
+      - pasture/perception/pasture.py
+      - pasture/perception/placement.py
+      - pasture/perception/processing.py
+      - pasture/perception/quality.py
+      - pasture/perception/simulation.py
+      - pasture/planning/__init__.py
+      - pasture/planning/greedy.py
+      - pasture/planning/mutual_information.py
+      - pasture/planning/objectives.py
+      - pasture/planning/policies.py
+      - pasture/planning/problem.py
+      - pasture/planning/routing.py
+      - pasture/planning/update.py
+      - pasture/prediction/__init__.py
+      - pasture/prediction/convlstm.py
+      - pasture/prediction/layers.py
+      - pasture/prediction/mc_dropout.py
+      - pasture/prediction/models.py
+      - pasture/prediction/sequences.py
+      - pasture/prediction/simvp.py
+      - pasture/prediction/tiling.py
+      - pasture/registry.py
       - stages/__init__.py
       - stages/season.py
     params:

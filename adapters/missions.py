@@ -136,13 +136,15 @@ def write_plan_files(table: pd.DataFrame, folder: Path, properties: dict[str, ob
         table.to_csv(out / "plan.csv", index=False, float_format="%.8f")
         if mapped:
             write_json({"type": "FeatureCollection", "properties": properties,
-                        "features": plan_features(table, lonlat)}, out / "plan.geojson")
+                        "features": plan_features(table, lonlat)}, out / "plan.geojson",
+                       digits=None)
         else:
             write_json({"type": "FeatureCollection",
                         "properties": {"coordinates": "field metres from the plot corner (x "
                                        "along rows, y along columns), not WGS 84: the field "
                                        "has no CRS", **properties},
-                        "features": plan_features(table, local)}, out / "plan.local.json")
+                        "features": plan_features(table, local)}, out / "plan.local.json",
+                       digits=None)
         mean, std, dates = forecast
         for name, maps in (("forecast_mean.tif", mean), ("forecast_std.tif", std)):
             write_geotiff(out / name, maps, grid, georeference, dates)

@@ -6,35 +6,36 @@ the key and what is allowed.
 
 params.yaml is the default profile and the one source of every value it sets: the schema says
 what is allowed, and gives defaults only where params.yaml has no place for a value (the
-`vlp16` sensor's settings, the optional tiling). Method names are those of the domain's
-registries; domain configs are built from these sections (`build_*` methods).
+`vlp16` sensor's settings, the optional tiling). Method names are read from the domain's light
+name tables (`pasture.registry`): this module imports no domain mathematics, so every stage can
+validate the whole file without depending on code it does not run. Domain configs are built
+from these sections by `adapters.settings`.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Literal, get_args
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from adapters.catalog import PARAMS_FILE
-from pasture.history.height import HEIGHT_RELATIONS, HeightRelation
-from pasture.history.lingra import MODEL_CLASSES, LingraSetup, Management
-from pasture.history.weather import Repair
-from pasture.perception.processing import GROUND_FITS
-from pasture.perception.quality import QualityGates
 from pasture.gp import MIN_POINTS
-from pasture.gp.kernels import KERNELS, get_kernel
-from pasture.gp.priors import PRIORS
-from pasture.planning.objectives import Objective, get_objective
-from pasture.planning.policies import POLICIES, get_policy
-from pasture.planning.routing import ROUTERS, Airframe
-from pasture.monitoring.season import SCHEDULES
-from pasture.prediction.registry import MODELS
-
-if TYPE_CHECKING:  # the trials run models (torch); only the plan's stages build their settings
-    from pasture.planning.trials import TrialSettings
+from pasture.history import lingra_parameters
+from pasture.registry import (
+    GROUND_FITS,
+    HEIGHT_RELATIONS,
+    KERNELS,
+    MODELS,
+    POLICIES,
+    POLICY_OBJECTIVES,
+    PRIORS,
+    ROUTERS,
+    SCHEDULES,
+    STATIONARY_SHAPES,
+    WEATHER_REPAIRS,
+)
 
 ModelName = Literal[MODELS.names()]
 PolicyName = Literal[POLICIES.names()]
@@ -44,7 +45,7 @@ KernelName = Literal[KERNELS.names()]
 PriorName = Literal[PRIORS.names()]
 GroundFitName = Literal[GROUND_FITS.names()]
 HeightRelationName = Literal[HEIGHT_RELATIONS.names()]
-ProductionLevel = Literal[tuple(MODEL_CLASSES)]
+ProductionLevel = Literal[tuple(lingra_parameters.MODEL_CLASSES)]
 MonthDay = Annotated[str, Field(pattern=r"^(0[1-9]|1[0-2])-(0[1-9]|[12][0-9]|3[01])$")]
 
 
@@ -59,7 +60,7 @@ class WeatherParams(Section):
     input_dir: str
     gap_fill: Literal["none", "linear"]
     max_gap_days: int = Field(ge=0, le=31)
-    repair: Literal[get_args(Repair)]
+    repair: Literal[WEATHER_REPAIRS]
     first_year: int | None = Field(ge=1800, le=2200)
     last_year: int | None = Field(ge=1800, le=2200)
 
@@ -98,12 +99,11 @@ class LingraParams(Section):
     @model_validator(mode="after")
     def _known_model_parameters(self) -> LingraParams:
         # pcse silently ignores parameters it does not know: a typo would change nothing.
-        from pasture.history import lingra
-
+        defaults = lingra_parameters
         known = {
-            "crop": {**lingra.DEFAULT_CROP, **lingra.DEFAULT_CROP_NITROGEN},
-            "soil": lingra.DEFAULT_SOIL,
-            "site": {**lingra.DEFAULT_SITE, **lingra.DEFAULT_SITE_NITROGEN},
+            "crop": {**defaults.DEFAULT_CROP, **defaults.DEFAULT_CROP_NITROGEN},
+            "soil": defaults.DEFAULT_SOIL,
+            "site": {**defaults.DEFAULT_SITE, **defaults.DEFAULT_SITE_NITROGEN},
         }
         for group, names in known.items():
             unknown = sorted(set(getattr(self, group)) - set(names))
@@ -113,22 +113,6 @@ class LingraParams(Section):
                     f"known: {sorted(names)}"
                 )
         return self
-
-    def build_setup(self) -> LingraSetup:
-        def month_days(dates: list[str]) -> tuple[tuple[int, int], ...]:
-            return tuple((int(text[:2]), int(text[3:])) for text in dates)
-
-        return LingraSetup(
-            production_level=self.production_level, crop=dict(self.crop),
-            soil=dict(self.soil), site=dict(self.site),
-            management=Management(
-                mowing_dates=month_days(self.mowing.dates),
-                residual_kg_ha=self.mowing.residual_kg_ha,
-                nitrogen_dates=month_days(self.nitrogen.dates),
-                nitrogen_kg_ha=self.nitrogen.amount_kg_ha,
-                nitrogen_recovery=self.nitrogen.recovery),
-            wind_m_s=self.wind_m_s, elevation_m=self.elevation_m, angstrom_a=self.angstrom_a,
-            angstrom_b=self.angstrom_b, co2_ppm=self.co2_ppm)
 
 
 class ApsimColumns(Section):
@@ -201,10 +185,6 @@ class HeightParams(Section):
                 "relation 'linear' needs height.linear: {slope_kg_ha_per_mm, intercept_kg_ha}"
             )
         return self
-
-    def build_relation(self) -> HeightRelation:
-        """The chosen height relation with its coefficients."""
-        return HEIGHT_RELATIONS.get(self.relation)(**getattr(self, self.relation).model_dump())
 
 
 # --- synthesize ---------------------------------------------------------------------------------
@@ -460,9 +440,6 @@ class QualityParams(Section):
     min_occupied_share: float = Field(ge=0, le=1)
     max_ground_residual_mm: float = Field(gt=0)
 
-    def build(self) -> QualityGates:
-        return QualityGates(**self.model_dump())
-
 
 class PerceiveParams(Section):
     input_dir: str
@@ -553,9 +530,6 @@ class FlightParams(Section):
     launch_points: str | None = Field(description="GeoJSON of launch Points (WGS 84; a "
                                       "`robot` property: that robot's) over launch_m")
 
-    def airframe(self) -> Airframe:
-        return Airframe(self.speed_m_s, self.hover_s, self.battery_s, self.launch_m)
-
 
 class PlanParams(Section):
     model: ModelName
@@ -576,34 +550,35 @@ class PlanParams(Section):
     @classmethod
     def _objectives_configured(cls, policies: list[str]) -> list[str]:
         for name in policies:
-            if get_policy(name).objective not in PLAN_OBJECTIVES:
-                raise ValueError(f"policy {name!r} plans on {get_policy(name).objective!r}, "
+            if POLICY_OBJECTIVES[name] not in PLAN_OBJECTIVES:
+                raise ValueError(f"policy {name!r} plans on {POLICY_OBJECTIVES[name]!r}, "
                                  "which needs a fitted GP: the `gp` stage runs it "
                                  "(gp.comparison.placements)")
         return policies
 
-    def build_objectives(self, w1: float) -> dict[str, Objective]:
-        """The objectives configured by this section, with waiting weight `w1`."""
-        sections = {"paper": self.paper.model_dump(exclude={"w1"}) | {"w1": w1},
-                    "variance_reduction": self.variance_reduction.model_dump()}
-        return {name: get_objective(name)(**values) for name, values in sections.items()}
-
-    def build_trial_settings(self, spread_scale: tuple[float, ...],
-                             w1s: list[float] | None = None) -> TrialSettings:
-        """The trials' settings, scored for each of `w1s` (default: every `paper.w1`)."""
-        from pasture.planning.trials import Assimilation, TrialSettings
-
-        return TrialSettings(
-            delta=self.delta, mc_samples=self.mc_samples, spread_scale=spread_scale,
-            noise_mm=tuple(self.robots.noise_mm), cost=tuple(self.robots.cost),
-            policies=tuple(self.policies),
-            objectives={w1: self.build_objectives(w1) for w1 in (w1s or self.paper.w1)},
-            assimilation=Assimilation(self.update.footprint_cells, self.update.length_m,
-                                      self.update.tau_days),
-            leads=self.update.leads)
-
 
 # --- Gaussian process + mutual information ------------------------------------------------------
+StationaryShape = Literal[STATIONARY_SHAPES]
+MaternShape = Literal[tuple(shape for shape in STATIONARY_SHAPES if shape.startswith("matern"))]
+
+
+class PaperKernelOptions(Section):
+    """The paper's SE(x, y) + linear(t) + noise takes no options."""
+
+
+class ProductKernelOptions(Section):
+    """s k(x) k(y) Matern(t) + noise: the shapes of its factors (unset: the kernel's own)."""
+
+    spatial: StationaryShape | None = None
+    temporal: MaternShape | None = None
+
+
+#: Each kernel's options, checked here without building the kernel (its keyword arguments: a
+#: test compares them with the kernel functions' signatures).
+KERNEL_OPTIONS: dict[str, type[Section]] = {"paper": PaperKernelOptions,
+                                           "product": ProductKernelOptions}
+
+
 class GPFitParams(Section):
     forecasts: int = Field(ge=1, description="validation windows the fit sums over")
     max_iterations: int = Field(ge=1)
@@ -635,12 +610,13 @@ class GPParams(Section):
 
     @field_validator("kernels")
     @classmethod
-    def _buildable(cls, kernels: dict[str, dict[str, str]]) -> dict[str, dict[str, str]]:
+    def _known_options(cls, kernels: dict[str, dict[str, str]]) -> dict[str, dict[str, str]]:
         for name, options in kernels.items():
             try:
-                get_kernel(name, **options)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"kernel {name!r} with options {options}: {exc}") from None
+                KERNEL_OPTIONS[name].model_validate(options)
+            except ValidationError as exc:
+                problems = "; ".join(_describe(error) for error in exc.errors())
+                raise ValueError(f"kernel {name!r} with options {options}: {problems}") from None
         return kernels
 
     @model_validator(mode="after")

@@ -115,29 +115,50 @@ def parquet_metadata(path: Path) -> dict[str, object]:
     return json.loads(metadata.get(b"pasture", b"{}"))
 
 
-def json_safe(data: object) -> object:
-    """`data` with every NaN or infinite float as None: JSON has no NaN, and a metrics file
-    with one is not JSON (DVC, browsers and `json.loads` in other languages refuse it)."""
+#: Significant digits of every float in the tracked metrics and series (git holds them): a
+#: relative 1e-6 is far below any difference a comparison reports and far above the 1e-14 by
+#: which another CPU's summation order moves a result, so that noise never reaches git.
+TRACKED_DIGITS = 6
+
+
+def significant(value: float, digits: int) -> float:
+    """`value` rounded to `digits` significant digits (the shortest float that prints so)."""
+    return float(f"{value:.{digits}g}")
+
+
+def json_safe(data: object, digits: int | None = None) -> object:
+    """`data` with every NaN or infinite float as None (JSON has no NaN, and a metrics file
+    with one is not JSON: DVC, browsers and `json.loads` in other languages refuse it), and
+    every other float to `digits` significant digits (None: as computed)."""
     if isinstance(data, float | np.floating):
-        return float(data) if np.isfinite(data) else None
+        if not np.isfinite(data):
+            return None
+        return float(data) if digits is None else significant(float(data), digits)
     if isinstance(data, dict):
-        return {key: json_safe(value) for key, value in data.items()}
+        return {key: json_safe(value, digits) for key, value in data.items()}
     if isinstance(data, list | tuple):
-        return [json_safe(value) for value in data]
+        return [json_safe(value, digits) for value in data]
     return data
 
 
-def write_json(data: object, path: Path) -> None:
-    """Indented, sorted JSON; non-finite numbers become null (`json_safe`)."""
-    path.write_text(json.dumps(json_safe(data), indent=2, sort_keys=True, allow_nan=False)
-                    + "\n")
+def write_json(data: object, path: Path, digits: int | None = TRACKED_DIGITS) -> None:
+    """Indented, sorted JSON; non-finite numbers become null, floats `digits` significant
+    (`json_safe`; None for data that needs every digit, such as coordinates)."""
+    path.write_text(json.dumps(json_safe(data, digits), indent=2, sort_keys=True,
+                               allow_nan=False) + "\n")
 
 
 def write_csv(path: Path, columns: dict[str, object]) -> None:
-    """Equal-length columns as CSV, numbers written as Python prints them (a `dvc plots` source)."""
+    """Equal-length columns as CSV (a `dvc plots` source), floats to `TRACKED_DIGITS`
+    significant digits."""
+    def text(value: object) -> str:
+        if isinstance(value, float | np.floating) and np.isfinite(value):
+            return repr(significant(float(value), TRACKED_DIGITS))
+        return str(value)
+
     names = list(columns)
     rows = zip(*(columns[name] for name in names), strict=True)
-    path.write_text("\n".join([",".join(names), *(",".join(map(str, row)) for row in rows)])
+    path.write_text("\n".join([",".join(names), *(",".join(map(text, row)) for row in rows)])
                     + "\n")
 
 

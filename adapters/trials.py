@@ -9,11 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from adapters.model_store import worker_world
-from adapters.params import Params
+from adapters.forecast_jobs import worker_world
+from adapters.params import Params, PlanParams
+from adapters.settings.planning import build_objectives
 from adapters.tables import Heightmaps
 from pasture.errors import InputError
 from pasture.planning.trials import (
+    Assimilation,
     TrialDraw,
     TrialResult,
     TrialSettings,
@@ -21,6 +23,19 @@ from pasture.planning.trials import (
     monte_carlo_trial,
 )
 from pasture.prediction.sequences import window_starts
+
+
+def build_trial_settings(section: PlanParams, spread_scale: tuple[float, ...],
+                   w1s: list[float] | None = None) -> TrialSettings:
+    """The trials' settings, scored for each of `w1s` (default: every `paper.w1`)."""
+    return TrialSettings(
+        delta=section.delta, mc_samples=section.mc_samples, spread_scale=spread_scale,
+        noise_mm=tuple(section.robots.noise_mm), cost=tuple(section.robots.cost),
+        policies=tuple(section.policies),
+        objectives={w1: build_objectives(section, w1) for w1 in (w1s or section.paper.w1)},
+        assimilation=Assimilation(section.update.footprint_cells, section.update.length_m,
+                                  section.update.tau_days),
+        leads=section.update.leads)
 
 
 @dataclass(frozen=True)
@@ -56,11 +71,11 @@ def plan_jobs(params: Params, maps: Heightmaps, model: Path, heightmaps: Path,
     if max(settings.budget.days[1], *settings.budget_curve.days) > alpha:
         raise InputError("params.yaml", f"plan.budget.days and plan.budget_curve.days must "
                          f"not exceed the horizon of {alpha} days")
-    trial_settings = settings.build_trial_settings(scale)
-    curve_settings = settings.build_trial_settings(scale, settings.paper.w1[:1])
+    jobs_settings = build_trial_settings(settings, scale)
+    curve_settings = build_trial_settings(settings, scale, settings.paper.w1[:1])
     draws = draw_trials(settings.trials, starts, tuple(settings.budget.days),
                         settings.budget.per_day, settings.seed)
-    jobs = [TrialJob(d, trial_settings, model, heightmaps, keep_maps=d.index == 0)
+    jobs = [TrialJob(d, jobs_settings, model, heightmaps, keep_maps=d.index == 0)
             for d in draws]
     return jobs + [
         TrialJob(TrialDraw(d.index, d.start, days, settings.budget_curve.per_day, d.seed),

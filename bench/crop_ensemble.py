@@ -28,9 +28,12 @@ from adapters import catalog
 from adapters.params import load_params
 from adapters.pcse import load_pcse
 from adapters.tables import parquet_metadata
+from adapters.settings.height import build_height_relation
+from adapters.settings.growth import build_lingra_setup
 from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.history.lingra import simulate_site
-from pasture.prediction.sequences import FeatureEncoder, calendar_days
+from pasture.days import calendar_days
+from pasture.prediction.sequences import FeatureEncoder
 
 
 def main() -> None:
@@ -45,7 +48,7 @@ def main() -> None:
     first_years = sorted(site_weather["year"].unique())[:arguments.years]
     load_pcse(Path(os.environ["PASTURE_PCSE_HOME"]))
     facts = parquet_metadata(catalog.WEATHER)["sites"][site]
-    setup = params.growth.lingra.build_setup()
+    setup = build_lingra_setup(params.growth.lingra)
     sample = site_weather[site_weather["year"].isin(first_years)].reset_index(drop=True)
     started = time.perf_counter()
     simulate_site(sample, site, facts["latitude"], float(facts["longitude"] or "nan"), setup)
@@ -54,7 +57,7 @@ def main() -> None:
     site_yields = yields[yields["site"] == site]
     leads = params.sequences.alpha * max(params.sequences.deltas)
     config = params.height
-    relation = config.build_relation()
+    relation = build_height_relation(config)
     bandwidth = params.crop_ensemble.soil_water_bandwidth
     seconds = {}
     for name, width in (("weighted", bandwidth), ("equal", None)):

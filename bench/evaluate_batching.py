@@ -16,7 +16,8 @@ import torch
 
 from adapters.params import load_params
 from pasture.prediction.mc_dropout import forecast_field
-from pasture.prediction.registry import MODELS, SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.registry import MODELS
 
 
 def per_forecast(model, inputs, future, batch: int, samples: int, chunk: int) -> float:

@@ -18,7 +18,8 @@ import torch
 
 from adapters import catalog
 from adapters.fanout import stream_items
-from adapters.model_store import ForecastJob, run_forecast_job, single_torch_thread
+from adapters.forecast_jobs import ForecastJob, run_forecast_job
+from adapters.model_store import single_torch_thread
 from adapters.params import load_params
 from adapters.tables import open_heightmaps
 from pasture.prediction.sequences import sequence_starts

@@ -20,9 +20,10 @@ import numpy as np
 from adapters.fanout import map_items
 from adapters.params import load_params
 from adapters.pointclouds import BoundedReader
+from adapters.settings.perception import build_quality_gates
 from pasture.grid import FieldGrid
 from pasture.perception.flight import process_flight
-from pasture.perception.lidar import get_sensor
+from pasture.registry import get_sensor
 from pasture.perception.placement import PlotFrame
 from pasture.perception.simulation import SimulatedPasture
 from stages.lidar import FlightJob, fly_and_write
@@ -58,7 +59,7 @@ def main() -> None:
               f"{seconds[1]:.1f} s, {arguments.workers} workers {seconds[arguments.workers]:.1f} s"
               f" (ratio {seconds[1] / seconds[arguments.workers]:.2f})")
         paths = sorted(folder.glob("*.laz"))
-        gates = perceive.quality.build()
+        gates = build_quality_gates(perceive.quality)
         statistics = {s if s == "max" else f"p{float(s):g}": s if s == "max" else float(s)
                       for s in perceive.statistics}
 

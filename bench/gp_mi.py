@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from pasture.gp import regression
-from pasture.gp.kernels import get_kernel
+from pasture.registry import get_kernel
 from pasture.gp.regression import Points, Posterior, fit_hyperparameters
 from pasture.planning.greedy import greedy
 from pasture.planning.mutual_information import MutualInformation

@@ -20,11 +20,11 @@ from pathlib import Path
 import torch
 
 from pasture.prediction.mc_dropout import forecast_field, naive_mc_forecast
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.tiling import Tiling
 from adapters.params import load_params
 from adapters.profiles import load_profile
-from pasture.prediction.registry import MODELS
+from pasture.registry import MODELS
 
 PAPER_PROFILE = Path("profiles/paper.yaml")
 

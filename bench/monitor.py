@@ -31,12 +31,13 @@ from adapters.monitor_store import MonitorStore
 from adapters.params import load_params
 from adapters.pointclouds import read_cloud, write_cloud
 from adapters.tracking import configure_tracking
+from adapters.settings.perception import build_quality_gates
 from flows.monitor import STEPS, MonitorRun
 from pasture.perception.flight import process_flight
-from pasture.perception.lidar import get_sensor
+from pasture.registry import get_sensor
 from pasture.perception.placement import PlotFrame
 from pasture.perception.simulation import SimulatedPasture
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 
 FIRST = datetime.date(2020, 6, 1)
@@ -116,7 +117,7 @@ def main() -> None:
     for path in paths:                      # the batch way: every flight again each morning
         cloud = read_cloud(path, settings.max_las_scale_m, settings.max_points)
         process_flight(cloud.points, PlotFrame(0.0, 0.0, 0.0), run.grid, {"p99.5": 99.5},
-                       settings.quality.build(), fit=settings.fit,
+                       build_quality_gates(settings.quality), fit=settings.fit,
                        crop_margin_m=settings.crop_margin_m, ground_sigmas=settings.ground_sigmas)
     batch = time.perf_counter() - started + seconds["forecast"]
     for step, value in seconds.items():

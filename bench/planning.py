@@ -15,7 +15,7 @@ import numpy as np
 
 from pasture.planning.greedy import greedy
 from pasture.planning.objectives import PaperObjective, VarianceReduction
-from pasture.planning.policies import get_policy
+from pasture.registry import get_policy
 from pasture.planning.problem import Budget, Instance, Robots
 
 

@@ -29,8 +29,9 @@ from adapters.model_store import load_trained, save_trained
 from adapters.params import load_params
 from adapters.tracking import configure_tracking
 from pasture.evaluation.forecasts import forecast_from_inputs
-from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import CropPrior, FeatureEncoder
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.history.crop_prior import CropPrior
+from pasture.prediction.sequences import FeatureEncoder
 
 
 def timed(function):

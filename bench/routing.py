@@ -16,7 +16,9 @@ import time
 
 import numpy as np
 
-from pasture.planning.routing import Airframe, get_router, route_day, tour_length
+from pasture.planning.routing import Airframe, route_day, tour_length
+
+from pasture.registry import get_router
 
 ROBOTS, PICKS_PER_ROBOT, SIDE_M = 8, 8, 100.0
 LONG_TOUR_PICKS, LONG_TOURS = (16, 32, 64), 5

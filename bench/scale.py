@@ -44,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:   # the step processes run this file as a script
     sys.path.insert(0, str(ROOT))
 
+from adapters.settings.planning import build_airframe
 from pasture.planning.objectives import (  # noqa: E402 (no torch)
     PaperGains,
     PaperObjective,
@@ -92,7 +93,7 @@ def _forecast(side: int, windows_at_once: int | None) -> dict:
 
     from adapters.params import load_params
     from pasture.prediction.mc_dropout import forecast_field
-    from pasture.prediction.registry import SequenceShape, build_model
+    from pasture.prediction.models import SequenceShape, build_model
     from pasture.prediction.tiling import Tiling
 
     torch.set_num_threads(2)
@@ -243,13 +244,14 @@ class FullSumsPaper(PaperGains):
 
 def route(side: int, folder: Path) -> dict:
     from adapters.params import load_params
-    from pasture.planning.routing import get_router, plan_tours
+    from pasture.planning.routing import plan_tours
+    from pasture.registry import get_router
 
     picks = np.load(folder / f"plan_paper_{side}.npy")
     day, row, col, robot = picks
     points = (np.column_stack([row, col]) + 0.5) * CELL_M
     flight = load_params().flight
-    airframe = flight.airframe()
+    airframe = build_airframe(flight)
     tours = plan_tours(day.astype(str), robot, points, lambda _: airframe,
                        get_router(flight.router))
     return {"tours": len(tours), "picks": int(picks.shape[1]),

@@ -16,7 +16,8 @@ import torch
 
 from adapters.params import load_params
 from pasture.prediction import convlstm
-from pasture.prediction.registry import MODELS, SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.registry import MODELS
 from pasture.prediction.sequences import FeatureEncoder
 
 

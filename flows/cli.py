@@ -28,7 +28,7 @@ from typing import NoReturn
 
 from adapters import environment
 from pasture.errors import InputError
-from pasture.planning.policies import POLICIES
+from pasture.registry import POLICIES
 
 DEFAULT_API_URL = "http://127.0.0.1:4200/api"
 ISO_DATE = re.compile(r"\d{4}-\d{2}-\d{2}")

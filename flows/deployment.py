@@ -31,14 +31,17 @@ from adapters.georeference import (
 )
 from adapters.ground_station import write_tour_files
 from adapters.missions import plan_table, read_airframes, read_team, write_plan_files
-from adapters.model_store import load_world, spread_scale
+from adapters.forecast_jobs import load_world
+from adapters.model_store import spread_scale
 from adapters.params import FlightParams, Params
 from adapters.tables import open_heightmaps
+from adapters.settings.planning import build_airframe
+from adapters.settings.planning import build_objectives
 from pasture.errors import InputError
 from pasture.planning.objectives import Objective
-from pasture.planning.policies import get_policy
+from pasture.registry import get_policy, get_router
 from pasture.planning.problem import Budget, Instance, Plan, PlanningError, shared_picks
-from pasture.planning.routing import Airframe, DayTour, flown_picks, get_router, plan_tours
+from pasture.planning.routing import Airframe, DayTour, flown_picks, plan_tours
 from pasture.planning.trials import horizon_forecast, random_team
 
 
@@ -53,7 +56,7 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
         raise InputError("pasture plan", f"--days {days}, --per-day {per_day} and --robots "
                          f"{team_size} must be at least 1")
     chosen_team = read_team(team) if team else None     # a bad team file fails first
-    team_fleet = read_airframes(team, params.flight.airframe()) if team else None
+    team_fleet = read_airframes(team, build_airframe(params.flight)) if team else None
     try:
         maps = open_heightmaps(catalog.HEIGHTMAPS)
     except FileNotFoundError as exc:
@@ -84,7 +87,7 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
     except PlanningError as exc:
         raise InputError("pasture plan", str(exc)) from None
     chosen = get_policy(policy)
-    objective = settings.build_objectives(w1)[chosen.objective]
+    objective = build_objectives(settings, w1)[chosen.objective]
     plan = chosen.plan(instance, objective, rng)
     horizon_dates = dates.to_numpy()[frames[alpha:2 * alpha]]
     horizon_days = [str(pd.Timestamp(day).date()) for day in horizon_dates]
@@ -107,7 +110,7 @@ def fleet_airframes(flight: FlightParams, team_fleet: list[Airframe] | None, rob
                     georeference: Georeference) -> list[Airframe]:
     """Each robot's airframe: the team file's, else the flight section's; launched from the
     flight section's launch points file where it gives one (per robot or for all)."""
-    fleet = team_fleet or [flight.airframe()] * robots
+    fleet = team_fleet or [build_airframe(flight)] * robots
     if flight.launch_points is None:
         return fleet
     launches = read_launch_points(Path(flight.launch_points), georeference)

@@ -54,6 +54,8 @@ from adapters.params import Params, PlotParams, load_params
 from adapters.pointclouds import SUFFIXES, BoundedReader, flight_date
 from adapters.quiet import native_stdout_silenced
 from adapters.tables import staged_outputs
+from adapters.settings.perception import build_quality_gates
+from adapters.settings.planning import build_objectives
 from flows.deployment import fleet_airframes, route_plan
 from pasture.errors import InputError
 from pasture.grid import FieldGrid
@@ -66,7 +68,7 @@ from pasture.monitoring.nowcast import (
 )
 from pasture.perception.flight import process_flight
 from pasture.perception.processing import PointCloudError
-from pasture.planning.policies import get_policy
+from pasture.registry import get_policy
 from pasture.planning.problem import (
     Budget,
     Instance,
@@ -76,7 +78,7 @@ from pasture.planning.problem import (
     shared_picks,
 )
 from pasture.planning.routing import Airframe, DayTour
-from pasture.prediction.sequences import calendar_days
+from pasture.days import calendar_days
 
 PARTIAL_SUFFIXES = (".part", ".tmp", ".crdownload")   # files still being copied in
 
@@ -192,7 +194,7 @@ class MonitorRun:
         try:
             with native_stdout_silenced():
                 flight = process_flight(cloud.points, placed.frame, self.grid,
-                                        {label: statistic}, settings.quality.build(),
+                                        {label: statistic}, build_quality_gates(settings.quality),
                                         fit=settings.fit, crop_margin_m=settings.crop_margin_m,
                                         ground_sigmas=settings.ground_sigmas)
         except PointCloudError as exc:
@@ -325,7 +327,7 @@ class MonitorRun:
         except PlanningError as exc:
             raise InputError("params.yaml monitor", str(exc)) from None
         policy = get_policy(settings.policy)
-        objectives = self.params.plan.build_objectives(self.params.plan.paper.w1[0])
+        objectives = build_objectives(self.params.plan, self.params.plan.paper.w1[0])
         rng = np.random.default_rng([settings.seed, self.as_of.toordinal()])
         objective = objectives[policy.objective]
         plan: Plan = policy.plan(instance, objective, rng)

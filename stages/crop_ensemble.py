@@ -19,9 +19,10 @@ from adapters import catalog
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import staged_outputs, write_json, write_parquet
+from adapters.settings.height import build_height_relation
 from pasture.errors import InputError
 from pasture.history.ensemble import GrowthYears
-from pasture.prediction.sequences import calendar_days
+from pasture.days import calendar_days
 
 #: Leads (days) whose errors metrics/crop_ensemble.json reports.
 REPORTED_LEADS = (1, 4, 15, 30, 60)
@@ -83,7 +84,7 @@ def main(params: Params) -> None:
     yields = pd.read_parquet(catalog.YIELDS)
     history = pd.read_parquet(catalog.HEIGHT_HISTORY)
     config = params.height
-    relation = config.build_relation()
+    relation = build_height_relation(config)
     leads = params.sequences.alpha * max(params.sequences.deltas)
     growth = {site: GrowthYears.from_yields(site_yields)
               for site, site_yields in yields.groupby("site", sort=True)}

@@ -31,13 +31,8 @@ from adapters.figures import (
     predicted_against_true_figure,
 )
 from adapters.fanout import stream_items, submit_items
-from adapters.model_store import (
-    ForecastJob,
-    GPForecastJob,
-    run_forecast_job,
-    run_gp_forecast_job,
-    single_torch_thread,
-)
+from adapters.forecast_jobs import ForecastJob, GPForecastJob, run_forecast_job, run_gp_forecast_job
+from adapters.model_store import single_torch_thread
 from adapters.params import Params
 from adapters.runner import open_executor
 from adapters.stage import Progress, run
@@ -62,13 +57,9 @@ from pasture.prediction.calibration import (
     spread_scales,
     standardised_errors,
 )
-from pasture.prediction.baselines import BASELINES, get_baseline
-from pasture.prediction.sequences import (
-    calendar_days,
-    climatology_table,
-    frame_offsets,
-    sequence_starts,
-)
+from pasture.registry import BASELINES, get_baseline
+from pasture.days import calendar_days
+from pasture.prediction.sequences import climatology_table, frame_offsets, sequence_starts
 from pasture.prediction.tiling import Tiling
 
 #: The crop-model ensemble's name among the forecasters.

@@ -23,15 +23,20 @@ import pandas as pd
 from adapters import catalog
 from adapters.fanout import map_items
 from adapters.figures import gp_figures
-from adapters.model_store import load_gp, spread_scale, worker_world
+from adapters.forecast_jobs import worker_world
+from adapters.gp_store import load_gp
+from adapters.model_store import spread_scale
 from adapters.params import Params
 from adapters.runner import open_executor
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
+from adapters.settings.planning import build_objectives
+from adapters.trials import build_trial_settings
 from pasture.errors import InputError
 from pasture.planning.comparison import pipeline_summary, pipeline_tests
-from pasture.planning.mutual_information import MutualInformation, dense_check
+from pasture.planning.mi_check import dense_check
+from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.pipelines import PipelineResult, PipelineSettings, pipeline_trial
 from pasture.planning.problem import Budget, Instance
 from pasture.planning.trials import TrialDraw, draw_trials, random_team
@@ -155,10 +160,10 @@ def main(params: Params, tracked: StageRun) -> None:
                          f"run of {3 * alpha} frames at stride {plan.delta}")
     gp = load_gp(catalog.GP_FIT(kernel=comparison.kernel, delta=plan.delta))
     mutual_information = MutualInformation(gp.kernel, gp.theta, plan.delta, plan.delta)
-    objectives = plan.build_objectives(plan.paper.w1[0]) | {
+    objectives = build_objectives(plan, plan.paper.w1[0]) | {
         "mutual_information": mutual_information}
     pipeline = PipelineSettings(
-        plan.build_trial_settings(spread_scale(catalog.EVALUATE_METRICS, plan.model, plan.delta),
+        build_trial_settings(plan, spread_scale(catalog.EVALUATE_METRICS, plan.model, plan.delta),
                                   plan.paper.w1[:1]),
         tuple(comparison.placements), objectives, gp, climatology_table(maps.index))
     draws = draw_trials(plan.trials, starts, tuple(plan.budget.days), plan.budget.per_day,

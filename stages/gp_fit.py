@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from adapters import catalog
-from adapters.model_store import save_gp
+from adapters.gp_store import save_gp
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json
@@ -24,9 +24,10 @@ from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import sequence_frames
 from pasture.gp.forecast import GPForecaster, fit_forecaster
-from pasture.gp.kernels import get_kernel
+from pasture.registry import get_kernel
 from pasture.gp.regression import GPError
-from pasture.prediction.sequences import calendar_days, climatology_table, sequence_starts
+from pasture.days import calendar_days
+from pasture.prediction.sequences import climatology_table, sequence_starts
 
 
 def main(params: Params, tracked: StageRun) -> None:

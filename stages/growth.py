@@ -21,6 +21,7 @@ from adapters.params import LingraParams, Params
 from adapters.pcse import load_pcse
 from adapters.stage import Progress, run
 from adapters.tables import parquet_metadata, staged_outputs, write_json, write_parquet
+from adapters.settings.growth import build_lingra_setup
 from pasture.errors import InputError
 from pasture.history.growth import YIELD_UNITS
 from pasture.history.lingra import simulate_site
@@ -29,7 +30,7 @@ from pasture.history.lingra import simulate_site
 def simulate_lingra(config: LingraParams) -> pd.DataFrame:
     weather = pd.read_parquet(catalog.WEATHER)
     sites = parquet_metadata(catalog.WEATHER)["sites"]
-    setup = config.build_setup()
+    setup = build_lingra_setup(config)
     load_pcse(Path(os.environ["PASTURE_PCSE_HOME"]))
     tables = []
     for site, frame in weather.groupby("site", sort=True):

@@ -9,6 +9,7 @@ from adapters.figures import height_history_figure
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import staged_outputs, write_json, write_parquet
+from adapters.settings.height import build_height_relation
 from pasture.errors import InputError
 from pasture.history.height import (
     day_of_year_statistics,
@@ -21,7 +22,7 @@ from pasture.history.height import (
 def main(params: Params) -> None:
     config = params.height
     yields = pd.read_parquet(catalog.YIELDS)
-    relation = config.build_relation()
+    relation = build_height_relation(config)
     try:
         split = split_years(
             yields["year"].unique(), config.split.validation_years, config.split.test_years

@@ -28,7 +28,8 @@ from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_parquet
 from adapters.tracking import StageRun
 from pasture.errors import InputError
-from pasture.perception.lidar import Sensor, get_sensor
+from pasture.perception.lidar import Sensor
+from pasture.registry import get_sensor
 from pasture.perception.simulation import SimulatedPasture
 
 

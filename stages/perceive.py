@@ -37,6 +37,7 @@ from adapters.quiet import native_stdout_silenced
 from adapters.stage import Progress, run
 from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
+from adapters.settings.perception import build_quality_gates
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import score_forecasts_from_inputs
 from pasture.perception.flight import process_flight
@@ -46,7 +47,7 @@ from pasture.perception.processing import (
     growth_percentile_table,
     heightmap_errors,
 )
-from pasture.prediction.sequences import calendar_days
+from pasture.days import calendar_days
 
 
 def main(params: Params, tracked: StageRun) -> None:
@@ -63,7 +64,7 @@ def main(params: Params, tracked: StageRun) -> None:
     statistics = {s if s == "max" else f"p{float(s):g}": s if s == "max" else float(s)
                   for s in settings.statistics}
     names = list(statistics)
-    gates = settings.quality.build()
+    gates = build_quality_gates(settings.quality)
     processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
     middle = len(files) // 2
     truths, rows, percentile_rows, tilts = [], [], [], []

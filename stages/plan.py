@@ -33,6 +33,7 @@ from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
 from adapters.trials import picks, plan_jobs, run_job
+from adapters.settings.planning import build_objectives
 from pasture.planning.comparison import days_saved, paired_tests, policy_summary
 from pasture.planning.greedy import greedy
 from pasture.planning.problem import Budget, Instance
@@ -48,7 +49,7 @@ def largest_plan_seconds(params: Params, mean: np.ndarray, std: np.ndarray,
                          per_day * days, np.random.default_rng(0))
     instance = Instance(mean, std**2, robots, Budget(per_day, days), cell_m)
     seconds = {}
-    for name, objective in settings.build_objectives(settings.paper.w1[0]).items():
+    for name, objective in build_objectives(settings, settings.paper.w1[0]).items():
         started = time.perf_counter()
         greedy(instance, objective)
         seconds[f"seconds_per_plan_largest_{name}"] = time.perf_counter() - started

@@ -34,19 +34,21 @@ from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json
 from adapters.tracking import StageRun, flat_metrics
+from adapters.settings.perception import build_quality_gates
+from adapters.settings.planning import build_objectives
 from pasture.errors import InputError
 from pasture.monitoring.nowcast import Stride, module_forecaster
 from pasture.grid import FieldGrid
 from pasture.monitoring.season import Measure, SeasonSetup, play_season
 from pasture.perception.flight import process_flight
-from pasture.perception.lidar import get_sensor
+from pasture.registry import get_policy, get_sensor
 from pasture.perception.placement import PlotFrame
 from pasture.perception.processing import PointCloudError
 from pasture.perception.simulation import SimulatedPasture
-from pasture.planning.policies import get_policy
 from pasture.planning.problem import Plan, Robots
 from pasture.planning.update import Measurements, footprint_values, simulate_measurements
-from pasture.prediction.sequences import DAYS_IN_YEAR, calendar_days, frame_soil_water
+from pasture.days import DAYS_IN_YEAR, calendar_days
+from pasture.prediction.sequences import frame_soil_water
 
 
 def season_frames(index: pd.DataFrame, start: str, end: str, survey_days: int) -> np.ndarray:
@@ -103,7 +105,7 @@ def main(params: Params, tracked: StageRun) -> None:
     robots = Robots(np.full(settings.per_day, settings.robot_noise_mm), np.ones(settings.per_day))
     setup = SeasonSetup(len(season), settings.per_day, budget, robots, grid.square_cell_m,
                         plan.update.length_m, plan.update.tau_days, settings.policy,
-                        plan.build_objectives(plan.paper.w1[0])[
+                        build_objectives(plan, plan.paper.w1[0])[
                             get_policy(settings.policy).objective], settings.level_share)
     calibration_mm = maps.truth[_lidar_origin_frame(maps.index, params.lidar.origin)]
     measure, lidar_log = _measure(params, heights, truth_mm, grid, survey, robots,
@@ -180,7 +182,7 @@ def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: Fi
         flown = scene.fly(field_m, sensor, np.random.default_rng([lidar.seed, day]))
         try:
             flight = process_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
-                                    {"statistic": statistic}, perceive.quality.build(),
+                                    {"statistic": statistic}, build_quality_gates(perceive.quality),
                                     fit=perceive.fit, crop_margin_m=perceive.crop_margin_m,
                                     ground_sigmas=perceive.ground_sigmas)
         except PointCloudError as exc:

@@ -25,13 +25,14 @@ from adapters.params import Params, ParamsError
 from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_csv, write_json
 from adapters.tracking import dataset_hash, declared_lineage, stage_run
+from adapters.settings.height import build_height_relation
 from pasture.history.ensemble import GrowthYears, crop_prior
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.days import calendar_days
+from pasture.history.crop_prior import CropPrior
 from pasture.prediction.sequences import (
-    CropPrior,
     FeatureEncoder,
     SequenceSampler,
-    calendar_days,
     frame_soil_water,
     sequence_starts,
 )
@@ -58,7 +59,7 @@ def member_prior(index: pd.DataFrame, horizon_days: int, params: Params) -> Crop
     growth = [GrowthYears.from_yields(site_yields)
               for _, site_yields in pd.read_parquet(catalog.YIELDS).groupby("site", sort=True)]
     return crop_prior(growth, sorted(int(year) for year in years), horizon_days,
-                      params.height.build_relation(),
+                      build_height_relation(params.height),
                       params.crop_ensemble.soil_water_bandwidth)
 
 

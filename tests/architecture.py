@@ -36,13 +36,33 @@ def project_modules(root: Path) -> dict[str, Path]:
             for path in sorted((root / package).rglob("*.py"))}
 
 
+def _is_type_checking(node: ast.AST) -> bool:
+    """`if TYPE_CHECKING:` (or `typing.TYPE_CHECKING`): imports for annotations, never run."""
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _run_time_nodes(tree: ast.AST) -> Iterable[ast.AST]:
+    """Every node of `tree` outside `if TYPE_CHECKING:` blocks."""
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        yield node
+        if _is_type_checking(node):
+            todo.extend(node.orelse)
+        else:
+            todo.extend(ast.iter_child_nodes(node))
+
+
 def imported_names(path: Path, name: str) -> set[str]:
-    """Dotted names `path` imports: `import a.b` gives a.b; `from a import b` gives a and a.b
-    (b may be a submodule); relative imports are resolved against `name`."""
+    """Dotted names `path` imports when it runs: `import a.b` gives a.b; `from a import b` gives
+    a and a.b (b may be a submodule); relative imports are resolved against `name`. Imports
+    under `if TYPE_CHECKING:` are left out (annotations only)."""
     tree = ast.parse(path.read_text(), filename=str(path))
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _run_time_nodes(tree):
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -53,6 +73,44 @@ def imported_names(path: Path, name: str) -> set[str]:
             found.add(base)
             found.update(f"{base}.{alias.name}" for alias in node.names)
     return found
+
+
+REGISTRY_MODULE = "pasture.registry"
+
+
+def registry_getters(root: Path) -> dict[str, frozenset[str]]:
+    """`pasture.registry.get_<family>` -> the modules that family's names point to, read from
+    the registry's source: a module that imports a getter runs those modules."""
+    path = root / "pasture" / "registry.py"
+    if not path.exists():
+        return {}
+    tree = ast.parse(path.read_text(), filename=str(path))
+    targets: dict[str, frozenset[str]] = {}
+    for node in tree.body:
+        value = node.value if isinstance(node, (ast.Assign, ast.AnnAssign)) else None
+        if (isinstance(value, ast.Call) and isinstance(value.func, ast.Name)
+                and value.func.id == "Registry"):
+            table = next(arg for arg in value.args if isinstance(arg, ast.Dict))
+            variable = node.targets[0] if isinstance(node, ast.Assign) else node.target
+            targets[variable.id] = frozenset(str(item.value).split(":")[0]
+                                             for item in table.values)
+    getters = {}
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name.startswith("get_"):
+            used = {inner.value.id for inner in ast.walk(node)
+                    if isinstance(inner, ast.Attribute) and inner.attr == "get"
+                    and isinstance(inner.value, ast.Name) and inner.value.id in targets}
+            getters[f"{REGISTRY_MODULE}.{node.name}"] = frozenset().union(
+                *(targets[table] for table in used))
+    return getters
+
+
+def run_time_imports(root: Path, path: Path, name: str,
+                     getters: Mapping[str, frozenset[str]]) -> set[str]:
+    """What `name` imports when it runs, the modules behind each registry getter it imports
+    included."""
+    found = imported_names(path, name)
+    return found | {module for getter in found & set(getters) for module in getters[getter]}
 
 
 @dataclass(frozen=True)
@@ -85,9 +143,10 @@ def layer_violations(root: Path) -> list[Violation]:
 
 
 def transitive_modules(root: Path, entry: str) -> set[str]:
-    """The project modules `entry` runs: itself, what it imports, and so on, with the
-    `__init__` of every package on the way."""
+    """The project modules `entry` runs: itself, what it imports (through the registry getters
+    too), and so on, with the `__init__` of every package on the way."""
     modules = project_modules(root)
+    getters = registry_getters(root)
     seen: set[str] = set()
     todo = [entry]
     while todo:
@@ -97,7 +156,7 @@ def transitive_modules(root: Path, entry: str) -> set[str]:
             candidate = ".".join(parts[:depth])
             if candidate in modules and candidate not in seen:
                 seen.add(candidate)
-                todo.extend(imported_names(modules[candidate], candidate))
+                todo.extend(run_time_imports(root, modules[candidate], candidate, getters))
     return seen
 
 
@@ -127,3 +186,105 @@ def as_dvc_path(value: object, item_fields: Mapping[str, str]) -> str:
     for field, dvc_name in item_fields.items():
         text = text.replace("{" + field + "}", "${item." + dvc_name + "}")
     return text
+
+
+def _owner(modules: Mapping[str, Path], name: str) -> str | None:
+    """The project module an imported dotted name lives in (`a.b.f` -> `a.b`)."""
+    parts = name.split(".")
+    for depth in range(len(parts), 0, -1):
+        candidate = ".".join(parts[:depth])
+        if candidate in modules:
+            return candidate
+    return None
+
+
+def import_graph(root: Path, package: str = "pasture") -> dict[str, set[str]]:
+    """module -> the modules of `package` it imports when it runs (registry getters included)."""
+    modules = project_modules(root)
+    getters = registry_getters(root)
+    graph = {}
+    for name, path in modules.items():
+        if name.split(".")[0] != package:
+            continue
+        owners = {_owner(modules, imported)
+                  for imported in run_time_imports(root, path, name, getters)}
+        graph[name] = {owner for owner in owners
+                       if owner and owner != name and owner.split(".")[0] == package}
+    return graph
+
+
+def import_cycles(graph: Mapping[str, set[str]]) -> list[list[str]]:
+    """The module sets that import each other in a circle (strongly connected components of
+    more than one module), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for following in sorted(graph.get(node, ())):
+            if following not in index:
+                visit(following)
+                low[node] = min(low[node], low[following])
+            elif following in on_stack:
+                low[node] = min(low[node], index[following])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return sorted(cycles)
+
+
+def subpackage_of(root: Path, name: str) -> str | None:
+    """The domain sub-package a module belongs to (`pasture.planning.greedy` -> planning);
+    None for the domain's top-level modules (registry, days, grid, errors) and the package."""
+    parts = name.split(".")
+    if len(parts) >= 2 and (root / "pasture" / parts[1]).is_dir():
+        return parts[1]
+    return None
+
+
+def subpackage_arrows(root: Path, graph: Mapping[str, set[str]]) -> set[tuple[str, str]]:
+    """(a, b) for every import from domain sub-package `a` into another, `b`."""
+    arrows = set()
+    for name, imports in graph.items():
+        for imported in imports:
+            source, target = subpackage_of(root, name), subpackage_of(root, imported)
+            if source and target and source != target:
+                arrows.add((source, target))
+    return arrows
+
+
+def top_level_imports(root: Path, graph: Mapping[str, set[str]]) -> set[tuple[str, str]]:
+    """Imports of a sub-package by one of the domain's top-level modules: every sub-package
+    may import those, so they import none."""
+    return {(name, imported) for name, imports in graph.items()
+            if name != "pasture" and subpackage_of(root, name) is None
+            for imported in imports if subpackage_of(root, imported)}
+
+
+CODE_ROOTS = tuple(LAYERS)
+
+
+def is_code_dep(dep: str) -> bool:
+    """A dvc.yaml dep that is project code (rather than data or a folder params choose)."""
+    return dep.split("/")[0] in CODE_ROOTS
+
+
+def code_deps(root: Path, entry: str) -> list[str]:
+    """The code deps a stage whose command runs `entry` declares: exactly the files it runs."""
+    return code_files(root, transitive_modules(root, entry))

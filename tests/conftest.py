@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 
 from adapters import environment
+from adapters.settings.growth import build_lingra_setup
 
 REPO_ROOT = environment.REPO_ROOT
 IOWA_MET = REPO_ROOT / "data" / "raw" / "weather" / "central-iowa.met"
@@ -112,7 +113,7 @@ def iowa_yields(iowa_weather: pd.DataFrame) -> pd.DataFrame:
 
     load_pcse(pcse_state_dir())
     return simulate_site(iowa_weather, "central-iowa", 42.03534, -93.0,
-                         default_params().growth.lingra.build_setup())
+                         build_lingra_setup(default_params().growth.lingra))
 
 
 def pcse_state_dir() -> Path:

@@ -4,6 +4,8 @@ violation, so a check that cannot fail is caught too."""
 
 from __future__ import annotations
 
+import json
+import os
 import re
 import subprocess
 import sys
@@ -16,8 +18,14 @@ from adapters import catalog
 from tests.architecture import (
     as_dvc_path,
     catalog_references,
+    code_deps,
     code_files,
+    import_cycles,
+    import_graph,
+    is_code_dep,
     layer_violations,
+    subpackage_arrows,
+    top_level_imports,
     transitive_modules,
     uncovered,
 )
@@ -100,13 +108,21 @@ def test_stages_holds_only_dvc_stage_entry_points(dvc_stages):
     assert modules == {stage["entry"] for stage in dvc_stages.values()}
 
 
-# --- DVC sees every module a stage runs -----------------------------------------------------------
-def test_every_module_a_stage_imports_is_one_of_its_deps(dvc_stages):
-    missing = {name: uncovered(code_files(REPO_ROOT, transitive_modules(REPO_ROOT,
-                                                                         stage["entry"])),
-                               stage["deps"])
-               for name, stage in dvc_stages.items()}
-    assert {name: files for name, files in missing.items() if files} == {}
+# --- DVC sees exactly the code a stage runs ------------------------------------------------------
+def declared_code_deps(stage: dict[str, object]) -> list[str]:
+    return sorted(dep for dep in stage["deps"] if is_code_dep(dep))
+
+
+def test_each_stage_declares_exactly_the_code_it_runs(dvc_stages):
+    """A file a stage runs and DVC does not see leaves a stale output; a file it declares and
+    never runs reruns it for nothing. `make deps` rewrites the lists."""
+    mismatched = {name: {"runs, not declared": sorted(set(wanted) - set(declared)),
+                         "declared, not run": sorted(set(declared) - set(wanted))}
+                  for name, stage in dvc_stages.items()
+                  for wanted, declared in [(code_deps(REPO_ROOT, str(stage["entry"])),
+                                            declared_code_deps(stage))]
+                  if wanted != declared}
+    assert mismatched == {}
 
 
 def test_the_deps_check_catches_a_planted_gap(tmp_path):
@@ -114,11 +130,87 @@ def test_the_deps_check_catches_a_planted_gap(tmp_path):
         "stages/weather.py": "from adapters.tables import write\n",
         "adapters/tables.py": "from pasture.history import weather\n",
         "pasture/history/__init__.py": "", "pasture/history/weather.py": "",
+        "pasture/history/growth.py": "",
     })
     files = code_files(root, transitive_modules(root, "stages.weather"))
     assert uncovered(files, ["stages/weather.py", "adapters", "pasture/history/__init__.py"]) \
         == ["pasture/__init__.py", "pasture/history/weather.py", "stages/__init__.py"]
-    assert uncovered(files, ["stages", "adapters", "pasture"]) == []
+    assert "pasture/history/growth.py" not in code_deps(root, "stages.weather")
+
+
+def test_a_registry_getter_makes_its_caller_depend_on_the_methods_modules(tmp_path):
+    root = _plant(tmp_path, {
+        "stages/plan.py": "from pasture.registry import get_policy, POLICIES\n",
+        "stages/weather.py": "from pasture.registry import POLICIES\n",
+        "pasture/registry.py": """
+            from typing import TYPE_CHECKING
+            if TYPE_CHECKING:
+                from pasture.planning.greedy import Plan
+            POLICIES = Registry("policy", {"a": "pasture.planning.policies:A"})
+            def get_policy(name):
+                return POLICIES.get(name)
+        """,
+        "pasture/planning/__init__.py": "", "pasture/planning/policies.py": "",
+        "pasture/planning/greedy.py": "",
+    })
+    assert "pasture/planning/policies.py" in code_deps(root, "stages.plan")
+    weather = code_deps(root, "stages.weather")
+    assert "pasture/registry.py" in weather
+    assert not any(path.startswith("pasture/planning") for path in weather)
+
+
+def test_the_weather_stage_loads_at_most_eight_domain_modules():
+    check = ("import sys, stages.weather; from adapters.params import load_params; "
+             "load_params(); print(sorted(m for m in sys.modules if m.split('.')[0] == 'pasture'))")
+    result = subprocess.run([sys.executable, "-c", check], cwd=REPO_ROOT, capture_output=True,
+                            text=True, check=True)
+    loaded = eval(result.stdout)    # a list literal of module names
+    assert len(loaded) <= 8, loaded
+
+
+# --- the domain: no import circles, sub-packages in a declared graph ----------------------------
+#: Which domain sub-packages each may import; the top-level modules (registry, days, grid,
+#: errors) every one may, and they import none. The README draws this graph.
+DOMAIN_GRAPH: dict[str, set[str]] = {
+    "history": set(), "synthesis": set(), "gp": set(), "perception": set(),
+    "prediction": {"history"},
+    "evaluation": {"prediction", "gp"},
+    "planning": {"evaluation", "prediction", "gp"},
+    "monitoring": {"planning", "prediction"},
+}
+
+
+def undeclared_arrows(root: Path, graph: dict[str, set[str]]) -> list[str]:
+    return sorted(f"{source} -> {target}" for source, target in subpackage_arrows(root, graph)
+                  if target not in DOMAIN_GRAPH.get(source, set()))
+
+
+def test_the_domain_has_no_import_circle():
+    assert import_cycles(import_graph(REPO_ROOT)) == []
+
+
+def test_domain_sub_packages_import_only_along_the_declared_graph():
+    graph = import_graph(REPO_ROOT)
+    assert undeclared_arrows(REPO_ROOT, graph) == []
+    assert top_level_imports(REPO_ROOT, graph) == set()
+    found = {path.name for path in (REPO_ROOT / "pasture").iterdir()
+             if path.is_dir() and (path / "__init__.py").exists()}
+    assert found == set(DOMAIN_GRAPH)
+
+
+def test_the_domain_checks_catch_a_planted_circle_and_arrow(tmp_path):
+    root = _plant(tmp_path, {
+        "pasture/planning/__init__.py": "", "pasture/history/__init__.py": "",
+        "pasture/planning/greedy.py": "from pasture.planning import objectives\n",
+        "pasture/planning/objectives.py": "def f():\n    from pasture.planning.greedy import g\n",
+        "pasture/history/weather.py": "from pasture.planning.greedy import g\n",
+        "pasture/days.py": "from pasture.history import weather\n",
+    })
+    graph = import_graph(root)
+    assert import_cycles(graph) == [["pasture.planning.greedy", "pasture.planning.objectives"]]
+    assert undeclared_arrows(root, graph) == ["history -> planning"]
+    assert top_level_imports(root, graph) == {("pasture.days", "pasture.history"),
+                                              ("pasture.days", "pasture.history.weather")}
 
 
 # --- DVC sees every catalog path a stage reads or writes -----------------------------------
@@ -183,10 +275,7 @@ def test_the_schema_and_the_cli_take_method_names_from_the_registries(capsys):
 
     from adapters import params
     from flows.cli import main
-    from pasture.perception.lidar import SENSORS
-    from pasture.perception.processing import GROUND_FITS
-    from pasture.planning.policies import POLICIES
-    from pasture.prediction.registry import MODELS
+    from pasture.registry import GROUND_FITS, MODELS, POLICIES, SENSORS
 
     fields = {"models": params.TrainParams.model_fields["models"].annotation,
               "policies": params.PlanParams.model_fields["policies"].annotation}
@@ -202,6 +291,27 @@ def test_the_schema_and_the_cli_take_method_names_from_the_registries(capsys):
     assert "intermittent_submodular" in main.__globals__["POLICIES"].names()
 
 
+def test_every_registered_name_resolves_and_its_facts_agree():
+    import inspect
+
+    from adapters.params import KERNEL_OPTIONS
+    from pasture import registry
+
+    tables = [value for value in vars(registry).values()
+              if isinstance(value, registry.Registry)]
+    assert len(tables) == 11
+    for table in tables:
+        for name in table:
+            assert table.get(name) is not None, f"{table.family} {name}"
+    for name in registry.POLICIES:
+        assert registry.get_policy(name).objective == registry.POLICY_OBJECTIVES[name]
+    assert set(registry.POLICY_OBJECTIVES) == set(registry.POLICIES)
+    assert set(KERNEL_OPTIONS) == set(registry.KERNELS)
+    for name, options in KERNEL_OPTIONS.items():
+        accepted = set(inspect.signature(registry.KERNELS.get(name)).parameters)
+        assert set(options.model_fields) == accepted, name
+
+
 #: Stages that never compute with torch: their start-up (params validation included) must not
 #: import it, a few seconds of every such stage's run.
 TORCH_FREE_STAGES = ("weather", "growth", "height", "crop_ensemble", "synthesize", "lidar")
@@ -213,3 +323,52 @@ def test_torch_free_stages_start_without_importing_torch():
     result = subprocess.run([sys.executable, "-c", check], cwd=REPO_ROOT, capture_output=True,
                             text=True, check=True)
     assert result.stdout.strip() == "False"
+
+
+# --- an edit reruns only the stages that run the edited code -------------------------------------
+#: One module of each domain sub-package and the stages that run it: after an edit of it,
+#: exactly these report it as a changed dep in `dvc status`.
+EDITED_MODULES: dict[str, set[str]] = {
+    "pasture/history/lingra.py": {"growth"},
+    "pasture/synthesis/gmm.py": {"synthesize"},
+    "pasture/prediction/convlstm.py": {"train", "evaluate", "perceive", "plan", "gp", "season"},
+    "pasture/evaluation/metrics.py": {"gp_fit", "evaluate", "perceive", "plan", "gp"},
+    "pasture/gp/kernels.py": {"gp_fit", "evaluate", "perceive", "plan", "gp", "season"},
+    "pasture/perception/lidar.py": {"lidar", "season"},
+    "pasture/planning/greedy.py": {"plan", "gp", "season"},
+    "pasture/monitoring/season.py": {"season"},
+}
+UPSTREAM_OF_PLANNING = {"weather", "growth", "height", "crop_ensemble", "synthesize", "train",
+                        "lidar"}
+
+
+def test_dvc_status_after_an_edit_lists_only_the_stages_that_run_the_edited_module(tmp_path):
+    listed = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                            cwd=REPO_ROOT, capture_output=True, text=True, check=True)
+    copy = tmp_path / "repo"
+    for name in listed.stdout.splitlines():
+        if (REPO_ROOT / name).is_file():
+            (copy / name).parent.mkdir(parents=True, exist_ok=True)
+            (copy / name).write_bytes((REPO_ROOT / name).read_bytes())
+    subprocess.run(["git", "init", "-q"], cwd=copy, check=True)
+    environment = {**os.environ, "DVC_SITE_CACHE_DIR": str(tmp_path / "site-cache")}
+
+    def changed_deps() -> dict[str, set[str]]:
+        """Stage (matrix items together) -> its deps `dvc status` finds changed."""
+        status = subprocess.run(["dvc", "status", "--json"], cwd=copy, capture_output=True,
+                                text=True, check=True, env=environment)
+        changed: dict[str, set[str]] = {}
+        for stage, entries in json.loads(status.stdout).items():
+            for entry in entries:
+                if isinstance(entry, dict) and "changed deps" in entry:
+                    changed.setdefault(stage.split("@")[0], set()).update(entry["changed deps"])
+        return changed
+
+    assert changed_deps() == {}, "dvc.lock does not record the committed code: dvc repro"
+    for name in EDITED_MODULES:
+        with open(copy / name, "a") as module:
+            module.write("\n# an edit\n")
+    reported = {name: {stage for stage, paths in changed_deps().items() if name in paths}
+                for name in EDITED_MODULES}
+    assert reported == EDITED_MODULES
+    assert not reported["pasture/planning/greedy.py"] & UPSTREAM_OF_PLANNING

@@ -25,9 +25,9 @@ from pasture.prediction.calibration import (
     spread_scales,
     standardised_errors,
 )
-from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import (CropPrior, FeatureEncoder, SequenceSampler,
-                                          soil_water_weights)
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.history.crop_prior import CropPrior, soil_water_weights
+from pasture.prediction.sequences import FeatureEncoder, SequenceSampler
 
 
 def yields_table(daily_growth: dict[int, float], mowing=((5, 15),), residual=1000.0,

@@ -9,7 +9,7 @@ import torch
 from scipy.stats import multivariate_normal
 
 from pasture.gp.forecast import GPForecaster
-from pasture.gp.kernels import KERNELS, get_kernel
+from pasture.registry import KERNELS, UnknownMethodError, get_kernel
 from pasture.gp.regression import (
     GPError,
     Points,
@@ -18,7 +18,6 @@ from pasture.gp.regression import (
     fit_hyperparameters,
     log_marginal_likelihood,
 )
-from pasture.registry import UnknownMethodError
 
 PAPER_THETA = {"space_var": 40.0, "length_m": 0.8, "slope_var": 0.5, "time_offset_days": -3.0,
                "noise_var": 4.0}

@@ -15,6 +15,7 @@ from pasture.errors import InputError
 from adapters.apsim import read_apsim
 from adapters.params import ApsimParams
 from adapters.pcse import load_pcse
+from adapters.settings.growth import build_lingra_setup
 from pasture.history.lingra import LingraSetup, simulate_site
 from tests.conftest import default_params, pcse_state_dir
 
@@ -35,7 +36,7 @@ def apsim_params(**changes) -> ApsimParams:
 def lingra_setup(**changes) -> LingraSetup:
     """LINGRA as params.yaml sets it up, with the former dataclass default residual (1200 kg/ha)
     unless `management` changes are given, and `changes` applied."""
-    setup = default_params().growth.lingra.build_setup()
+    setup = build_lingra_setup(default_params().growth.lingra)
     management = replace(setup.management,
                          **({"residual_kg_ha": 1200.0} | changes.pop("management", {})))
     return replace(setup, management=management, **changes)
@@ -232,10 +233,10 @@ def test_params_overrides_reach_the_model(iowa_weather):
 
     weather = iowa_weather[iowa_weather["year"] == 2009].reset_index(drop=True)
     section = default_params().growth.lingra
-    default = section.build_setup()
-    weaker = LingraParams.model_validate(
+    default = build_lingra_setup(section)
+    weaker = build_lingra_setup(LingraParams.model_validate(
         {**section.model_dump(), "crop": {"LUEmax": 1.4},
-         "mowing": {"dates": ["06-01"], "residual_kg_ha": 1000.0}}).build_setup()
+         "mowing": {"dates": ["06-01"], "residual_kg_ha": 1000.0}}))
     assert weaker.management.mowing_dates == ((6, 1),)
     base = simulate_site(weather, "iowa", 42.0, -93.0, default)
     low = simulate_site(weather, "iowa", 42.0, -93.0, weaker)

@@ -11,10 +11,10 @@ from pasture.history.height import (
     LinearHeight,
     day_of_year_statistics,
     height_history,
-    get_height_relation,
     season_summary,
     split_years,
 )
+from pasture.registry import get_height_relation
 
 
 def test_agpasture_known_values():

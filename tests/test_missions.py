@@ -11,6 +11,7 @@ import pytest
 
 from adapters.georeference import Georeference
 from adapters.missions import write_plan_files
+from adapters.settings.planning import build_airframe
 from pasture.grid import FieldGrid
 from pasture.perception.placement import PlotFrame
 from tests.field_project import UTM_15N, UTM_ORIGIN, to_map
@@ -72,7 +73,8 @@ def test_a_mapped_plan_gets_a_mission_per_robot_and_day_within_its_battery(tmp_p
     import pyproj
 
     from adapters.ground_station import write_tour_files
-    from pasture.planning.routing import Airframe, get_router, plan_tours
+    from pasture.planning.routing import Airframe, plan_tours
+    from pasture.registry import get_router
 
     georeference = Georeference(PlotFrame(*UTM_ORIGIN, 30.0),
                                 pyproj.CRS.from_user_input(UTM_15N).to_wkt())
@@ -199,7 +201,7 @@ def test_routing_reports_the_picks_a_battery_drops_and_the_utility_left(tmp_path
     from flows.deployment import route_plan
     from adapters.missions import plan_table
     from pasture.planning.objectives import VarianceReduction
-    from pasture.planning.policies import get_policy
+    from pasture.registry import get_policy
     from pasture.planning.problem import Budget, Instance, Robots
     from pasture.planning.routing import flown_picks
 
@@ -215,7 +217,7 @@ def test_routing_reports_the_picks_a_battery_drops_and_the_utility_left(tmp_path
     table = plan_table(plan, instance.mean_mm, np.sqrt(variance), dates, team, 0.5)
     flight = load_params().flight.model_copy(update={"router": "exact", "battery_s": 16.0,
                                                      "speed_m_s": 2.0, "hover_s": 2.0})
-    tours, routing = route_plan(flight, [flight.airframe()] * 2, table, instance, plan,
+    tours, routing = route_plan(flight, [build_airframe(flight)] * 2, table, instance, plan,
                                 objective)
     flown = flown_picks(len(table), tours)
     assert routing["picks_dropped"] == sum(len(t.dropped) for t in tours) == (~flown).sum() > 0

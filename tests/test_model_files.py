@@ -13,18 +13,13 @@ import torch
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import model_forecasts
 from pasture.grid import FieldGrid
-from pasture.prediction.registry import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder, calendar_days
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.days import calendar_days
+from pasture.prediction.sequences import FeatureEncoder
 from adapters.catalog import HEIGHTMAPS
 from adapters.fanout import stream_items
-from adapters.model_store import (
-    CheckpointFile,
-    ForecastJob,
-    load_trained,
-    run_forecast_job,
-    save_trained,
-    single_torch_thread,
-)
+from adapters.forecast_jobs import ForecastJob, run_forecast_job
+from adapters.model_store import CheckpointFile, load_trained, save_trained, single_torch_thread
 from adapters.tables import grid_metadata, write_parquet
 from adapters.tracking import dataset_hash
 

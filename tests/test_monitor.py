@@ -32,7 +32,7 @@ from adapters.pointclouds import write_cloud
 from adapters.tracking import configure_tracking
 from flows.monitor import MonitorRun, pasture_folder
 from pasture.errors import InputError
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 from tests.conftest import REPO_ROOT, project_environment
 from tests.field_project import GRID, UTM_15N, UTM_ORIGIN, flight_points, to_map

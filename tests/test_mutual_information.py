@@ -6,17 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pasture.gp.kernels import Stationary, SpaceTimeKernel, Term, get_kernel
+from pasture.gp.kernels import Stationary, SpaceTimeKernel, Term
+
+from pasture.registry import get_kernel, get_policy
 from pasture.planning.greedy import greedy
 from pasture.planning.mutual_information import (
     GridCovariance,
     MutualInformation,
     MutualInformationGains,
     StructureError,
-    dense_check,
-    dense_gains,
 )
-from pasture.planning.policies import get_policy
+from pasture.planning.mi_check import dense_check, dense_gains
 from pasture.planning.problem import Budget, Instance, Robots, check_plan
 
 THETAS = {"paper": {"space_var": 2.0, "length_m": 0.7, "slope_var": 0.3,
@@ -149,3 +149,23 @@ def test_the_papers_reduced_ground_set_checks_against_the_dense_covariance():
     error, picks = dense_check(objective, reduced, 4, rng)
     assert picks == 16
     assert error <= 1e-8
+
+
+def plan_cells(plan) -> list[tuple[int, int, int, int]]:
+    return list(zip(plan.day.tolist(), plan.row.tolist(), plan.col.tolist(), plan.robot.tolist()))
+
+
+@pytest.mark.parametrize("name", ["paper", "product"])
+def test_a_fit_that_differs_in_its_last_bits_plans_the_same_cells(name):
+    """Another CPU's fit differs by ~1e-14 relative; a uniform prior on a stationary kernel
+    ties many cells exactly, so only the tie rule (gains within `TIE_TOLERANCE` are equal:
+    the larger variance, then the first index) keeps such a fit's plan the same. The lazy and
+    the full greedy break ties alike."""
+    rng = np.random.default_rng(13)
+    robots = Robots(np.full(16, 4.0), np.ones(16))
+    reduced = Instance(np.zeros((15, 10, 10)), np.ones((15, 10, 10)), robots, Budget(4, 4), 1.0)
+    kernel, theta = get_kernel(name), THETAS[name] | {"length_m": 2.0}
+    nudged = {key: value * (1 + 1e-12 * rng.choice([-1, 1])) for key, value in theta.items()}
+    plans = [greedy(reduced, MutualInformation(kernel, values, 1.0, 1.0), lazy=lazy).plan
+             for values in (theta, nudged) for lazy in (True, False)]
+    assert all(plan_cells(plan) == plan_cells(plans[0]) for plan in plans[1:])

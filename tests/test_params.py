@@ -9,6 +9,9 @@ import pytest
 import yaml
 
 from adapters.params import Params, ParamsError, load_params, parse_params
+from adapters.settings.growth import build_lingra_setup
+from adapters.settings.planning import build_objectives
+from adapters.trials import build_trial_settings
 from tests.conftest import REPO_ROOT
 
 
@@ -70,8 +73,10 @@ def broken(defaults: dict, path: str, value) -> dict:
         ("plan.policies", ["intermittent", "mutual_information"],
          "policy 'mutual_information' plans on 'mutual_information', which needs a fitted GP"),
         ("gp.kernels", {"product": {"temporal": "squared_exponential"}},
-         "kernel 'product' with options {'temporal': 'squared_exponential'}: product kernel: "
-         "temporal must be a Matern"),
+         "kernel 'product' with options {'temporal': 'squared_exponential'}: temporal: Input "
+         "should be 'matern12', 'matern32' or 'matern52'"),
+        ("gp.kernels", {"paper": {"spatial": "matern32"}},
+         "kernel 'paper' with options {'spatial': 'matern32'}: spatial: unknown key"),
         ("gp.kernels", {"rbf": {}}, "gp.kernels.rbf.[key]: Input should be 'paper' or 'product'"),
         ("gp.comparison.trials", 21, "gp.comparison.trials (21) exceeds plan.trials (20)"),
         ("gp.comparison.kernel", "paper", None),
@@ -163,14 +168,14 @@ def test_params_yaml_is_the_one_source_of_its_values(defaults, path, named):
 
 def test_domain_configs_are_built_from_the_validated_sections(defaults):
     params = parse_params(defaults)
-    objectives = params.plan.build_objectives(7.0)
+    objectives = build_objectives(params.plan, 7.0)
     assert objectives["paper"].w1 == 7.0 and objectives["paper"].w2 == params.plan.paper.w2
     assert objectives["variance_reduction"].footprint_m == \
         params.plan.variance_reduction.footprint_m
-    settings = params.plan.build_trial_settings((1.0, 2.0))
+    settings = build_trial_settings(params.plan, (1.0, 2.0))
     assert list(settings.objectives) == params.plan.paper.w1
     assert settings.policies == tuple(params.plan.policies)
-    setup = params.growth.lingra.build_setup()
+    setup = build_lingra_setup(params.growth.lingra)
     assert setup.management.residual_kg_ha == params.growth.lingra.mowing.residual_kg_ha
     assert setup.management.mowing_dates[0] == (5, 15)
 

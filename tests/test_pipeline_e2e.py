@@ -277,7 +277,8 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
     """Each registered version loads with `mlflow.pyfunc` in a process that cannot import the
     project and forecasts a real test sequence as the project does (MC dropout included)."""
     from pasture.evaluation.forecasts import forecast_from_inputs, sequence_frames
-    from pasture.prediction.sequences import calendar_days, sequence_starts
+    from pasture.days import calendar_days
+    from pasture.prediction.sequences import sequence_starts
     from tests.test_model_registry import FLOAT32, WITHOUT_PROJECT, pyfunc_order_mc
 
     project, env, home = project

@@ -9,21 +9,21 @@ import pytest
 import torch
 
 from pasture.gp.forecast import GPForecaster
-from pasture.gp.kernels import get_kernel
+from pasture.registry import get_kernel
 from pasture.planning.comparison import pipeline_summary, pipeline_tests
 from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.objectives import PaperObjective, VarianceReduction
 from pasture.planning.pipelines import PipelineSettings, pipeline_trial
 from pasture.planning.problem import Plan, Robots
+from pasture.evaluation.forecasts import World
 from pasture.planning.trials import (
     Assimilation,
     TrialDraw,
     TrialSettings,
-    World,
     monte_carlo_trial,
 )
 from pasture.planning.update import simulate_measurements
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 
 ALPHA, SIDE, LEADS = 3, 8, 2

@@ -3,6 +3,8 @@ feasibility of every policy, the forecast update, and clear errors for bad insta
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import itertools
 
 import numpy as np
@@ -12,7 +14,8 @@ from hypothesis import strategies as st
 
 from pasture.planning.greedy import brute_force, greedy
 from pasture.planning.objectives import PaperObjective, VarianceReduction
-from pasture.planning.policies import POLICIES, evenly_spaced_days, get_policy, lattice
+from pasture.planning.policies import evenly_spaced_days, lattice
+from pasture.registry import POLICIES, get_policy
 from pasture.planning.problem import (
     Budget,
     Feasibility,
@@ -113,6 +116,22 @@ def test_variance_reduction_lazy_and_full_greedy_agree_and_gains_never_rise(seed
     assert objective.value(problem, lazy.plan) == pytest.approx(lazy.gains.sum(), rel=1e-9)
     assert (np.diff(lazy.gains) <= 1e-9 * lazy.gains[0]).all()
     check_plan(lazy.plan, problem)
+
+
+def test_variance_maps_that_differ_in_their_last_bits_plan_the_same_cells():
+    """Maps another CPU forecasts differ by ~1e-14 relative; on a flat map every cell ties,
+    and the tie rule (within `TIE_TOLERANCE`: the larger variance, then the first index) keeps
+    the plan, lazy or not."""
+    rng = np.random.default_rng(21)
+    flat = instance(days=5, rows=12, cols=10, per_day=4, deployment_days=3, seed=21)
+    flat = replace(flat, variance_mm2=np.full(flat.shape, 100.0))
+    nudged = replace(flat, variance_mm2=flat.variance_mm2
+                     * (1 + 1e-12 * rng.choice([-1, 1], flat.shape)))
+    objective = variance_reduction(footprint_m=0.2, tau_days=1.5)
+    plans = [greedy(problem, objective, lazy=lazy).plan for problem in (flat, nudged)
+             for lazy in (True, False)]
+    cells = [list(zip(p.day.tolist(), p.row.tolist(), p.col.tolist())) for p in plans]
+    assert all(other == cells[0] for other in cells[1:])
 
 
 def test_lazy_evaluation_is_refused_for_the_paper_objective():

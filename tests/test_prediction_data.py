@@ -11,11 +11,11 @@ import torch
 from pasture.evaluation.metrics import MetricAccumulator, gaussian_crps
 from pasture.prediction.baselines import linear_trend, persistence, shifted_climatology
 from pasture.prediction.calibration import spread_scales, standardised_errors
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.days import calendar_days
 from pasture.prediction.sequences import (
     FeatureEncoder,
     SequenceSampler,
-    calendar_days,
     climatology_table,
     frame_offsets,
     sequence_starts,

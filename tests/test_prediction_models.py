@@ -18,9 +18,9 @@ from pasture.prediction.mc_dropout import (
     mc_forecast,
     naive_mc_forecast,
 )
-from pasture.prediction.registry import MODELS, SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
+from pasture.registry import MODELS, UnknownMethodError
 from pasture.prediction.tiling import Blender, Tiling, blend_window
-from pasture.registry import UnknownMethodError
 
 # small architectures; the other hyperparameters as the former config defaults
 SMALL = {"convlstm_unet": {"channels": [4, 8], "encoder_layers": 1, "decoder_layers": 1,

@@ -11,11 +11,10 @@ from hypothesis import strategies as st
 from pasture.planning.routing import (
     EXACT_MAX_PICKS,
     Airframe,
-    get_router,
     route_day,
     tour_length,
 )
-from pasture.registry import UnknownMethodError
+from pasture.registry import UnknownMethodError, get_router
 
 LAUNCH = np.array([0.0, 0.0])
 

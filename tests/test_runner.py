@@ -19,12 +19,8 @@ import yaml
 
 from adapters import catalog
 from adapters.fanout import map_items, stream_items
-from adapters.model_store import (
-    ForecastJob,
-    run_forecast_job,
-    save_trained,
-    single_torch_thread,
-)
+from adapters.forecast_jobs import ForecastJob, run_forecast_job
+from adapters.model_store import save_trained, single_torch_thread
 from adapters.params import ParamsError, RunnerParams, parse_params
 from adapters.runner import open_executor
 from adapters.tables import grid_metadata, write_parquet
@@ -32,7 +28,7 @@ from adapters.trials import TrialJob, picks, run_job
 from pasture.grid import FieldGrid
 from pasture.planning.trials import TrialDraw, TrialResult
 from pasture.prediction.tiling import Tiling
-from pasture.prediction.registry import SequenceShape, build_model
+from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 from tests.conftest import REPO_ROOT, project_environment
 from tests.test_pipelines import ALPHA, SIDE, settings, small_world

@@ -26,7 +26,7 @@ from pasture.monitoring.season import (
     play_season,
     variants,
 )
-from pasture.planning.objectives import get_objective
+from pasture.registry import get_objective
 from pasture.planning.problem import Plan, Robots
 from pasture.planning.update import Measurements, simulate_measurements
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -10,7 +12,7 @@ from torch import nn
 
 from pasture.planning.comparison import days_saved, paired_tests, policy_summary
 from pasture.planning.objectives import PaperObjective
-from pasture.planning.policies import POLICIES, get_policy
+from pasture.registry import POLICIES, Registry, UnknownMethodError, get_policy
 from pasture.planning.problem import Budget, Instance, Plan, Robots
 from pasture.planning.trials import (
     Assimilation,
@@ -21,7 +23,6 @@ from pasture.planning.trials import (
     run_trial,
 )
 from pasture.prediction.layers import Dropout, Dropout2d, dropout_generator
-from pasture.registry import Registry, UnknownMethodError
 
 DAYS, ROWS, COLS = 3, 4, 4
 ASSIMILATION = Assimilation(footprint_cells=0, length_m=1.0, tau_days=3.0)
@@ -165,10 +166,13 @@ def test_days_saved_is_none_when_never_as_good_or_not_run():
 
 # --- registries and randomness passed in ---------------------------------------------------------
 def test_a_registry_miss_names_the_family_and_the_known_methods():
-    registry = Registry("deployment policy", {"a": 1, "b": 2})
-    assert registry.get("b") == 2 and "a" in registry and registry.names() == ("a", "b")
+    registry = Registry("deployment policy", {"a": "math:pi", "b": "math:e"})
+    assert registry.get("b") == math.e and "a" in registry and registry.names() == ("a", "b")
+    assert registry.modules() == {"math"}
     with pytest.raises(UnknownMethodError, match="unknown deployment policy 'c'; known: a, b"):
         registry.get("c")
+    with pytest.raises(ValueError, match="deployment policy 'a': target 'pi' is not module:"):
+        Registry("deployment policy", {"a": "pi"})
     with pytest.raises(LookupError, match="known: intermittent, intermittent_submodular"):
         get_policy("greedy")
 

@@ -23,6 +23,23 @@ from pasture.prediction.tiling import Tiling
 
 
 @dataclass(frozen=True)
+class World:
+    """A trained network and the heightmaps it forecasts, the truth of the trials and of the
+    scores."""
+
+    module: nn.Module
+    encoder: FeatureEncoder
+    heights_mm: np.ndarray               # (frames, M, N), e.g. memory-mapped
+    days_of_year: np.ndarray             # calendar day of every frame
+    cell_m: float
+    soil_water: np.ndarray | None = None  # the growth model's on every frame's day
+
+    def soil_water_on(self, frame: int) -> float:
+        """The soil water that weights the crop prior's members from `frame` (NaN: none)."""
+        return float("nan") if self.soil_water is None else float(self.soil_water[frame])
+
+
+@dataclass(frozen=True)
 class Forecast:
     start: int
     truth_mm: np.ndarray             # (alpha, M, N)

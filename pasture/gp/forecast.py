@@ -18,8 +18,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from pasture.gp.kernels import SpaceTimeKernel
-from pasture.gp.priors import PRIORS
 from pasture.gp.regression import FitReport, GPError, Points, Posterior, fit_hyperparameters
+from pasture.registry import get_prior
 
 
 @dataclass(frozen=True)
@@ -44,8 +44,8 @@ class GPForecaster:
                    climatology_mm: np.ndarray) -> np.ndarray:
         """Prior mean of every frame whose day of year is given (inputs first), broadcastable
         to (frames, M, N)."""
-        return PRIORS.get(self.prior)(np.asarray(inputs_mm, np.float64), days_of_year,
-                                      climatology_mm)
+        return get_prior(self.prior)(np.asarray(inputs_mm, np.float64), days_of_year,
+                                     climatology_mm)
 
     def training_points(self, inputs_mm: np.ndarray, prior_mm: np.ndarray,
                         rng: np.random.Generator) -> Points:

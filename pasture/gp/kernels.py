@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pasture.registry import Registry
+from pasture.registry import STATIONARY_SHAPES
 
 if TYPE_CHECKING:  # imported where kernels compute: params builds kernels to validate them
     import torch
@@ -111,7 +111,6 @@ class Linear(Factor):
         return (np.asarray(a, np.float64) - float(theta[self.offset]))[:, None]
 
 
-STATIONARY_SHAPES = ("squared_exponential", "matern12", "matern32", "matern52")
 
 
 @dataclass(frozen=True)
@@ -259,12 +258,3 @@ def product_kernel(spatial: str = "squared_exponential",
     ))
 
 
-KERNELS: Registry[Callable[..., SpaceTimeKernel]] = Registry("GP kernel", {
-    "paper": paper_kernel,
-    "product": product_kernel,
-})
-
-
-def get_kernel(name: str, **options: str) -> SpaceTimeKernel:
-    """The kernel `name` built with its options (`product`: spatial, temporal shapes)."""
-    return KERNELS.get(name)(**options)

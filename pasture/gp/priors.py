@@ -1,12 +1,10 @@
-"""Prior means of the GP forecaster by name (`PRIORS`), in a module of their own: params.yaml
-names them, and validating it at every stage start should not import torch, which the
-regression behind the forecaster needs."""
+"""Prior means of the GP forecaster, chosen by name (`pasture.registry.get_prior`), in a module
+of their own: neither the kernels nor the torch-based regression are needed to compute them."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from pasture.registry import Registry
 
 
 def climatology_prior(inputs_mm: np.ndarray, days_of_year: np.ndarray,
@@ -21,9 +19,3 @@ def shifted_climatology_prior(inputs_mm: np.ndarray, days_of_year: np.ndarray,
     alpha = len(inputs_mm)
     clim = np.asarray(climatology_mm, np.float64)[np.asarray(days_of_year) - 1]
     return np.asarray(inputs_mm[-1], np.float64)[None] + (clim - clim[alpha - 1])[:, None, None]
-
-
-PRIORS: Registry = Registry("GP prior mean", {
-    "climatology": climatology_prior,
-    "shifted_climatology": shifted_climatology_prior,
-})

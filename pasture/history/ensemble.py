@@ -39,8 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pasture.prediction.sequences import (DAYS_IN_YEAR, CropPrior, calendar_days,
-                                          soil_water_weights)
+from pasture.days import DAYS_IN_YEAR, calendar_days
+from pasture.history.crop_prior import CropPrior, soil_water_weights
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,6 @@
 """Dry matter to average sward height, and the year split used by every later stage.
 
-Relations are chosen by name from `HEIGHT_RELATIONS`:
+Relations are chosen by name (`pasture.registry.get_height_relation`):
 - `agpasture`: APSIM AgPasture's HeightfromDM curve,
   H = Hmin + (Hmax - Hmin) * (p - p*r + r) * r**(p - 1), r = min(DM / MassForMax, 1).
   Defaults 25 mm, 600 mm, 10000 kg/ha, p = 2.8 (1000 kg/ha -> 49 mm, 2000 -> 102, 4000 -> 255).
@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from pasture.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -43,13 +42,6 @@ class LinearHeight:
 
 
 HeightRelation = Callable[[np.ndarray], np.ndarray]
-HEIGHT_RELATIONS: Registry[type] = Registry("height relation", {
-    "agpasture": AgPastureHeight, "linear": LinearHeight})
-
-
-def get_height_relation(name: str) -> type:
-    """The relation class registered under `name`; build it with its coefficients."""
-    return HEIGHT_RELATIONS.get(name)
 
 
 def split_years(

@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from pasture.errors import InputError
+from pasture.registry import WEATHER_REPAIRS
 
 WEATHER_COLUMNS = ("radn", "maxt", "mint", "rain")
 """Required besides the day (year and day, or date)."""
@@ -41,7 +42,7 @@ UNITS: dict[str, tuple[str, frozenset[str]]] = {
 NON_NEGATIVE = ("radn", "rain", "evap", "vp", "wind", "swe")
 DAY_COLUMNS = ("year", "day", "date")
 GapFill = Literal["none", "linear"]
-Repair = Literal["refuse", "fill", "swap"]
+Repair = Literal[WEATHER_REPAIRS]
 """What to do with day-level defects: `refuse` names them and stops; `fill` interpolates each
 defective value (both temperatures of an inverted day) from the neighbouring days and drops
 repeated dates (the first row of a date is kept); `swap` swaps inverted temperatures (the usual

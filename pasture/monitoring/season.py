@@ -38,10 +38,10 @@ from pasture.monitoring.nowcast import (
     horizon_budget,
 )
 from pasture.planning.objectives import Objective
-from pasture.planning.policies import evenly_spaced_days, get_policy, lattice
+from pasture.planning.policies import evenly_spaced_days, lattice
+from pasture.registry import get_policy, get_schedule
 from pasture.planning.problem import Budget, Instance, Plan, Robots
 from pasture.planning.update import Measurements, krige_update
-from pasture.registry import Registry
 
 Measure = Callable[[str, int, Plan], Measurements]
 """(schedule, season day index, the day's picks with day 0) -> their measurements."""
@@ -174,13 +174,8 @@ def _every(interval: int) -> type[Schedule]:
     return type(f"Every{interval}Days", (EveryNDays,), {"interval": interval})
 
 
-SCHEDULES: Registry[type[Schedule]] = Registry("deployment schedule", {
-    "adaptive": Adaptive, "heuristic": Heuristic,
-    "every_7_days": _every(7), "every_14_days": _every(14)})
-
-
-def get_schedule(name: str) -> type[Schedule]:
-    return SCHEDULES.get(name)
+Every7Days = _every(7)
+Every14Days = _every(14)
 
 
 def variants(name: str) -> list[int]:

@@ -1,6 +1,6 @@
 """A simulated LiDAR over a pasture mesh, by real ray casting (open3d's RaycastingScene).
 
-Two sensors, chosen by name with `get_sensor` (registry `SENSORS`):
+Two sensors, chosen by name with `get_sensor` (`pasture.registry`):
 - `paper`: the authors' sensor, 512 x 8 beams over +-15 deg looking straight down, teleported
   over a regular grid at a fixed height, the clouds concatenated;
 - `vlp16`: a Velodyne VLP-16 (16 channels at -15..+15 deg, spinning at `rotation_hz` with
@@ -21,7 +21,6 @@ from typing import Protocol
 import numpy as np
 
 from pasture.perception.pasture import Layout, Mesh, Species, build_pasture
-from pasture.registry import Registry
 
 
 class Sensor(Protocol):
@@ -160,12 +159,7 @@ def position_on_path(path: np.ndarray, distance_m: np.ndarray) -> tuple[np.ndarr
     return xy, np.arctan2(direction[:, 1], direction[:, 0])
 
 
-SENSORS: Registry[type] = Registry("sensor", {"paper": PaperSensor, "vlp16": Vlp16Sensor})
 
-
-def get_sensor(name: str) -> type:
-    """The sensor class registered under `name`; build it with its params section."""
-    return SENSORS.get(name)
 
 
 class RayCaster:

@@ -18,7 +18,7 @@ import pandas as pd
 from scipy import ndimage
 
 from pasture.grid import FieldGrid
-from pasture.registry import Registry
+from pasture.registry import get_ground_fit
 
 
 class PointCloudError(ValueError):
@@ -224,16 +224,14 @@ def _on_perimeter(fit: Callable[[np.ndarray], Plane]) -> GroundFit:
     return lambda cropped, perimeter: fit(perimeter)
 
 
-GROUND_FITS: Registry[GroundFit] = Registry("ground fit", {
-    "least_squares": _on_perimeter(fit_least_squares),
-    "orthogonal": _on_perimeter(fit_orthogonal),
-    "ransac": _on_perimeter(fit_ransac),
-    "cloth": lambda cropped, perimeter: cloth_ground(cropped),
-})
+least_squares_ground: GroundFit = _on_perimeter(fit_least_squares)
+orthogonal_ground: GroundFit = _on_perimeter(fit_orthogonal)
+ransac_ground: GroundFit = _on_perimeter(fit_ransac)
 
 
-def get_ground_fit(name: str) -> GroundFit:
-    return GROUND_FITS.get(name)
+def cloth_ground_fit(cropped: np.ndarray, perimeter: np.ndarray) -> GroundSurface:
+    """The cloth simulation on every point of the plot (the perimeter is not used)."""
+    return cloth_ground(cropped)
 
 
 def rasterise(cells: np.ndarray, values: np.ndarray, grid: FieldGrid,

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pasture.planning.objectives import Objective, dense_choice
+from pasture.planning.objectives import Objective, break_tie, dense_choice, tie_threshold
 from pasture.planning.problem import Feasibility, Instance, Plan, PlanningError
 
 
@@ -62,14 +62,17 @@ def _lazy_picks(instance: Instance, objective: Objective, state, feasibility: Fe
                 gains: list, fill_budget: bool) -> None:
     """Lazy greedy: a stale gain bounds the current one from above (submodularity, and a
     day's next robot is never better than the one the bound was computed with). The
-    `LAZY_BATCH` best stale bounds are refreshed at once (`state.gains_of`, vectorised); the
-    best refreshed gain is the exact argmax when no other stale bound beats it, otherwise the
-    refreshed gains stay as tighter bounds. A candidate is a cell and day with its day's next
-    robot, so a picked one keeps its refreshed gain as the bound for the next robot. Bounds
-    are one array, so each round is a few vectorised passes over the candidates."""
+    `LAZY_BATCH` best stale bounds are refreshed at once (`state.gains_of`, vectorised) until
+    no stale bound reaches the tie threshold of the best exact gain; the pick is then the dense
+    greedy's: the best exact gain, ties (`tie_threshold`) to the larger variance, then to the
+    first index. A candidate is a cell and day with its day's next robot, so a picked one
+    keeps its refreshed gain as the bound for the next robot. Bounds are one array, so each
+    round is a few vectorised passes over the candidates."""
     initial, _ = state.gains(feasibility)
     shape = initial.shape
     bounds = initial.ravel().astype(np.float64)
+    exact = np.ones(bounds.shape, dtype=bool)      # refreshed since the last pick
+    variance = np.asarray(instance.variance_mm2, np.float64).ravel()
     day_of = np.repeat(np.arange(shape[0]), shape[1] * shape[2])
     noise = instance.robots.noise_mm
     while True:
@@ -77,28 +80,33 @@ def _lazy_picks(instance: Instance, objective: Objective, state, feasibility: Fe
         if not open_days.any():
             break
         bounds[~open_days[day_of]] = -np.inf     # closed days never reopen
-        size = min(LAZY_BATCH, int(np.count_nonzero(bounds > -np.inf)))
-        if size == 0:
-            break
-        batch = np.argpartition(-bounds, size - 1)[:size]
-        days, rows, cols = np.unravel_index(batch, shape)
-        next_robot = np.array([feasibility.next_robot(t) for t in range(shape[0])], np.int64)
-        robots = next_robot[days]
-        fresh = np.asarray(state.gains_of(days, rows, cols, noise[robots]), np.float64)
-        best = int(np.argmax(fresh))
-        gain = float(fresh[best])
-        stale = bounds.copy()
-        stale[batch] = -np.inf
-        bounds[batch] = fresh
-        if gain < float(np.max(stale)) - 1e-12 * max(1.0, abs(gain)):
+        known = np.where(exact, bounds, -np.inf)
+        best = float(known.max())
+        stale = np.where(exact, -np.inf, bounds)
+        if not np.isfinite(best) or float(stale.max()) >= tie_threshold(best):
+            size = min(LAZY_BATCH, int(np.count_nonzero(stale > -np.inf)))
+            if size == 0:
+                break
+            batch = np.argpartition(-stale, size - 1)[:size]
+            days, rows, cols = np.unravel_index(batch, shape)
+            next_robot = np.array([feasibility.next_robot(t) for t in range(shape[0])],
+                                  np.int64)
+            bounds[batch] = np.asarray(state.gains_of(days, rows, cols, noise[next_robot[days]]),
+                                       np.float64)
+            exact[batch] = True
             continue
+        ties = np.flatnonzero(known >= tie_threshold(best))
+        flat = break_tie(ties, variance)
+        gain = float(bounds[flat])
         if not fill_budget and gain <= 0:
             break
-        day, row, col, robot = int(days[best]), int(rows[best]), int(cols[best]), int(robots[best])
+        day, row, col = (int(index) for index in np.unravel_index(flat, shape))
+        robot = feasibility.next_robot(day)
         feasibility.add(day, robot)
         state.add(day, row, col, robot)
         picks.append((day, row, col, robot))
         gains.append(gain)
+        exact[:] = False
 
 
 def brute_force(instance: Instance, objective: Objective) -> tuple[Plan, float]:

@@ -1,4 +1,4 @@
-"""Deployment objectives, chosen by name with `get_objective` (registry `OBJECTIVES`).
+"""Deployment objectives, chosen by name with `get_objective` (`pasture.registry`).
 
 `paper`: the paper's f(S) = sum_s a(s) mean_{s' in S, s' != s} d(s, s') - w1 sum_s (t_s - t1),
 with d = w2 log max(|xy - xy'|, floor) + w3 |t - t'| (metres, days), a(s) the predicted variance
@@ -33,9 +33,7 @@ import numpy as np
 from scipy import ndimage
 from threadpoolctl import ThreadpoolController
 
-from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.problem import Feasibility, Instance, Plan, quietest_first, replay
-from pasture.registry import Registry
 
 
 class GainState(Protocol):
@@ -69,12 +67,24 @@ class Choice:
     from_back: bool      # the pick's robot is its day's last in order
 
 
-TIE_TOLERANCE = 1e-12    # gains this close (relative, at least absolute) to the best tie
+#: Gains this close to the best (relative, at least absolute) tie with it. Far above the 1e-14
+#: by which another CPU's summation order (or a kernel fit's last bits) moves a gain, so such
+#: noise never changes a plan; far below any gain difference that matters.
+TIE_TOLERANCE = 1e-9
 
 
 def tie_threshold(best: float) -> float:
     """Gains at or above this tie with `best`; the tie goes to the larger variance."""
     return best - TIE_TOLERANCE * max(1.0, abs(best))
+
+
+def break_tie(tied: np.ndarray, variance: np.ndarray) -> int:
+    """The one of the tied candidates (flat indices) the greedy picks: the larger variance
+    (variances within `tie_threshold` of the largest count as equal, as gains do), then the
+    first index."""
+    tied = np.asarray(tied, np.int64)
+    spread = np.asarray(variance).ravel()[tied]
+    return int(tied[spread >= tie_threshold(float(spread.max()))].min())
 
 
 def dense_choice(state: GainState, feasibility: Feasibility, open_days: np.ndarray,
@@ -87,9 +97,7 @@ def dense_choice(state: GainState, feasibility: Feasibility, open_days: np.ndarr
     best = float(gain.flat[flat])
     if not np.isfinite(best):
         return None
-    ties = gain >= tie_threshold(best)
-    if np.count_nonzero(ties) > 1:
-        flat = int(np.argmax(np.where(ties, variance, -np.inf)))
+    flat = break_tie(np.flatnonzero(gain >= tie_threshold(best)), variance)
     return Choice(flat, best, bool(from_back.flat[flat]))
 
 
@@ -151,10 +159,8 @@ def choose_by_blocks(bounds: np.ndarray, exact, grid: BlockGrid,
         flats.append((day * rows_total + rows.start + tied_r) * cols_total + cols.start + tied_c)
         backs.append(from_back[tied_r, tied_c])
     flat, back = np.concatenate(flats), np.concatenate(backs)
-    # the dense rule: the larger variance among the ties, then the first index
-    tied_variance = variance.ravel()[flat]
-    first = np.lexsort((flat, -tied_variance))[0]
-    return Choice(int(flat[first]), best, bool(back[first]))
+    chosen = break_tie(flat, variance)     # the dense rule
+    return Choice(chosen, best, bool(back[np.flatnonzero(flat == chosen)[0]]))
 
 
 class Objective(Protocol):
@@ -511,12 +517,3 @@ def _one_blas_thread():
     they give there (x3 on 2 busy cores), and one thread gives the same bits."""
     return _blas_controller().limit(limits=1, user_api="blas")
 
-
-OBJECTIVES: Registry[type] = Registry("deployment objective", {
-    "paper": PaperObjective, "variance_reduction": VarianceReduction,
-    "mutual_information": MutualInformation})
-
-
-def get_objective(name: str) -> type:
-    """The objective class registered under `name`; build it with its params section."""
-    return OBJECTIVES.get(name)

@@ -21,19 +21,18 @@ import torch
 
 from pasture.gp.forecast import GPForecaster
 from pasture.planning.objectives import Objective
-from pasture.planning.policies import get_policy
+from pasture.registry import get_policy
 from pasture.planning.problem import Budget, Instance, Plan
 from pasture.planning.trials import (
     Trial,
     TrialDraw,
     TrialSettings,
-    World,
     deployment_outcome,
     horizon_forecast,
     random_team,
 )
 from pasture.planning.update import simulate_measurements
-from pasture.evaluation.forecasts import forecast_from_inputs
+from pasture.evaluation.forecasts import World, forecast_from_inputs
 
 FORECASTERS = ("dl", "gp")
 NO_DEPLOYMENT = "no_deployment"

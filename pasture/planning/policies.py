@@ -1,4 +1,4 @@
-"""Deployment policies by name (`get_policy`, registry `POLICIES`): each maps an instance, an
+"""Deployment policies by name (`pasture.registry.get_policy`): each maps an instance, an
 objective (for its preferred robot order, and for the intermittent ones the set function they
 maximise) and a random generator to a feasible plan. Robots are handed out through the same
 oracle for all. A registered policy names the objective it plans with, so
@@ -15,7 +15,7 @@ import numpy as np
 from pasture.planning.greedy import greedy
 from pasture.planning.objectives import Objective
 from pasture.planning.problem import Feasibility, Instance, Plan
-from pasture.registry import Registry
+from pasture.registry import POLICY_OBJECTIVES
 
 
 def evenly_spaced_days(horizon: int, days: int) -> np.ndarray:
@@ -102,15 +102,11 @@ class Policy:
     maximises: bool = False
 
 
-POLICIES: Registry[Policy] = Registry("deployment policy", {
-    "intermittent": Policy(intermittent, "paper", maximises=True),
-    "intermittent_submodular": Policy(intermittent, "variance_reduction", maximises=True),
-    "mutual_information": Policy(lazy_intermittent, "mutual_information", maximises=True),
-    "heuristic": Policy(heuristic, "paper"),
-    "random": Policy(random_policy, "paper"),
-    "lawnmower": Policy(lawnmower, "paper"),
-})
-
-
-def get_policy(name: str) -> Policy:
-    return POLICIES.get(name)
+INTERMITTENT = Policy(intermittent, POLICY_OBJECTIVES["intermittent"], maximises=True)
+INTERMITTENT_SUBMODULAR = Policy(intermittent, POLICY_OBJECTIVES["intermittent_submodular"],
+                                 maximises=True)
+MUTUAL_INFORMATION = Policy(lazy_intermittent, POLICY_OBJECTIVES["mutual_information"],
+                            maximises=True)
+HEURISTIC = Policy(heuristic, POLICY_OBJECTIVES["heuristic"])
+RANDOM = Policy(random_policy, POLICY_OBJECTIVES["random"])
+LAWNMOWER = Policy(lawnmower, POLICY_OBJECTIVES["lawnmower"])

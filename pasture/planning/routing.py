@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pasture.registry import Registry
 
 #: Largest tour the `exact` router enumerates (8! = 40320 orders).
 EXACT_MAX_PICKS = 8
@@ -170,14 +169,6 @@ def pyvrp(points_m: np.ndarray, launch_m: np.ndarray) -> list[int]:
     if not result.is_feasible():
         raise RoutingError(f"PyVRP found no feasible tour of {len(points_m)} picks")
     return [visit.idx for visit in result.best.routes()[0].schedule() if visit.is_client()]
-
-
-ROUTERS: Registry[Router] = Registry("router", {
-    "pyvrp": pyvrp, "ortools": ortools, "nearest_neighbour": nearest_neighbour, "exact": exact})
-
-
-def get_router(name: str) -> Router:
-    return ROUTERS.get(name)
 
 
 def route_day(points_m: np.ndarray, gains: np.ndarray, airframe: Airframe,

@@ -17,14 +17,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch import nn
 
-from pasture.evaluation.forecasts import forecast_from_inputs
+from pasture.evaluation.forecasts import World, forecast_from_inputs
 from pasture.planning.objectives import Objective
-from pasture.planning.policies import Policy, get_policy
+from pasture.planning.policies import Policy
+from pasture.registry import get_policy
 from pasture.planning.problem import Budget, Instance, Plan, Robots
 from pasture.planning.update import krige_update, simulate_measurements
-from pasture.prediction.sequences import FeatureEncoder
 
 NextForecast = Callable[[np.ndarray], np.ndarray]
 """Corrected horizon frames (alpha, M, N) in mm -> the forecast mean of the frames after it."""
@@ -121,22 +120,6 @@ class TrialSettings:
     objectives: Mapping[float, Mapping[str, Objective]]   # per waiting weight w1, by name
     assimilation: Assimilation
     leads: int
-
-
-@dataclass(frozen=True)
-class World:
-    """The trained forecaster and the maps trials draw their truth from."""
-
-    module: nn.Module
-    encoder: FeatureEncoder
-    heights_mm: np.ndarray               # (frames, M, N), e.g. memory-mapped
-    days_of_year: np.ndarray             # calendar day of every frame
-    cell_m: float
-    soil_water: np.ndarray | None = None  # the growth model's on every frame's day
-
-    def soil_water_on(self, frame: int) -> float:
-        """The soil water that weights the crop prior's members from `frame` (NaN: none)."""
-        return float("nan") if self.soil_water is None else float(self.soil_water[frame])
 
 
 def horizon_forecast(world: World, start: int, delta: int, mc_samples: int,

@@ -10,7 +10,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pasture.registry import Registry
 
 Baseline = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
@@ -45,12 +44,3 @@ def linear_trend(inputs_mm: np.ndarray, days_of_year: np.ndarray,
     return level[:, None] + slope[:, None] * leads[None, :, None, None]
 
 
-BASELINES: Registry[Baseline] = Registry("baseline", {
-    "persistence": persistence,
-    "climatology": shifted_climatology,
-    "linear_trend": linear_trend,
-})
-
-
-def get_baseline(name: str) -> Baseline:
-    return BASELINES.get(name)

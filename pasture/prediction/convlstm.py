@@ -11,7 +11,9 @@ as the paper's notation allows: per-pixel peepholes would tie the model to one f
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
@@ -26,6 +28,9 @@ from pasture.prediction.layers import (
     crop_to,
     upsampler,
 )
+
+if TYPE_CHECKING:
+    from pasture.prediction.models import SequenceShape
 
 
 class ConvLSTMCell(nn.Module):
@@ -186,3 +191,13 @@ class ConvLSTMUNet(nn.Module):
 
     def forward(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
         return self.from_stem(self.stem(inputs, future), inputs, future)
+
+
+def build_convlstm_unet(shape: SequenceShape, hyper: Mapping[str, Any]) -> ConvLSTMUNet:
+    """The registered factory (`pasture.registry.MODELS`): shape plus `train.convlstm_unet`."""
+    options = dict(hyper)
+    if "channels" in options:
+        options["channels"] = tuple(options["channels"])
+    return ConvLSTMUNet(ConvLSTMUNetConfig(
+        input_channels=shape.input_channels, future_channels=shape.future_channels,
+        output_steps=shape.output_steps, input_steps=shape.input_steps, **options))

@@ -13,7 +13,9 @@ head, a per-pixel MLP over the interpolated features and that pixel's input fram
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
@@ -27,6 +29,9 @@ from pasture.prediction.layers import (
     conv_block,
     pad_to_multiple,
 )
+
+if TYPE_CHECKING:
+    from pasture.prediction.models import SequenceShape
 
 
 @dataclass(frozen=True)
@@ -113,3 +118,10 @@ class SimVP(nn.Module):
 
     def forward(self, inputs: torch.Tensor, future: torch.Tensor) -> torch.Tensor:
         return self.from_stem(self.stem(inputs, future), inputs, future)
+
+
+def build_simvp(shape: SequenceShape, hyper: Mapping[str, Any]) -> SimVP:
+    """The registered factory (`pasture.registry.MODELS`): shape plus `train.simvp`."""
+    return SimVP(SimVPConfig(
+        input_channels=shape.input_channels, future_channels=shape.future_channels,
+        output_steps=shape.output_steps, input_steps=shape.input_steps, **hyper))

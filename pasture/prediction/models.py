@@ -1,5 +1,6 @@
-"""Forecast models by name, pysteps style: `get_model(name)` or `build_model(name, shape,
-hyperparameters)`, and the contract every model keeps (`Forecaster`)."""
+"""Forecast models by name, pysteps style: `build_model(name, shape, hyperparameters)` (the
+factories are `pasture.registry.get_model`'s), and the contract every model keeps
+(`Forecaster`)."""
 
 from __future__ import annotations
 
@@ -7,9 +8,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
-from pasture.registry import Registry
+from pasture.registry import get_model
 
-if TYPE_CHECKING:  # the models import torch where they are built: params reads MODELS' names
+if TYPE_CHECKING:  # the models import torch where they are built
     import torch
     from torch import nn
 
@@ -44,34 +45,9 @@ class SequenceShape:
     output_steps: int
 
 
-def _convlstm_unet(shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
-    from pasture.prediction.convlstm import ConvLSTMUNet, ConvLSTMUNetConfig
-
-    options = dict(hyper)
-    if "channels" in options:
-        options["channels"] = tuple(options["channels"])
-    return ConvLSTMUNet(ConvLSTMUNetConfig(
-        input_channels=shape.input_channels, future_channels=shape.future_channels,
-        output_steps=shape.output_steps, input_steps=shape.input_steps, **options))
-
-
-def _simvp(shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
-    from pasture.prediction.simvp import SimVP, SimVPConfig
-
-    return SimVP(SimVPConfig(
-        input_channels=shape.input_channels, future_channels=shape.future_channels,
-        output_steps=shape.output_steps, input_steps=shape.input_steps, **hyper))
-
-
 ModelFactory = Callable[[SequenceShape, Mapping[str, Any]], "nn.Module"]
-MODELS: Registry[ModelFactory] = Registry("forecast model", {
-    "convlstm_unet": _convlstm_unet,
-    "simvp": _simvp,
-})
-
-
-def get_model(name: str) -> ModelFactory:
-    return MODELS.get(name)
+"""(shape, the architecture's hyperparameters) -> the untrained model; by name in
+`pasture.registry.MODELS`."""
 
 
 def build_model(name: str, shape: SequenceShape, hyper: Mapping[str, Any]) -> nn.Module:
