@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from adapters.model_store import TrainedModel, single_torch_thread
+from adapters.tables import TRACKED_DIGITS, significant
 from adapters.tracking import dvc_md5
 from pasture.prediction.mc_dropout import stochastic_mode
 
@@ -154,7 +155,7 @@ def attach_scores(version: ScoredVersion, metrics: Mapping[str, float],
         mlflow.log_metrics(dict(metrics), model_id=version.model_id)
     client = mlflow.MlflowClient()
     client.set_model_version_tag(version.name, version.version, "spread_scale",
-                                 json.dumps([round(s, 6) for s in spread_scale]))
+                                 json.dumps([significant(s, TRACKED_DIGITS) for s in spread_scale]))
     client.set_model_version_tag(version.name, version.version, "evaluated_by_run", run_id)
     for key in ("test_rmse", "test_crps", "test_coverage_90"):
         if key in metrics:

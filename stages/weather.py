@@ -70,6 +70,7 @@ def main(params: Params) -> None:
                 "per_site": sites,
             },
             out.path(catalog.WEATHER_METRICS),
+            digits=None,    # the files' own figures (coordinates need every digit), no noise
         )
 
 

@@ -360,8 +360,10 @@ def test_dvc_status_after_an_edit_lists_only_the_stages_that_run_the_edited_modu
         changed: dict[str, set[str]] = {}
         for stage, entries in json.loads(status.stdout).items():
             for entry in entries:
-                if isinstance(entry, dict) and "changed deps" in entry:
-                    changed.setdefault(stage.split("@")[0], set()).update(entry["changed deps"])
+                if isinstance(entry, dict) and "changed deps" in entry:   # code: data is absent
+                    code = {path for path in entry["changed deps"] if is_code_dep(path)}
+                    if code:
+                        changed.setdefault(stage.split("@")[0], set()).update(code)
         return changed
 
     assert changed_deps() == {}, "dvc.lock does not record the committed code: dvc repro"

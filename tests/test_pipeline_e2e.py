@@ -250,7 +250,8 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
             assert set(tested["p_value"]) == {tested["best_baseline"], "crop_ensemble"}
             assert tested["skill_ci"][0] <= tested["skill"] <= tested["skill_ci"][1]
             rmse_best = delta_scores[tested["best_baseline"]]["rmse"]
-            assert tested["skill"] == pytest.approx(1 - delta_scores[name]["rmse"] / rmse_best)
+            assert tested["skill"] == pytest.approx(1 - delta_scores[name]["rmse"] / rmse_best,
+                                                   rel=1e-4)   # of 6-digit RMSEs
         champion = delta_scores[summary["model"]]["against_baselines"]
         assert (champion["skill"], champion["p_value"]) == (summary["skill"], summary["p_value"])
     headline = json.loads((project / "metrics/headline/evaluate.json").read_text())
