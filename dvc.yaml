@@ -269,9 +269,10 @@ stages:
       - pasture/__init__.py
       - pasture/days.py
       - pasture/errors.py
-      - pasture/evaluation/__init__.py
-      - pasture/evaluation/forecasts.py
-      - pasture/evaluation/metrics.py
+      - pasture/forecasting/__init__.py
+      - pasture/forecasting/archive.py
+      - pasture/forecasting/assimilation.py
+      - pasture/forecasting/interface.py
       - pasture/gp/__init__.py
       - pasture/gp/forecast.py
       - pasture/gp/kernels.py
@@ -282,11 +283,7 @@ stages:
       - pasture/history/crop_prior.py
       - pasture/history/lingra_parameters.py
       - pasture/prediction/__init__.py
-      - pasture/prediction/baselines.py
-      - pasture/prediction/layers.py
-      - pasture/prediction/mc_dropout.py
       - pasture/prediction/sequences.py
-      - pasture/prediction/tiling.py
       - pasture/registry.py
       - stages/__init__.py
       - stages/gp_fit.py
@@ -324,6 +321,7 @@ stages:
       - adapters/gp_store.py
       - adapters/model_registry.py
       - adapters/model_store.py
+      - adapters/networks.py
       - adapters/params.py
       - adapters/runner.py
       - adapters/stage.py
@@ -334,8 +332,16 @@ stages:
       - pasture/errors.py
       - pasture/evaluation/__init__.py
       - pasture/evaluation/bootstrap.py
-      - pasture/evaluation/forecasts.py
       - pasture/evaluation/metrics.py
+      - pasture/evaluation/protocol.py
+      - pasture/forecasting/__init__.py
+      - pasture/forecasting/archive.py
+      - pasture/forecasting/assimilation.py
+      - pasture/forecasting/baseline.py
+      - pasture/forecasting/crop_ensemble.py
+      - pasture/forecasting/gp.py
+      - pasture/forecasting/interface.py
+      - pasture/forecasting/network.py
       - pasture/gp/__init__.py
       - pasture/gp/forecast.py
       - pasture/gp/kernels.py
@@ -399,6 +405,8 @@ stages:
       - adapters/fanout.py
       - adapters/params.py
       - adapters/pointclouds.py
+      - adapters/settings/__init__.py
+      - adapters/settings/lidar.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
@@ -434,6 +442,7 @@ stages:
       - adapters/figures.py
       - adapters/georeference.py
       - adapters/model_store.py
+      - adapters/networks.py
       - adapters/params.py
       - adapters/pointclouds.py
       - adapters/quiet.py
@@ -448,11 +457,11 @@ stages:
       - pasture/evaluation/__init__.py
       - pasture/evaluation/forecasts.py
       - pasture/evaluation/metrics.py
+      - pasture/forecasting/__init__.py
+      - pasture/forecasting/assimilation.py
+      - pasture/forecasting/interface.py
+      - pasture/forecasting/network.py
       - pasture/gp/__init__.py
-      - pasture/gp/forecast.py
-      - pasture/gp/kernels.py
-      - pasture/gp/priors.py
-      - pasture/gp/regression.py
       - pasture/grid.py
       - pasture/history/__init__.py
       - pasture/history/crop_prior.py
@@ -463,7 +472,6 @@ stages:
       - pasture/perception/processing.py
       - pasture/perception/quality.py
       - pasture/prediction/__init__.py
-      - pasture/prediction/baselines.py
       - pasture/prediction/convlstm.py
       - pasture/prediction/layers.py
       - pasture/prediction/mc_dropout.py
@@ -503,6 +511,7 @@ stages:
       - adapters/forecast_jobs.py
       - adapters/gp_store.py
       - adapters/model_store.py
+      - adapters/networks.py
       - adapters/params.py
       - adapters/runner.py
       - adapters/settings/__init__.py
@@ -514,9 +523,12 @@ stages:
       - pasture/__init__.py
       - pasture/days.py
       - pasture/errors.py
-      - pasture/evaluation/__init__.py
-      - pasture/evaluation/forecasts.py
-      - pasture/evaluation/metrics.py
+      - pasture/forecasting/__init__.py
+      - pasture/forecasting/archive.py
+      - pasture/forecasting/assimilation.py
+      - pasture/forecasting/gp.py
+      - pasture/forecasting/interface.py
+      - pasture/forecasting/network.py
       - pasture/gp/__init__.py
       - pasture/gp/forecast.py
       - pasture/gp/kernels.py
@@ -537,7 +549,6 @@ stages:
       - pasture/planning/trials.py
       - pasture/planning/update.py
       - pasture/prediction/__init__.py
-      - pasture/prediction/baselines.py
       - pasture/prediction/convlstm.py
       - pasture/prediction/layers.py
       - pasture/prediction/mc_dropout.py
@@ -583,6 +594,7 @@ stages:
       - adapters/forecast_jobs.py
       - adapters/gp_store.py
       - adapters/model_store.py
+      - adapters/networks.py
       - adapters/params.py
       - adapters/runner.py
       - adapters/settings/__init__.py
@@ -594,9 +606,12 @@ stages:
       - pasture/__init__.py
       - pasture/days.py
       - pasture/errors.py
-      - pasture/evaluation/__init__.py
-      - pasture/evaluation/forecasts.py
-      - pasture/evaluation/metrics.py
+      - pasture/forecasting/__init__.py
+      - pasture/forecasting/archive.py
+      - pasture/forecasting/assimilation.py
+      - pasture/forecasting/gp.py
+      - pasture/forecasting/interface.py
+      - pasture/forecasting/network.py
       - pasture/gp/__init__.py
       - pasture/gp/forecast.py
       - pasture/gp/kernels.py
@@ -619,7 +634,6 @@ stages:
       - pasture/planning/trials.py
       - pasture/planning/update.py
       - pasture/prediction/__init__.py
-      - pasture/prediction/baselines.py
       - pasture/prediction/convlstm.py
       - pasture/prediction/layers.py
       - pasture/prediction/mc_dropout.py
@@ -667,8 +681,10 @@ stages:
       - adapters/environment.py
       - adapters/figures.py
       - adapters/model_store.py
+      - adapters/networks.py
       - adapters/params.py
       - adapters/settings/__init__.py
+      - adapters/settings/lidar.py
       - adapters/settings/perception.py
       - adapters/settings/planning.py
       - adapters/stage.py
@@ -677,6 +693,10 @@ stages:
       - pasture/__init__.py
       - pasture/days.py
       - pasture/errors.py
+      - pasture/forecasting/__init__.py
+      - pasture/forecasting/assimilation.py
+      - pasture/forecasting/interface.py
+      - pasture/forecasting/network.py
       - pasture/gp/__init__.py
       - pasture/gp/kernels.py
       - pasture/grid.py
@@ -695,6 +715,7 @@ stages:
       - pasture/perception/quality.py
       - pasture/perception/simulation.py
       - pasture/planning/__init__.py
+      - pasture/planning/deployment.py
       - pasture/planning/greedy.py
       - pasture/planning/mutual_information.py
       - pasture/planning/objectives.py

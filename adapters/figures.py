@@ -13,10 +13,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from adapters.tables import write_csv  # noqa: E402
 from pasture.grid import FieldGrid  # noqa: E402
 
 if TYPE_CHECKING:  # forecasts run models (torch); the height and synthesis figures never do
-    from pasture.evaluation.forecasts import Forecast
+    from pasture.forecasting.archive import OriginForecast
 
 
 def _save(figure: plt.Figure, path: Path) -> None:
@@ -83,14 +84,14 @@ class FigureSamples:
 
     def __init__(self, map_start: int, pixels: int, rng: np.random.Generator) -> None:
         self.map_start, self.pixels, self.rng = map_start, pixels, rng
-        self.maps: Forecast | None = None
+        self.maps: OriginForecast | None = None
         self.truth: list[np.ndarray] = []
         self.mean: list[np.ndarray] = []
         self.std: list[np.ndarray] = []
         self.field_means: list[np.ndarray] = []
         self.truth_means: list[np.ndarray] = []
 
-    def add(self, forecast: Forecast, std: np.ndarray | None, per_forecast: int) -> None:
+    def add(self, forecast: OriginForecast, std: np.ndarray | None, per_forecast: int) -> None:
         if forecast.start == self.map_start:
             self.maps = replace(forecast, std_mm=std)
         chosen = self.rng.integers(0, forecast.truth_mm.size, size=per_forecast)
@@ -355,8 +356,8 @@ def plan_figures(table: pd.DataFrame, curve: pd.DataFrame, trials: list, w1s: li
     error_raster_figure(error_maps, first_w1, folder / "error_raster.png")
     means = curve.groupby(["days", "policy"])["post_error_mm"].mean().unstack()
     for policy in means.columns:
-        means[[policy]].rename(columns={policy: "post_error_mm"}).reset_index().to_csv(
-            series / f"{policy}.csv", index=False)
+        write_csv(series / f"{policy}.csv", {"days": means.index.tolist(),
+                                             "post_error_mm": means[policy].tolist()})
     budget_curve_figure(means, curve_per_day, folder / "budget_curve.png")
 
 
@@ -433,7 +434,8 @@ def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: l
     deployment_maps_figure(gp_variance, shown, folder / "deployments_gp.png")
     for combination in combinations:
         rows = table[table["combination"] == combination]
-        rows[["trial", "post_error_mm"]].to_csv(series / f"{combination}.csv", index=False)
+        write_csv(series / f"{combination}.csv", {"trial": rows["trial"].tolist(),
+                                                  "post_error_mm": rows["post_error_mm"].tolist()})
 
 
 def season_figure(dates: pd.DatetimeIndex, traces: dict, path: Path) -> None:

@@ -6,24 +6,26 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from adapters.tables import significant
+from adapters.tables import json_safe, significant
 from pasture.errors import InputError
 from pasture.gp.forecast import GPForecaster
 from pasture.gp.regression import FitReport
 from pasture.registry import get_kernel
 
 
-#: Significant digits of the stored hyperparameters: the forecasts, plans and scores downstream
-#: use these, so the last bits by which another CPU's fit differs (1e-14) never reach them.
+#: Significant digits of the stored hyperparameters and fit report: the forecasts, plans and
+#: scores downstream use these, so the last bits by which another CPU's fit differs (1e-14)
+#: never reach them, nor the file's hash in dvc.lock.
 THETA_DIGITS = 9
 
 
 def save_gp(path: Path, forecaster: GPForecaster, options: dict[str, str],
             report: FitReport) -> None:
     theta = {name: significant(value, THETA_DIGITS) for name, value in forecaster.theta.items()}
-    description = {"kernel": forecaster.kernel.name, "options": options, "theta": theta, "prior": forecaster.prior,
-                   "points": forecaster.points, "delta": forecaster.delta,
-                   "cell_m": forecaster.cell_m, "fit": report.to_json()}
+    description = {"kernel": forecaster.kernel.name, "options": options, "theta": theta,
+                   "prior": forecaster.prior, "points": forecaster.points,
+                   "delta": forecaster.delta, "cell_m": forecaster.cell_m,
+                   "fit": json_safe(report.to_json(), THETA_DIGITS)}   # its figures alike
     path.write_text(json.dumps(description, indent=2, sort_keys=True) + "\n")
 
 

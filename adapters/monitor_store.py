@@ -16,6 +16,7 @@ seen, by content hash: ingested with its heightmap, or quarantined with the reas
 
 from __future__ import annotations
 
+import datetime
 import fcntl
 import hashlib
 import io
@@ -31,8 +32,16 @@ import numpy as np
 import pandas as pd
 
 from adapters import catalog
+from adapters.params import Params
+from pasture.days import calendar_days
 from pasture.errors import InputError
 from pasture.monitoring.nowcast import Nowcast
+
+def ordinal_calendar_days(days: np.ndarray) -> np.ndarray:
+    """`calendar_days` of proleptic ordinals (`datetime.date.toordinal`), the day numbers the
+    state keeps."""
+    return calendar_days(pd.to_datetime([datetime.date.fromordinal(int(d)) for d in days]))
+
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -71,6 +80,13 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def pasture_folder(params: Params, root: Path, pasture: str) -> Path:
+    """The folder of `pasture`'s state and files under the project `root`."""
+    if not pasture or any(ch in pasture for ch in "/\\") or pasture.startswith("."):
+        raise InputError("--pasture", f"{pasture!r} is not a folder name for a pasture")
+    return root / params.monitor.folder / pasture
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from adapters.forecast_jobs import worker_world
+from adapters.forecast_jobs import StoredForecaster, worker_forecaster
 from adapters.params import Params, PlanParams
 from adapters.settings.planning import build_objectives
 from adapters.tables import Heightmaps
 from pasture.errors import InputError
+from pasture.forecasting.assimilation import Kriging
 from pasture.planning.trials import (
-    Assimilation,
     TrialDraw,
     TrialResult,
     TrialSettings,
@@ -25,24 +25,30 @@ from pasture.planning.trials import (
 from pasture.prediction.sequences import window_starts
 
 
-def build_trial_settings(section: PlanParams, spread_scale: tuple[float, ...],
-                   w1s: list[float] | None = None) -> TrialSettings:
+def build_trial_settings(section: PlanParams, alpha: int,
+                         w1s: list[float] | None = None) -> TrialSettings:
     """The trials' settings, scored for each of `w1s` (default: every `paper.w1`)."""
     return TrialSettings(
-        delta=section.delta, mc_samples=section.mc_samples, spread_scale=spread_scale,
+        alpha=alpha, delta=section.delta, mc_samples=section.mc_samples,
         noise_mm=tuple(section.robots.noise_mm), cost=tuple(section.robots.cost),
         policies=tuple(section.policies),
         objectives={w1: build_objectives(section, w1) for w1 in (w1s or section.paper.w1)},
-        assimilation=Assimilation(section.update.footprint_cells, section.update.length_m,
-                                  section.update.tau_days),
-        leads=section.update.leads)
+        footprint_cells=section.update.footprint_cells, leads=section.update.leads)
+
+
+def trial_network(section: PlanParams, model: Path,
+                  spread_scale: tuple[float, ...]) -> StoredForecaster:
+    """The plan's network as the trials forecast with it: its MC spread calibrated by
+    `spread_scale`, and measurements kriged into its horizon (`plan.update`)."""
+    return StoredForecaster("network", model, spread_scale=spread_scale,
+                            kriging=Kriging(section.update.length_m, section.update.tau_days))
 
 
 @dataclass(frozen=True)
 class TrialJob:
     draw: TrialDraw
     settings: TrialSettings
-    model: Path              # a trained-model folder (catalog.TRAINED_MODEL)
+    forecaster: StoredForecaster
     heightmaps: Path         # a synthesize output folder (catalog.HEIGHTMAPS)
     keep_maps: bool = False
 
@@ -53,8 +59,8 @@ def picks(job: TrialJob) -> int:
 
 
 def run_job(job: TrialJob) -> TrialResult:
-    world = worker_world(job.model, job.heightmaps)
-    return monte_carlo_trial(job.draw, world, job.settings, job.keep_maps)
+    forecaster, archive = worker_forecaster(job.forecaster, job.heightmaps)
+    return monte_carlo_trial(job.draw, forecaster, archive, job.settings, job.keep_maps)
 
 
 def plan_jobs(params: Params, maps: Heightmaps, model: Path, heightmaps: Path,
@@ -71,13 +77,14 @@ def plan_jobs(params: Params, maps: Heightmaps, model: Path, heightmaps: Path,
     if max(settings.budget.days[1], *settings.budget_curve.days) > alpha:
         raise InputError("params.yaml", f"plan.budget.days and plan.budget_curve.days must "
                          f"not exceed the horizon of {alpha} days")
-    jobs_settings = build_trial_settings(settings, scale)
-    curve_settings = build_trial_settings(settings, scale, settings.paper.w1[:1])
+    jobs_settings = build_trial_settings(settings, alpha)
+    curve_settings = build_trial_settings(settings, alpha, settings.paper.w1[:1])
+    network = trial_network(settings, model, scale)
     draws = draw_trials(settings.trials, starts, tuple(settings.budget.days),
                         settings.budget.per_day, settings.seed)
-    jobs = [TrialJob(d, jobs_settings, model, heightmaps, keep_maps=d.index == 0)
+    jobs = [TrialJob(d, jobs_settings, network, heightmaps, keep_maps=d.index == 0)
             for d in draws]
     return jobs + [
         TrialJob(TrialDraw(d.index, d.start, days, settings.budget_curve.per_day, d.seed),
-                 curve_settings, model, heightmaps)
+                 curve_settings, network, heightmaps)
         for d in draws[:settings.budget_curve.instances] for days in settings.budget_curve.days]

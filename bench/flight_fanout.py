@@ -20,12 +20,11 @@ import numpy as np
 from adapters.fanout import map_items
 from adapters.params import load_params
 from adapters.pointclouds import BoundedReader
-from adapters.settings.perception import build_quality_gates
+from adapters.settings.lidar import build_scene, build_sensor
+from adapters.settings.perception import build_perception, build_statistics
 from pasture.grid import FieldGrid
-from pasture.perception.flight import process_flight
-from pasture.registry import get_sensor
+from pasture.perception.flight import perceive_flight
 from pasture.perception.placement import PlotFrame
-from pasture.perception.simulation import SimulatedPasture
 from stages.lidar import FlightJob, fly_and_write
 
 
@@ -39,10 +38,8 @@ def main() -> None:
     grid = FieldGrid(50, 50, 10.0, 10.0)
     x = np.linspace(0, 2 * np.pi, grid.rows)[:, None]
     field = 0.13 + 0.02 * np.sin(x) * np.cos(np.linspace(0, 2 * np.pi, grid.cols))[None, :]
-    scene = SimulatedPasture.build(lidar.plants, 10.0, 10.0, lidar.seed, lidar.ring,
-                                   lidar.margin_m, lidar.tilt_deg, lidar.ring_height_m,
-                                   lidar.gap_fraction, field)
-    sensor = get_sensor(lidar.sensor.mode)(**lidar.sensor.model_dump(exclude={"mode"}))
+    scene = build_scene(lidar, 10.0, 10.0, field)
+    sensor = build_sensor(lidar)
     with tempfile.TemporaryDirectory() as scratch:
         seconds = {}
         for workers in (1, arguments.workers):
@@ -59,14 +56,11 @@ def main() -> None:
               f"{seconds[1]:.1f} s, {arguments.workers} workers {seconds[arguments.workers]:.1f} s"
               f" (ratio {seconds[1] / seconds[arguments.workers]:.2f})")
         paths = sorted(folder.glob("*.laz"))
-        gates = build_quality_gates(perceive.quality)
-        statistics = {s if s == "max" else f"p{float(s):g}": s if s == "max" else float(s)
-                      for s in perceive.statistics}
+        method, statistics = build_perception(perceive), build_statistics(perceive)
 
         def process(cloud) -> None:
-            process_flight(cloud.points, PlotFrame(0.0, 0.0, 0.0), grid, statistics, gates,
-                           fit=perceive.fit, crop_margin_m=perceive.crop_margin_m,
-                           ground_sigmas=perceive.ground_sigmas)
+            perceive_flight(cloud.points, PlotFrame(0.0, 0.0, 0.0), grid, statistics, method,
+                            refuse_failed=False)
 
         with BoundedReader(perceive.read_timeout_s) as reader:
             reader.read(paths[0], perceive.max_las_scale_m, perceive.max_points)  # worker up

@@ -31,12 +31,11 @@ from adapters.monitor_store import MonitorStore
 from adapters.params import load_params
 from adapters.pointclouds import read_cloud, write_cloud
 from adapters.tracking import configure_tracking
-from adapters.settings.perception import build_quality_gates
+from adapters.settings.lidar import build_scene, build_sensor
+from adapters.settings.perception import build_perception
 from flows.monitor import STEPS, MonitorRun
-from pasture.perception.flight import process_flight
-from pasture.registry import get_sensor
+from pasture.perception.flight import perceive_flight
 from pasture.perception.placement import PlotFrame
-from pasture.perception.simulation import SimulatedPasture
 from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
 
@@ -76,12 +75,9 @@ def main() -> None:
                                             np.arange(150, 150 + 2 * alpha)[None])
     mlflow.MlflowClient().set_registered_model_alias(name, "champion", version)
 
-    lidar = params.lidar
-    scene = SimulatedPasture.build(lidar.plants, grid.extent_x_m, grid.extent_y_m, lidar.seed,
-                                   lidar.ring, lidar.margin_m, lidar.tilt_deg,
-                                   lidar.ring_height_m, lidar.gap_fraction,
-                                   field_m(0, grid.rows, grid.cols))
-    sensor = get_sensor(lidar.sensor.mode)(**lidar.sensor.model_dump(exclude={"mode"}))
+    scene = build_scene(params.lidar, grid.extent_x_m, grid.extent_y_m,
+                        field_m(0, grid.rows, grid.cols))
+    sensor = build_sensor(params.lidar)
     flights = scratch / "flights"
     flights.mkdir()
     paths, points = [], 0
@@ -116,9 +112,8 @@ def main() -> None:
     started = time.perf_counter()
     for path in paths:                      # the batch way: every flight again each morning
         cloud = read_cloud(path, settings.max_las_scale_m, settings.max_points)
-        process_flight(cloud.points, PlotFrame(0.0, 0.0, 0.0), run.grid, {"p99.5": 99.5},
-                       build_quality_gates(settings.quality), fit=settings.fit,
-                       crop_margin_m=settings.crop_margin_m, ground_sigmas=settings.ground_sigmas)
+        perceive_flight(cloud.points, PlotFrame(0.0, 0.0, 0.0), run.grid, {"p99.5": 99.5},
+                        build_perception(settings), refuse_failed=False)
     batch = time.perf_counter() - started + seconds["forecast"]
     for step, value in seconds.items():
         print(f"{step:11s} {value:7.2f} s")

@@ -7,7 +7,7 @@ size against the fixed one it uses), to load it with `mlflow.pyfunc.load_model`
 (the config only: each exported program loads on its first use, `first_deterministic_s` and
 `first_mc<K>_s`, against `eager_load_s`, loading both up front as the pyfunc first did), and
 per forecast after that, deterministic and with K MC dropout passes, beside the project's
-`forecast_from_inputs` on the same input (ratio = pyfunc / project; the largest difference of
+`NetworkForecaster.forecast` on the same input (ratio = pyfunc / project; the largest difference of
 the means, mm). The last line is one JSON object of these figures.
 Run: `python bench/pyfunc.py [--samples 10] [--size 100]`.
 """
@@ -28,7 +28,8 @@ from adapters.model_registry import EXPORT_BATCH, register_forecaster
 from adapters.model_store import load_trained, save_trained
 from adapters.params import load_params
 from adapters.tracking import configure_tracking
-from pasture.evaluation.forecasts import forecast_from_inputs
+from pasture.forecasting.interface import Inputs
+from pasture.forecasting.network import NetworkForecaster
 from pasture.prediction.models import SequenceShape, build_model
 from pasture.history.crop_prior import CropPrior
 from pasture.prediction.sequences import FeatureEncoder
@@ -104,11 +105,10 @@ def main() -> None:
                                         model.unwrap_python_model().files.values()])
             plain, plain_s = timed(lambda: model.predict(inputs, params={"samples": 0}))
             mc, mc_s = timed(lambda: model.predict(inputs, params=mc_params))
-            (own, _), own_plain_s = timed(lambda: forecast_from_inputs(
-                trained.module, encoder, heights[0], days[0], 0, 1, None))
-            _, own_mc_s = timed(lambda: forecast_from_inputs(
-                trained.module, encoder, heights[0], days[0], samples, params.evaluate.mc_chunk,
-                None, torch.Generator().manual_seed(0)))
+            network = NetworkForecaster(trained.module, encoder, chunk=params.evaluate.mc_chunk)
+            inputs_here = Inputs(heights[0], days[0], 1.0)
+            own, own_plain_s = timed(lambda: network.forecast(inputs_here, 0, 0).mean_mm)
+            _, own_mc_s = timed(lambda: network.forecast(inputs_here, samples, 0))
             figures[name] = {
                 "register_s": round(export_s, 2), "load_s": round(load_s, 2),
                 "export_free_batch_s": round(export_free_s, 2),

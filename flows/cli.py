@@ -195,7 +195,9 @@ def _main(argv: list[str] | None) -> int:
 def _monitor(args: argparse.Namespace) -> int:
     """`pasture monitor run|serve`: inputs checked here, so a bad one is one line."""
     from adapters.params import ParamsError, load_params
-    from flows.monitor import aliased_version, monitor, pasture_folder
+    from adapters.monitor_forecaster import aliased_version
+    from adapters.monitor_store import pasture_folder
+    from flows.monitor import monitor
 
     root = Path(args.root).resolve()
     try:

@@ -15,12 +15,12 @@ after (`routing`).
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import torch
 
 from adapters import catalog
 from adapters.georeference import (
@@ -31,18 +31,19 @@ from adapters.georeference import (
 )
 from adapters.ground_station import write_tour_files
 from adapters.missions import plan_table, read_airframes, read_team, write_plan_files
-from adapters.forecast_jobs import load_world
+from adapters.forecast_jobs import open_archive
+from adapters.networks import load_network
 from adapters.model_store import spread_scale
 from adapters.params import FlightParams, Params
 from adapters.tables import open_heightmaps
-from adapters.settings.planning import build_airframe
-from adapters.settings.planning import build_objectives
+from adapters.settings.planning import build_airframe, build_objectives
 from pasture.errors import InputError
+from pasture.planning.deployment import Deployment, plan_deployment
 from pasture.planning.objectives import Objective
-from pasture.registry import get_policy, get_router
-from pasture.planning.problem import Budget, Instance, Plan, PlanningError, shared_picks
+from pasture.registry import get_router
+from pasture.planning.problem import Budget, PlanningError, Robots, shared_picks
 from pasture.planning.routing import Airframe, DayTour, flown_picks, plan_tours
-from pasture.planning.trials import horizon_forecast, random_team
+from pasture.planning.trials import random_team
 
 
 def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str, w1: float,
@@ -73,29 +74,26 @@ def write_plan(params: Params, origin: str, days: int, per_day: int, policy: str
     if start < 0 or last + settings.delta * (2 * alpha) > len(dates):
         raise InputError(index_file,
                          f"{origin}: the {alpha} inputs and the horizon do not fit in the maps")
-    world = load_world(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta), maps)
-    frames, mean, std = horizon_forecast(
-        world, start, settings.delta, settings.mc_samples,
-        spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
-        torch.Generator().manual_seed(seed))
+    network = load_network(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta))
+    network = network.configured(spread_scale=spread_scale(catalog.EVALUATE_METRICS,
+                                                           settings.model, settings.delta))
+    archive = open_archive(maps)
+    horizon = network.forecast(archive.inputs(start, alpha, settings.delta, 2 * alpha),
+                               settings.mc_samples, seed)
+    frames, mean, std = (archive.frames(start, settings.delta, 2 * alpha), horizon.mean_mm,
+                         horizon.std_mm)
     rng = np.random.default_rng(seed)
     robots = chosen_team if chosen_team is not None else random_team(
         tuple(settings.robots.noise_mm), tuple(settings.robots.cost), team_size or per_day * days,
         rng, shared_picks(per_day, team_size) if team_size else 1)
-    try:
-        instance = Instance(mean, std**2, robots, Budget(per_day, days), world.cell_m)
-    except PlanningError as exc:
-        raise InputError("pasture plan", str(exc)) from None
-    chosen = get_policy(policy)
-    objective = build_objectives(settings, w1)[chosen.objective]
-    plan = chosen.plan(instance, objective, rng)
     horizon_dates = dates.to_numpy()[frames[alpha:2 * alpha]]
     horizon_days = [str(pd.Timestamp(day).date()) for day in horizon_dates]
-    table = plan_table(plan, mean, std, horizon_days, robots, world.cell_m)
     georeference = field_georeference(params.perceive.plot, maps.grid,
                                       catalog.PERCEPTION / GEOREFERENCE_FILE)
     fleet = fleet_airframes(params.flight, team_fleet, len(robots), georeference)
-    tours, routing = route_plan(params.flight, fleet, table, instance, plan, objective)
+    table, tours, routing = plan_and_route(
+        params.flight, fleet, (mean, std, horizon_days), robots, Budget(per_day, days),
+        archive.cell_m, policy, build_objectives(settings, w1), rng, "pasture plan")
     points = table[["x_m", "y_m"]].to_numpy(np.float64)
     write_plan_files(table, out, {"origin": origin, "policy": policy, "days": days,
                                   "per_day": per_day}, georeference, maps.grid,
@@ -119,12 +117,29 @@ def fleet_airframes(flight: FlightParams, team_fleet: list[Airframe] | None, rob
             for robot, airframe in enumerate(fleet)]
 
 
+def plan_and_route(flight: FlightParams, fleet: list[Airframe],
+                   forecast: tuple[np.ndarray, np.ndarray, list[str]], robots: Robots,
+                   budget: Budget, cell_m: float, policy: str,
+                   objectives: Mapping[str, Objective], rng: np.random.Generator, source: str,
+                   ) -> tuple[pd.DataFrame, list[DayTour], dict[str, object]]:
+    """`plan_deployment` on the horizon's forecast (mean and spread maps in mm, and their ISO
+    dates) as the mission table (`plan_table`) and its tours (`route_plan`); a forecast, team
+    and budget that make no planning instance are an input error of `source`."""
+    mean, std, dates = forecast
+    try:
+        deployment = plan_deployment(mean, std, robots, budget, cell_m, policy, objectives, rng)
+    except PlanningError as exc:
+        raise InputError(source, str(exc)) from None
+    table = plan_table(deployment.plan, mean, std, dates, robots, cell_m)
+    return (table, *route_plan(flight, fleet, table, deployment))
+
+
 def route_plan(flight: FlightParams, fleet: list[Airframe], table: pd.DataFrame,
-               instance: Instance, plan: Plan,
-               objective: Objective) -> tuple[list[DayTour], dict[str, object]]:
-    """Every robot's tour of every day of a plan (rows of `table`, the plan's picks in order),
-    and what the battery cost the plan: the picks dropped and the objective before and
-    after."""
+               deployment: Deployment) -> tuple[list[DayTour], dict[str, object]]:
+    """Every robot's tour of every day of a deployment's plan (rows of `table`, the plan's
+    picks in order), and what the battery cost the plan: the picks dropped and the objective
+    before and after."""
+    instance, objective, plan = deployment.instance, deployment.objective, deployment.plan
     fallback = get_router(flight.fallback) if flight.fallback else None
     tours = plan_tours(table["date"].to_numpy(), table["robot"].to_numpy(),
                        table[["x_m", "y_m"]].to_numpy(np.float64), fleet.__getitem__,

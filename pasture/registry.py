@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator, Mapping
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 if TYPE_CHECKING:  # the getters' return types only: nothing here imports a method's module
+    from pasture.forecasting.interface import Forecaster
     from pasture.gp.kernels import SpaceTimeKernel
     from pasture.history.height import HeightRelation
     from pasture.monitoring.season import Schedule
@@ -103,6 +104,19 @@ BASELINES: Registry[Baseline] = Registry("baseline", {
 
 def get_baseline(name: str) -> Baseline:
     return BASELINES.get(name)
+
+
+# --- Forecasters (pasture.forecasting.interface.Forecaster), by kind -------------------------------
+FORECASTERS: Registry[type[Forecaster]] = Registry("forecaster", {
+    "network": "pasture.forecasting.network:NetworkForecaster",
+    "baseline": "pasture.forecasting.baseline:BaselineForecaster",
+    "crop_ensemble": "pasture.forecasting.crop_ensemble:CropEnsembleForecaster",
+    "gp": "pasture.forecasting.gp:GPFieldForecaster",
+})
+
+
+def get_forecaster(kind: str) -> type[Forecaster]:
+    return FORECASTERS.get(kind)
 
 
 # --- Gaussian processes -------------------------------------------------------------------------

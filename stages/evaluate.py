@@ -14,7 +14,7 @@ versions it scored and moves the `champion` alias (adapters/model_registry.py ha
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from concurrent.futures import Executor
 from pathlib import Path
 
@@ -23,6 +23,7 @@ import pandas as pd
 import torch
 
 from adapters import catalog
+from adapters.fanout import stream_items
 from adapters.figures import (
     FigureSamples,
     error_against_spread_figure,
@@ -30,37 +31,26 @@ from adapters.figures import (
     lead_maps_figure,
     predicted_against_true_figure,
 )
-from adapters.fanout import stream_items, submit_items
-from adapters.forecast_jobs import ForecastJob, GPForecastJob, run_forecast_job, run_gp_forecast_job
+from adapters.forecast_jobs import ForecastJob, StoredForecaster, open_archive, run_forecast_job
+from adapters.model_registry import publish_evaluation
 from adapters.model_store import single_torch_thread
 from adapters.params import Params
 from adapters.runner import open_executor
 from adapters.stage import Progress, run
 from adapters.tables import Heightmaps, open_heightmaps, staged_outputs, write_csv, write_json
-from adapters.model_registry import publish_evaluation
 from adapters.tracking import StageRun, flat_metrics
-from pasture.errors import InputError
-from pasture.evaluation.bootstrap import headline_intervals
-from pasture.evaluation.forecasts import (
-    Forecast,
-    FrameEnsemble,
-    baseline_forecasts,
-    crop_ensemble_forecasts,
-)
-from pasture.evaluation.metrics import RELIABILITY_LEVELS, MetricAccumulator
-from pasture.prediction.calibration import (
-    FIELD_COVARIATES,
-    CalibrationFit,
-    SpreadCalibration,
-    field_covariates,
-    pattern_spread,
-    spread_scales,
-    standardised_errors,
-)
-from pasture.registry import BASELINES, get_baseline
 from pasture.days import calendar_days
+from pasture.errors import InputError
+from pasture.evaluation.metrics import RELIABILITY_LEVELS
+from pasture.evaluation.protocol import Design, Scoring, StrideScores, score_stride, scoring
+from pasture.forecasting.archive import OriginForecast, origin_forecasts
+from pasture.forecasting.baseline import BaselineForecaster
+from pasture.forecasting.crop_ensemble import CropEnsembleForecaster, FrameEnsemble
+from pasture.forecasting.interface import Forecaster
+from pasture.prediction.calibration import field_covariates, pattern_spread
 from pasture.prediction.sequences import climatology_table, frame_offsets, sequence_starts
 from pasture.prediction.tiling import Tiling
+from pasture.registry import BASELINES, get_baseline
 
 #: The crop-model ensemble's name among the forecasters.
 CROP_ENSEMBLE = "crop_ensemble"
@@ -68,12 +58,19 @@ CROP_ENSEMBLE = "crop_ensemble"
 FORECASTS_AHEAD = 8
 
 
+def scorings(params: Params) -> list[Scoring]:
+    """Every forecaster evaluate scores, in the order the figures' random draws follow."""
+    kinds = ({name: "network" for name in params.train.models}
+             | {name: "baseline" for name in BASELINES.names()} | {CROP_ENSEMBLE: "crop_ensemble"}
+             | {f"gp_{kernel}": "gp" for kernel in params.gp.kernels})
+    return [scoring(name, kind) for name, kind in kinds.items()]
+
+
 def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta: int,
-                rng: np.random.Generator, executor: Executor | None,
-                ) -> tuple[dict[str, object], dict[str, FigureSamples], dict[str, dict]]:
-    """Scores of every model and baseline at stride `delta`, the figures' samples and each
-    scored forecaster's per-forecast totals and calibration curves; the models' and the GPs'
-    forecasts run on `executor`'s workers (None: in this process)."""
+                rng: np.random.Generator, executor: Executor | None) -> StrideScores:
+    """`pasture.evaluation.protocol` on stride `delta`: the networks' and the GPs' forecasts
+    run on `executor`'s workers (None: in this process), the baselines' and the crop
+    ensemble's here."""
     settings, alpha, index = params.evaluate, params.sequences.alpha, maps.index
     days_of_year = calendar_days(index["date"])
     tiling = Tiling(**settings.tiling.model_dump()) if settings.tiling else None
@@ -83,157 +80,58 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
     if len(test_starts) == 0 or len(validation_starts) == 0:
         raise InputError(str(catalog.HEIGHTMAPS), f"delta {delta}: the test or validation years "
                          f"are too short for {2 * alpha} frames at stride {delta}")
-    origin_year = pd.to_datetime(index["date"]).dt.year.to_numpy()[
-        test_starts + (alpha - 1) * delta]
-    year_of = dict(zip(test_starts.tolist(), origin_year.tolist(), strict=True))
-    pixels = settings.calibration.max_pixels // len(validation_starts)
-    pattern = pattern_spread(
-        maps.heights, sequence_starts(index, "train", alpha, delta)[
-            ::settings.calibration.pattern_every_days],
-        (alpha - 1) * delta, frame_offsets(alpha, delta)[alpha:])
-    map_start = int(test_starts[len(test_starts) // 2])
-    per_forecast = max(1, settings.scatter_pixels // len(test_starts))
-    scores: dict[str, object] = {}
-    samples_for: dict[str, FigureSamples] = {}
-    scored: dict[str, MetricAccumulator] = {}
-
     field_means = index["mean_mm"].to_numpy(np.float64)
     climatology = climatology_table(index)
 
     def field_spread(start: int) -> np.ndarray:
         inputs = start + frame_offsets(alpha, delta)[:alpha]
         return field_covariates(field_means[inputs], days_of_year[inputs], climatology,
-                                ensemble.change(start, alpha, delta)[1])
+                                ensemble.change(int(inputs[-1]), alpha, delta)[1])
 
-    def model_forecasts(name: str, starts: np.ndarray, samples: int, chunk: int,
-                        seed: int) -> Iterator[Forecast]:
-        jobs = (ForecastJob(catalog.TRAINED_MODEL(model=name, delta=delta), catalog.HEIGHTMAPS,
-                            int(start), samples, chunk, tiling, seed) for start in starts)
-        return stream_items(run_forecast_job, jobs, executor, ahead=FORECASTS_AHEAD)
+    design = Design(
+        alpha, delta, test_starts, validation_starts,
+        origin_year=pd.to_datetime(index["date"]).dt.year.to_numpy()[
+            test_starts + (alpha - 1) * delta],
+        sparse_every=settings.gp_every_forecasts, mc_samples=settings.mc_samples,
+        seed=settings.seed, level=settings.calibration.level,
+        pixels=settings.calibration.max_pixels // len(validation_starts),
+        pattern_mm=pattern_spread(
+            maps.heights, sequence_starts(index, "train", alpha, delta)[
+                ::settings.calibration.pattern_every_days],
+            (alpha - 1) * delta, frame_offsets(alpha, delta)[alpha:]),
+        field_spread=field_spread,
+        per_forecast=max(1, settings.scatter_pixels // len(test_starts)),
+        bootstrap_block=-(-alpha * delta // settings.forecast_every_days),
+        bootstrap_draws=settings.bootstrap_draws, references=(CROP_ENSEMBLE,))
+    archive = open_archive(maps)
+    here: dict[str, Forecaster] = {
+        name: BaselineForecaster(get_baseline(name), climatology) for name in BASELINES.names()}
+    here[CROP_ENSEMBLE] = CropEnsembleForecaster(ensemble, delta)
+    stored = {name: StoredForecaster("network", catalog.TRAINED_MODEL(model=name, delta=delta),
+                                     chunk=settings.mc_chunk, tiling=tiling)
+              for name in params.train.models}
+    stored |= {f"gp_{kernel}": StoredForecaster("gp", catalog.GP_FIT(kernel=kernel, delta=delta))
+               for kernel in params.gp.kernels}
+    progress = Progress(sum(1 + s.calibrated + s.mc_dropout for s in scorings(params)),
+                        f"evaluate delta {delta}")
 
-    gp_starts = test_starts[::settings.gp_every_forecasts]
-    on_gp_origins = set(gp_starts.tolist())
-    progress = Progress(len(params.train.models) * 2 + 1, f"evaluate delta {delta} (models)")
-    for name in params.train.models:
-        fit = CalibrationFit(max(1, pixels), pattern, rng)
-        single: list[np.ndarray] = []
-        for forecast in model_forecasts(name, validation_starts, settings.mc_samples,
-                                        settings.mc_chunk, settings.seed + 1):
-            fit.add(forecast.truth_mm - forecast.mean_mm, forecast.std_mm,
-                    field_spread(forecast.start))
-            single.append(standardised_errors(forecast.mean_mm[None], forecast.std_mm[None],
-                                              forecast.truth_mm[None], max(1, pixels), rng))
-        calibration = fit.fit(settings.calibration.level)
-        scales = spread_scales(single, settings.calibration.level)
+    def forecasts(name: str, starts: np.ndarray, samples: int,
+                  seed: int) -> Iterator[OriginForecast]:
+        if name in here:
+            yield from origin_forecasts(here[name], archive, starts, alpha, delta, samples, seed)
+        else:
+            jobs = (ForecastJob(stored[name], catalog.HEIGHTMAPS, int(start), alpha, delta,
+                                samples, seed) for start in starts)
+            yield from stream_items(run_forecast_job, jobs, executor, ahead=FORECASTS_AHEAD)
         progress.advance()
-        raw = MetricAccumulator(alpha, with_uncertainty=True)
-        calibrated = MetricAccumulator(alpha, with_uncertainty=True)
-        beside_gp = MetricAccumulator(alpha, with_uncertainty=False)
-        samples_for[name] = FigureSamples(map_start, per_forecast, rng)
-        for forecast in model_forecasts(name, test_starts, settings.mc_samples,
-                                        settings.mc_chunk, settings.seed):
-            std = calibration.std(forecast.std_mm, field_spread(forecast.start))
-            year = [year_of[forecast.start]]
-            raw.update(forecast.mean_mm[None], forecast.truth_mm[None], forecast.std_mm[None],
-                       year)
-            calibrated.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None], year)
-            if forecast.start in on_gp_origins:
-                beside_gp.update(forecast.mean_mm[None], forecast.truth_mm[None], labels=year)
-            samples_for[name].add(forecast, std, per_forecast)
-        deterministic = MetricAccumulator(alpha, with_uncertainty=False)
-        for forecast in model_forecasts(name, test_starts, 0, 1, settings.seed):
-            deterministic.update(forecast.mean_mm[None], forecast.truth_mm[None],
-                                 labels=[year_of[forecast.start]])
-        progress.advance()
-        scores[name] = calibrated.summary() | {
-            "calibration": calibration_entry(calibration),
-            "spread_scale": [float(s) for s in scales],
-            "on_gp_origins": {"by_lead": beside_gp.summary()["by_lead"],
-                              "n_forecasts": int(len(gp_starts))}}
-        scored |= {name: calibrated, f"{name}_uncalibrated": raw,
-                   f"{name}_no_ue": deterministic}
-        scores[f"{name}_uncalibrated"] = raw.summary()
-        scores[f"{name}_no_ue"] = deterministic.summary()
-    gp_pending = {kernel: submit_items(run_gp_forecast_job, [
-        GPForecastJob(catalog.GP_FIT(kernel=kernel, delta=delta), catalog.HEIGHTMAPS,
-                      int(start), alpha, delta, settings.seed, climatology)
-        for start in gp_starts], executor) for kernel in params.gp.kernels}   # while the
-    for name in BASELINES:                                                   # baselines run
-        accumulator = MetricAccumulator(alpha, with_uncertainty=False)
-        samples_for[name] = FigureSamples(map_start, per_forecast, rng)
-        for forecast in baseline_forecasts(get_baseline(name), climatology, maps.heights,
-                                           days_of_year, test_starts, alpha, delta):
-            accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
-                               labels=[year_of[forecast.start]])
-            samples_for[name].add(forecast, None, per_forecast)
-        scores[name], scored[name] = accumulator.summary(), accumulator
-    scores[CROP_ENSEMBLE], scored[CROP_ENSEMBLE], samples_for[CROP_ENSEMBLE] = score_crop_ensemble(
-        ensemble, maps.heights, days_of_year, validation_starts, test_starts, year_of, alpha,
-        delta, settings.calibration.level, CalibrationFit(max(1, pixels), pattern, rng),
-        field_spread, map_start, per_forecast, rng)
-    for kernel, forecasts in gp_pending.items():
-        name = f"gp_{kernel}"
-        accumulator = MetricAccumulator(alpha, with_uncertainty=True)
-        # its own sample stream, so the models' calibration and figures draw as before
-        samples_for[name] = FigureSamples(map_start, per_forecast,
-                                          np.random.default_rng((settings.seed, delta)))
-        for forecast in forecasts:
-            accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None],
-                               forecast.std_mm[None], [year_of[forecast.start]])
-            samples_for[name].add(forecast, forecast.std_mm, per_forecast)
-        scores[name] = accumulator.summary() | {"n_forecasts": int(len(gp_starts))}
-        scored[name] = accumulator
-    progress.advance()
-    totals = {name: accumulator.forecast_totals() for name, accumulator in scored.items()}
 
-    def intervals(model: str) -> dict[str, object]:
-        return headline_intervals(
-            totals, origin_year, model, list(BASELINES.names()), [CROP_ENSEMBLE],
-            block=-(-alpha * delta // settings.forecast_every_days),
-            draws=settings.bootstrap_draws, rng=np.random.default_rng((settings.seed, delta, 2)))
-
-    tested = {name: intervals(name) for name in params.train.models}   # every model's, not
-    for name, tests in tested.items():                                  # only the champion's
-        scores[name]["against_baselines"] = {key: tests[key] for key in (
-            "best_baseline", "skill", "skill_ci", "p_value")}
-    best = min(params.train.models, key=lambda name: scores[name]["rmse"])
-    scores["summary"] = tested[best]
-    curves = {name: accumulator.calibration_curves() for name, accumulator in scored.items()
-              if accumulator.with_uncertainty}
-    return (scores | {"n_forecasts": int(len(test_starts)),
-                      "test_years": sorted({int(year) for year in origin_year})},
-            samples_for, curves)
-
-
-def score_crop_ensemble(ensemble: FrameEnsemble, heights: np.ndarray, days_of_year: np.ndarray,
-                        validation_starts: np.ndarray, test_starts: np.ndarray,
-                        year_of: dict[int, int], alpha: int, delta: int, level: float,
-                        fit: CalibrationFit, field_spread: Callable[[int], np.ndarray],
-                        map_start: int, per_forecast: int, rng: np.random.Generator,
-                        ) -> tuple[dict[str, object], MetricAccumulator, FigureSamples]:
-    """The crop-model ensemble as a forecaster with spread: the field covariates (its own
-    spread among them) and the field's pattern spread, calibrated on the validation years as
-    the models' are."""
-    for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, validation_starts,
-                                            alpha, delta):
-        fit.add(forecast.truth_mm - forecast.mean_mm, None, field_spread(forecast.start))
-    calibration = fit.fit(level)
-    accumulator = MetricAccumulator(alpha, with_uncertainty=True)
-    samples = FigureSamples(map_start, per_forecast, rng)
-    for forecast in crop_ensemble_forecasts(ensemble, heights, days_of_year, test_starts,
-                                            alpha, delta):
-        std = calibration.std(None, field_spread(forecast.start))
-        accumulator.update(forecast.mean_mm[None], forecast.truth_mm[None], std[None],
-                           [year_of[forecast.start]])
-        samples.add(forecast, std, per_forecast)
-    return (accumulator.summary() | {"calibration": calibration_entry(calibration)}, accumulator,
-            samples)
-
-
-def calibration_entry(calibration: SpreadCalibration) -> dict[str, list]:
-    """A fitted calibration as metrics/evaluate.json lists it: `field` per lead holds one
-    coefficient per name in `field_covariates`."""
-    return calibration.as_dict() | {"field_covariates": list(FIELD_COVARIATES)}
+    map_start = int(test_starts[len(test_starts) // 2])
+    result = score_stride(design, scorings(params), forecasts,
+                          lambda stream: FigureSamples(map_start, design.per_forecast, stream),
+                          rng)
+    result.scores.update({"n_forecasts": int(len(test_starts)),
+                          "test_years": sorted({int(year) for year in design.origin_year})})
+    return result
 
 
 def frame_ensemble(index: pd.DataFrame) -> FrameEnsemble:
@@ -289,13 +187,13 @@ def main(params: Params, tracked: StageRun) -> None:
     ensemble = frame_ensemble(maps.index)
     rng = np.random.default_rng(params.evaluate.seed)
     results, figures, curves = {}, {}, {}
-    baselines = [*BASELINES.names(), CROP_ENSEMBLE,
-                 *(f"gp_{kernel}" for kernel in params.gp.kernels)]
+    baselines = [s.name for s in scorings(params) if not s.mc_dropout]
     # the forecasts run on evaluate.workers local processes or the Dask cluster of `runner`
     with open_executor(params.runner, params.evaluate.workers, single_torch_thread) as executor:
         for delta in params.sequences.deltas:
-            results[f"delta_{delta}"], figures[delta], curves[delta] = score_delta(
-                params, maps, ensemble, delta, rng, executor)
+            scored = score_delta(params, maps, ensemble, delta, rng, executor)
+            results[f"delta_{delta}"] = scored.scores
+            figures[delta], curves[delta] = scored.figures, scored.curves
     with staged_outputs() as outputs:
         write_json(results, outputs.path(catalog.EVALUATE_METRICS))
         write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"]["summary"]),

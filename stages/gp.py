@@ -13,6 +13,7 @@ plots/gp/, metrics/gp_tables.md (ours beside the paper's numbers) and one MLflow
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -23,7 +24,7 @@ import pandas as pd
 from adapters import catalog
 from adapters.fanout import map_items
 from adapters.figures import gp_figures
-from adapters.forecast_jobs import worker_world
+from adapters.forecast_jobs import StoredForecaster, worker_forecaster
 from adapters.gp_store import load_gp
 from adapters.model_store import spread_scale
 from adapters.params import Params
@@ -32,7 +33,7 @@ from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
 from adapters.settings.planning import build_objectives
-from adapters.trials import build_trial_settings
+from adapters.trials import build_trial_settings, trial_network
 from pasture.errors import InputError
 from pasture.planning.comparison import pipeline_summary, pipeline_tests
 from pasture.planning.mi_check import dense_check
@@ -40,7 +41,7 @@ from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.pipelines import PipelineResult, PipelineSettings, pipeline_trial
 from pasture.planning.problem import Budget, Instance
 from pasture.planning.trials import TrialDraw, draw_trials, random_team
-from pasture.prediction.sequences import climatology_table, window_starts
+from pasture.prediction.sequences import window_starts
 
 PAPER_PAIR = ("dl+intermittent", "gp+mutual_information")   # the paper's two pipelines
 STEPS = (5, 15)                       # the paper's table and figure (the horizon's last, if shorter)
@@ -58,7 +59,7 @@ PAPER = {   # the paper's Tables (mm): prediction at steps 5 and 15; pipelines o
 class PipelineJob:
     draw: TrialDraw
     settings: PipelineSettings
-    model: str
+    forecasters: dict[str, StoredForecaster]     # by name: the paper's "dl" and "gp"
     keep_maps: bool = False
 
 
@@ -68,9 +69,11 @@ def picks(job: PipelineJob) -> int:
 
 
 def run_job(job: PipelineJob) -> PipelineResult:
-    world = worker_world(catalog.TRAINED_MODEL(model=job.model, delta=job.settings.trial.delta),
-                         catalog.HEIGHTMAPS)
-    return pipeline_trial(job.draw, world, job.settings, job.keep_maps)
+    opened = {name: worker_forecaster(source, catalog.HEIGHTMAPS)
+              for name, source in job.forecasters.items()}
+    archive = next(iter(opened.values()))[1]
+    return pipeline_trial(job.draw, {name: forecaster for name, (forecaster, _) in opened.items()},
+                          archive, job.settings, job.keep_maps)
 
 
 def steps(alpha: int) -> list[int]:
@@ -147,7 +150,14 @@ def mi_exactness(params: Params, objective: MutualInformation, cell_m: float,
     error, picks = dense_check(objective, reduced, check.locations,
                                np.random.default_rng(params.plan.seed))
     return {"dense_grid": [check.side, check.side, params.sequences.alpha],
-            "dense_picks": picks, "dense_max_rel_error": error}
+            "dense_picks": picks, "dense_max_rel_error": power_of_ten_above(error)}
+
+
+def power_of_ten_above(error: float) -> float:
+    """The power of ten at or above `error`: the structured MI's error against the dense one
+    is floating-point noise whose last bits differ on every CPU, so the metrics keep its order
+    of magnitude."""
+    return 0.0 if error <= 0 else 10.0 ** math.ceil(math.log10(error))
 
 
 def main(params: Params, tracked: StageRun) -> None:
@@ -162,13 +172,15 @@ def main(params: Params, tracked: StageRun) -> None:
     mutual_information = MutualInformation(gp.kernel, gp.theta, plan.delta, plan.delta)
     objectives = build_objectives(plan, plan.paper.w1[0]) | {
         "mutual_information": mutual_information}
-    pipeline = PipelineSettings(
-        build_trial_settings(plan, spread_scale(catalog.EVALUATE_METRICS, plan.model, plan.delta),
-                                  plan.paper.w1[:1]),
-        tuple(comparison.placements), objectives, gp, climatology_table(maps.index))
+    pipeline = PipelineSettings(build_trial_settings(plan, alpha, plan.paper.w1[:1]),
+                                tuple(comparison.placements), objectives)
+    forecasters = {
+        "dl": trial_network(plan, catalog.TRAINED_MODEL(model=plan.model, delta=plan.delta),
+                            spread_scale(catalog.EVALUATE_METRICS, plan.model, plan.delta)),
+        "gp": StoredForecaster("gp", catalog.GP_FIT(kernel=comparison.kernel, delta=plan.delta))}
     draws = draw_trials(plan.trials, starts, tuple(plan.budget.days), plan.budget.per_day,
                         plan.seed)[:comparison.trials]
-    jobs = [PipelineJob(d, pipeline, plan.model, keep_maps=d.index == comparison.example_trial)
+    jobs = [PipelineJob(d, pipeline, forecasters, keep_maps=d.index == comparison.example_trial)
             for d in draws]
     started = time.perf_counter()
     progress = Progress(len(jobs), "gp trials")

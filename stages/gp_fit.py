@@ -22,7 +22,7 @@ from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json
 from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
-from pasture.evaluation.forecasts import sequence_frames
+from pasture.forecasting.archive import Archive
 from pasture.gp.forecast import GPForecaster, fit_forecaster
 from pasture.registry import get_kernel
 from pasture.gp.regression import GPError
@@ -36,6 +36,7 @@ def main(params: Params, tracked: StageRun) -> None:
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     days_of_year = calendar_days(maps.index["date"])
     climatology = climatology_table(maps.index)
+    archive = Archive(maps.heights, days_of_year, maps.grid.square_cell_m)
     fits, reports, timings = {}, {}, {}
     for delta in params.sequences.deltas:
         starts = sequence_starts(maps.index, "validation", alpha, delta)
@@ -44,10 +45,8 @@ def main(params: Params, tracked: StageRun) -> None:
                              f"hold no sequence of {2 * alpha} frames to fit the GP on")
         chosen = starts[np.unique(np.linspace(0, len(starts) - 1,
                                               settings.fit.forecasts).astype(int))]
-        windows = []
-        for start in chosen:
-            frames, days = sequence_frames(maps.heights, days_of_year, int(start), alpha, delta)
-            windows.append((frames[:alpha], days[:alpha]))
+        windows = [(inputs.maps_mm, inputs.days_of_year) for inputs in
+                   (archive.inputs(int(start), alpha, delta, alpha) for start in chosen)]
         for name, options in settings.kernels.items():
             base = GPForecaster(get_kernel(name, **options), {}, settings.prior,
                                 settings.points, delta, maps.grid.square_cell_m)

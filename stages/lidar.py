@@ -25,11 +25,11 @@ from adapters.fanout import map_items
 from adapters.params import Params
 from adapters.pointclouds import write_cloud
 from adapters.stage import Progress, run
+from adapters.settings.lidar import build_scene, build_sensor
 from adapters.tables import open_heightmaps, staged_outputs, write_parquet
 from adapters.tracking import StageRun
 from pasture.errors import InputError
 from pasture.perception.lidar import Sensor
-from pasture.registry import get_sensor
 from pasture.perception.simulation import SimulatedPasture
 
 
@@ -78,21 +78,14 @@ def fly_and_write(job: FlightJob) -> tuple[dict[str, object], float]:
 def main(params: Params, tracked: StageRun) -> None:
     settings = params.lidar
     maps = open_heightmaps(catalog.HEIGHTMAPS)
-    extent_x, extent_y = maps.grid.extent_x_m, maps.grid.extent_y_m
     days = flight_days(maps.index, settings.origin, settings.deltas, params.sequences.alpha)
-    sensor_settings = settings.sensor.model_dump(exclude={"mode"})
-    sensor = get_sensor(settings.sensor.mode)(**sensor_settings)
+    sensor = build_sensor(settings)
 
     def field_of(frame: int) -> np.ndarray:
         return np.asarray(maps.truth[frame], dtype=np.float64) / 1000.0
 
-    try:
-        scene = SimulatedPasture.build(
-            settings.plants, extent_x, extent_y, settings.seed, settings.ring, settings.margin_m,
-            settings.tilt_deg, settings.ring_height_m, settings.gap_fraction,
-            field_of(int(days["frame"].iloc[-1])))
-    except ValueError as exc:
-        raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
+    scene = build_scene(settings, maps.grid.extent_x_m, maps.grid.extent_y_m,
+                        field_of(int(days["frame"].iloc[-1])))
     progress = Progress(len(days), "lidar (flights)")
     with staged_outputs() as outputs:
         folder = outputs.path(catalog.LIDAR)

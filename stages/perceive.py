@@ -30,19 +30,18 @@ import pandas as pd
 from adapters import catalog
 from adapters.figures import percentile_tables_figure, perception_figures
 from adapters.georeference import GEOREFERENCE_FILE, Georeference, resolve, write_geotiff
-from adapters.model_store import load_trained
+from adapters.networks import load_network
 from adapters.params import Params
 from adapters.pointclouds import SUFFIXES, BoundedReader
 from adapters.quiet import native_stdout_silenced
 from adapters.stage import Progress, run
 from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
-from adapters.settings.perception import build_quality_gates
+from adapters.settings.perception import build_perception, build_statistics
 from pasture.errors import InputError
 from pasture.evaluation.forecasts import score_forecasts_from_inputs
-from pasture.perception.flight import process_flight
+from pasture.perception.flight import Refusal, perceive_flight
 from pasture.perception.processing import (
-    PointCloudError,
     growth_errors,
     growth_percentile_table,
     heightmap_errors,
@@ -61,10 +60,9 @@ def main(params: Params, tracked: StageRun) -> None:
                else pd.DataFrame())
     maps = open_heightmaps(catalog.HEIGHTMAPS)
     grid = maps.grid
-    statistics = {s if s == "max" else f"p{float(s):g}": s if s == "max" else float(s)
-                  for s in settings.statistics}
+    statistics = build_statistics(settings)
     names = list(statistics)
-    gates = build_quality_gates(settings.quality)
+    method = build_perception(settings)
     processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
     middle = len(files) // 2
     truths, rows, percentile_rows, tilts = [], [], [], []
@@ -80,18 +78,15 @@ def main(params: Params, tracked: StageRun) -> None:
                 raise InputError(str(path), "its CRS differs from the first flight's; every flight "
                                  "of a run must share one CRS")
             placed = georeference
-            try:
-                with native_stdout_silenced():
-                    flight = process_flight(cloud.points, georeference.frame, grid, statistics,
-                                            gates, fit=settings.fit,
-                                            crop_margin_m=settings.crop_margin_m,
-                                            ground_sigmas=settings.ground_sigmas)
-            except PointCloudError as exc:
-                raise InputError(str(path), str(exc)) from None
-            if flight.failures and settings.on_bad_flight == "refuse":
-                raise InputError(str(path), "flight refused by the quality gates: "
-                                 f"{'; '.join(flight.failures)} (perceive.quality; "
+            with native_stdout_silenced():
+                flight = perceive_flight(cloud.points, georeference.frame, grid, statistics,
+                                         method, refuse_failed=settings.on_bad_flight == "refuse")
+            if isinstance(flight, Refusal) and flight.failed_gates:
+                raise InputError(str(path), f"flight refused by the quality gates: "
+                                 f"{flight.reason} (perceive.quality; "
                                  "perceive.on_bad_flight: flag keeps it)")
+            if isinstance(flight, Refusal):
+                raise InputError(str(path), flight.reason)
             quality[path.name] = asdict(flight.quality) | {"passed": not flight.failures,
                                                            "failed": flight.failures}
             tilts.append(flight.quality.tilt_deg)
@@ -144,7 +139,8 @@ def main(params: Params, tracked: StageRun) -> None:
         growth_table = growth_percentile_table(percentile_table.iloc[dated], truth_mean, days,
                                                settings.growth_deltas)
         flown = {rows[i]["frame"]: processed[best][i] for i in scored}
-        metrics["prediction"] = forecast_from_flights(params, maps.index, maps.heights, flown)
+        metrics["prediction"] = forecast_from_flights(params, maps.index, maps.heights,
+                                                      maps.grid.square_cell_m, flown)
     if not flights.empty:
         metrics |= {"gap_fraction": float(flights["gap_fraction"].mean()),
                     "points_per_flight": float(flights["points"].mean())}
@@ -180,19 +176,16 @@ def main(params: Params, tracked: StageRun) -> None:
 
 
 def forecast_from_flights(params: Params, index: pd.DataFrame, heights: np.ndarray,
-                          flown: dict[int, np.ndarray]) -> dict[str, dict[str, object]]:
+                          cell_m: float, flown: dict[int, np.ndarray],
+                          ) -> dict[str, dict[str, object]]:
     """Each trained model's forecasts from the flights' heightmaps (`flown`, by frame)."""
     settings = params.perceive.prediction
     return {f"delta_{delta}": scores for delta in params.sequences.deltas
             if (scores := score_forecasts_from_inputs(
-                {name: partial(_load, name, delta) for name in params.train.models},
-                index, heights, calendar_days(index["date"]), flown, params.sequences.alpha,
-                delta, settings.mc_samples, settings.mc_chunk, settings.seed))}
-
-
-def _load(name: str, delta: int) -> tuple[object, object]:
-    trained = load_trained(catalog.TRAINED_MODEL(model=name, delta=delta))
-    return trained.module, trained.encoder
+                {name: partial(load_network, catalog.TRAINED_MODEL(model=name, delta=delta),
+                               chunk=settings.mc_chunk) for name in params.train.models},
+                index, heights, calendar_days(index["date"]), cell_m, flown,
+                params.sequences.alpha, delta, settings.mc_samples, settings.seed))}
 
 
 if __name__ == "__main__":

@@ -29,24 +29,24 @@ import torch
 
 from adapters import catalog
 from adapters.figures import season_figure
-from adapters.model_store import load_trained, spread_scale
+from adapters.model_store import spread_scale
+from adapters.networks import load_network
 from adapters.params import Params
 from adapters.stage import run
 from adapters.tables import open_heightmaps, staged_outputs, write_json
 from adapters.tracking import StageRun, flat_metrics
-from adapters.settings.perception import build_quality_gates
+from adapters.settings.lidar import build_scene, build_sensor
+from adapters.settings.perception import build_perception
 from adapters.settings.planning import build_objectives
 from pasture.errors import InputError
-from pasture.monitoring.nowcast import Stride, module_forecaster
+from pasture.monitoring.nowcast import Stride, network_forecaster
 from pasture.grid import FieldGrid
 from pasture.monitoring.season import Measure, SeasonSetup, play_season
-from pasture.perception.flight import process_flight
-from pasture.registry import get_policy, get_sensor
+from pasture.perception.flight import Refusal, perceive_flight, statistic_name
 from pasture.perception.placement import PlotFrame
-from pasture.perception.processing import PointCloudError
-from pasture.perception.simulation import SimulatedPasture
 from pasture.planning.problem import Plan, Robots
-from pasture.planning.update import Measurements, footprint_values, simulate_measurements
+from pasture.forecasting.assimilation import Measurements
+from pasture.planning.update import footprint_values, simulate_measurements
 from pasture.days import DAYS_IN_YEAR, calendar_days
 from pasture.prediction.sequences import frame_soil_water
 
@@ -94,19 +94,20 @@ def main(params: Params, tracked: StageRun) -> None:
     dates = pd.DatetimeIndex(pd.to_datetime(maps.index["date"].to_numpy()[span]))
     calendar = calendar_days(pd.date_range(   # past the season: the last forecasts' days
         dates[0], periods=len(dates) + SeasonSetup.forecast_lead + stride.horizon_days))
-    trained = load_trained(catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta))
+    network = load_network(
+        catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta),
+        chunk=settings.mc_chunk,
+        spread_scale=spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta))
     torch.set_num_threads(params.train.loop.threads)
-    forecaster = module_forecaster(
-        trained.module, trained.encoder, settings.mc_samples, settings.mc_chunk,
-        spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta),
-        torch.Generator().manual_seed(settings.seed), season_soil_water(maps.index, span))
+    forecaster = network_forecaster(network, settings.mc_samples,
+                                    torch.Generator().manual_seed(settings.seed),
+                                    season_soil_water(maps.index, span))
     plan, grid = params.plan, maps.grid
     budget = settings.budget_days or len(season) // 7
     robots = Robots(np.full(settings.per_day, settings.robot_noise_mm), np.ones(settings.per_day))
     setup = SeasonSetup(len(season), settings.per_day, budget, robots, grid.square_cell_m,
                         plan.update.length_m, plan.update.tau_days, settings.policy,
-                        build_objectives(plan, plan.paper.w1[0])[
-                            get_policy(settings.policy).objective], settings.level_share)
+                        build_objectives(plan, plan.paper.w1[0]), settings.level_share)
     calibration_mm = maps.truth[_lidar_origin_frame(maps.index, params.lidar.origin)]
     measure, lidar_log = _measure(params, heights, truth_mm, grid, survey, robots,
                                   np.asarray(calibration_mm, np.float64) / 1000.0)
@@ -156,11 +157,11 @@ def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: Fi
     """The season's `Measure`: the synthesised field with robot noise (drawn per schedule and
     day, so one schedule's choices never shift another's noise), except adaptive's first
     `season.lidar_flights` flights, read off a perceived simulated LiDAR flight."""
-    settings, update = params.season, params.plan.update
-    lidar, perceive = params.lidar, params.perceive
-    statistic = _best_statistic(perceive.statistics)
+    settings, update, lidar = params.season, params.plan.update, params.lidar
+    statistic = _best_statistic(params.perceive.statistics)
+    method = build_perception(params.perceive)
     log: dict[str, list[float]] = {"error_mm": [], "points": []}
-    scene = None
+    scene, sensor = None, build_sensor(lidar)
 
     def measure(schedule: str, day: int, picks: Plan) -> Measurements:
         nonlocal scene
@@ -171,22 +172,12 @@ def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: Fi
                                          update.footprint_cells, noise)
         field_m = np.asarray(truth_mm[frame], np.float64) / 1000.0
         if scene is None:                    # the lidar stage's pasture, calibrated alike
-            try:
-                scene = SimulatedPasture.build(
-                    lidar.plants, grid.extent_x_m, grid.extent_y_m, lidar.seed, lidar.ring,
-                    lidar.margin_m, lidar.tilt_deg, lidar.ring_height_m, lidar.gap_fraction,
-                    calibration_m)
-            except ValueError as exc:
-                raise InputError("params.yaml", f"lidar.gap_fraction: {exc}") from None
-        sensor = get_sensor(lidar.sensor.mode)(**lidar.sensor.model_dump(exclude={"mode"}))
+            scene = build_scene(lidar, grid.extent_x_m, grid.extent_y_m, calibration_m)
         flown = scene.fly(field_m, sensor, np.random.default_rng([lidar.seed, day]))
-        try:
-            flight = process_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
-                                    {"statistic": statistic}, build_quality_gates(perceive.quality),
-                                    fit=perceive.fit, crop_margin_m=perceive.crop_margin_m,
-                                    ground_sigmas=perceive.ground_sigmas)
-        except PointCloudError as exc:
-            raise InputError(f"season day {day}", f"the simulated flight: {exc}") from None
+        flight = perceive_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
+                                 {"statistic": statistic}, method, refuse_failed=False)
+        if isinstance(flight, Refusal):
+            raise InputError(f"season day {day}", f"the simulated flight: {flight.reason}")
         perceived = flight.maps["statistic"].processed_m * 1000
         log["error_mm"].append(float(np.sqrt(np.mean((perceived - heights[frame]) ** 2))))
         log["points"].append(float(len(flown.points)))
@@ -201,7 +192,7 @@ def _best_statistic(statistics: list) -> str | float:
     """The per-cell statistic the perceive stage found best (metrics/perception.json)."""
     chosen = json.loads(catalog.PERCEPTION_METRICS.read_text())["statistic"]
     for statistic in statistics:
-        if (statistic == "max" and chosen == "max") or chosen == f"p{float(statistic):g}":
+        if statistic_name(statistic) == chosen:
             return statistic
     raise InputError(str(catalog.PERCEPTION_METRICS), f"statistic {chosen!r} is not one of "
                      f"perceive.statistics {statistics}")

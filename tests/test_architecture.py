@@ -174,9 +174,10 @@ def test_the_weather_stage_loads_at_most_eight_domain_modules():
 DOMAIN_GRAPH: dict[str, set[str]] = {
     "history": set(), "synthesis": set(), "gp": set(), "perception": set(),
     "prediction": {"history"},
-    "evaluation": {"prediction", "gp"},
-    "planning": {"evaluation", "prediction", "gp"},
-    "monitoring": {"planning", "prediction"},
+    "forecasting": {"prediction", "gp"},
+    "evaluation": {"forecasting", "prediction"},
+    "planning": {"forecasting", "gp"},
+    "monitoring": {"forecasting", "planning", "prediction"},
 }
 
 
@@ -296,10 +297,11 @@ def test_every_registered_name_resolves_and_its_facts_agree():
 
     from adapters.params import KERNEL_OPTIONS
     from pasture import registry
+    from pasture.evaluation.protocol import SCORING_BY_KIND
 
     tables = [value for value in vars(registry).values()
               if isinstance(value, registry.Registry)]
-    assert len(tables) == 11
+    assert len(tables) == 12
     for table in tables:
         for name in table:
             assert table.get(name) is not None, f"{table.family} {name}"
@@ -307,6 +309,11 @@ def test_every_registered_name_resolves_and_its_facts_agree():
         assert registry.get_policy(name).objective == registry.POLICY_OBJECTIVES[name]
     assert set(registry.POLICY_OBJECTIVES) == set(registry.POLICIES)
     assert set(KERNEL_OPTIONS) == set(registry.KERNELS)
+    assert set(SCORING_BY_KIND) == set(registry.FORECASTERS)
+    for kind in registry.FORECASTERS:       # the protocol's methods, with its parameters
+        method = registry.get_forecaster(kind).forecast
+        assert list(inspect.signature(method).parameters) == ["self", "inputs", "samples",
+                                                              "seed"], kind
     for name, options in KERNEL_OPTIONS.items():
         accepted = set(inspect.signature(registry.KERNELS.get(name)).parameters)
         assert set(options.model_fields) == accepted, name
@@ -332,8 +339,9 @@ EDITED_MODULES: dict[str, set[str]] = {
     "pasture/history/lingra.py": {"growth"},
     "pasture/synthesis/gmm.py": {"synthesize"},
     "pasture/prediction/convlstm.py": {"train", "evaluate", "perceive", "plan", "gp", "season"},
-    "pasture/evaluation/metrics.py": {"gp_fit", "evaluate", "perceive", "plan", "gp"},
-    "pasture/gp/kernels.py": {"gp_fit", "evaluate", "perceive", "plan", "gp", "season"},
+    "pasture/forecasting/network.py": {"evaluate", "perceive", "plan", "gp", "season"},
+    "pasture/evaluation/metrics.py": {"evaluate", "perceive"},
+    "pasture/gp/kernels.py": {"gp_fit", "evaluate", "plan", "gp", "season"},
     "pasture/perception/lidar.py": {"lidar", "season"},
     "pasture/planning/greedy.py": {"plan", "gp", "season"},
     "pasture/monitoring/season.py": {"season"},

@@ -14,7 +14,8 @@ from pasture.evaluation.bootstrap import (
     interval,
     paired_p_value,
 )
-from pasture.evaluation.forecasts import FrameEnsemble, crop_ensemble_forecasts
+from pasture.forecasting.archive import Archive, origin_forecasts
+from pasture.forecasting.crop_ensemble import CropEnsembleForecaster, FrameEnsemble
 from pasture.evaluation.metrics import MetricAccumulator, rank_correlation
 from pasture.history.ensemble import GrowthYears, crop_prior
 from pasture.history.height import AgPastureHeight
@@ -85,11 +86,14 @@ def test_the_ensemble_forecast_moves_the_last_map_by_its_change():
     heights[3, 0, 0] = 50.0
     mean = np.tile(np.arange(1, 9, dtype=float), (8, 1)) + 100.0
     ensemble = FrameEnsemble(mean, np.full((8, 8), 2.0), np.full(8, 100.0))
-    [forecast] = crop_ensemble_forecasts(ensemble, heights, np.arange(1, 9), np.array([0]),
-                                         alpha=2, delta=2)
+    [forecast] = origin_forecasts(CropEnsembleForecaster(ensemble, delta=2),
+                                  Archive(heights, np.arange(1, 9), 1.0), np.array([0]),
+                                  alpha=2, delta=2, samples=0, seed=0)
     # last input frame is frame 2; targets at 2 and 4 days later
     assert forecast.mean_mm[:, 1, 1].tolist() == [12.0 + 2.0, 12.0 + 4.0]
-    assert forecast.truth_mm.shape == (2, 3, 4) and np.all(forecast.std_mm == 2.0)
+    assert forecast.truth_mm.shape == (2, 3, 4)
+    assert forecast.std_mm is None                  # its spread is the field's, a covariate
+    assert ensemble.change(2, alpha=2, delta=2)[1].tolist() == [2.0, 2.0]
     with pytest.raises(ValueError, match="reaches 8 days"):
         ensemble.change(0, alpha=3, delta=3)
 

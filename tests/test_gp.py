@@ -8,6 +8,8 @@ import pytest
 import torch
 from scipy.stats import multivariate_normal
 
+from pasture.forecasting.gp import GPFieldForecaster
+from pasture.forecasting.interface import Inputs
 from pasture.gp.forecast import GPForecaster
 from pasture.registry import KERNELS, UnknownMethodError, get_kernel
 from pasture.gp.regression import (
@@ -197,23 +199,29 @@ def test_training_points_are_distinct_input_pixels_as_residuals_from_the_prior()
                                inputs[frame, row, col])
 
 
+def gp_forecast(gp: GPForecaster, inputs: np.ndarray, days: np.ndarray,
+                climatology: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    forecast = GPFieldForecaster(gp, climatology).forecast(Inputs(inputs, days, gp.cell_m), 0,
+                                                           seed)
+    return forecast.mean_mm, forecast.std_mm
+
+
 def test_a_forecaster_refuses_more_points_than_pixels_and_nan_maps():
     inputs = np.full((3, 4, 4), 100.0)
     days = np.arange(1, 7)
     climatology = np.full(365, 100.0)
     with pytest.raises(GPError, match="1000 points asked from 3 maps of 4 x 4 = 48 pixels"):
-        forecaster(1000).forecast(inputs, days, climatology, np.random.default_rng(0))
+        gp_forecast(forecaster(1000), inputs, days, climatology, 0)
     inputs[1, 2, 3] = np.nan
     with pytest.raises(GPError, match="1 pixels are NaN or infinite \\(first at frame, row, "
                                       "col \\(1, 2, 3\\)\\)"):
-        forecaster(10).forecast(inputs, days, climatology, np.random.default_rng(0))
+        gp_forecast(forecaster(10), inputs, days, climatology, 0)
 
 
 def test_a_forecast_of_a_constant_field_is_that_field_with_spread_at_least_the_noise():
     inputs = np.full((3, 6, 6), 120.0)
     climatology = np.full(365, 100.0)
-    mean, std = forecaster(60).forecast(inputs, np.arange(1, 7), climatology,
-                                        np.random.default_rng(1))
+    mean, std = gp_forecast(forecaster(60), inputs, np.arange(1, 7), climatology, 1)
     assert mean.shape == std.shape == (3, 6, 6)
     assert np.all(std >= np.sqrt(PRODUCT_THETA["noise_var"]) - 1e-12)
     assert np.all(np.diff(std.mean(axis=(1, 2))) > 0)       # less sure further ahead

@@ -200,6 +200,7 @@ def test_routing_reports_the_picks_a_battery_drops_and_the_utility_left(tmp_path
     from adapters.params import load_params
     from flows.deployment import route_plan
     from adapters.missions import plan_table
+    from pasture.planning.deployment import Deployment
     from pasture.planning.objectives import VarianceReduction
     from pasture.registry import get_policy
     from pasture.planning.problem import Budget, Instance, Robots
@@ -217,8 +218,8 @@ def test_routing_reports_the_picks_a_battery_drops_and_the_utility_left(tmp_path
     table = plan_table(plan, instance.mean_mm, np.sqrt(variance), dates, team, 0.5)
     flight = load_params().flight.model_copy(update={"router": "exact", "battery_s": 16.0,
                                                      "speed_m_s": 2.0, "hover_s": 2.0})
-    tours, routing = route_plan(flight, [build_airframe(flight)] * 2, table, instance, plan,
-                                objective)
+    tours, routing = route_plan(flight, [build_airframe(flight)] * 2, table,
+                                Deployment(instance, objective, plan))
     flown = flown_picks(len(table), tours)
     assert routing["picks_dropped"] == sum(len(t.dropped) for t in tours) == (~flown).sum() > 0
     assert all(len(t.picks) + len(t.dropped) == 4 and t.duration_s <= 16.0 for t in tours)

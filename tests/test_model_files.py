@@ -11,14 +11,15 @@ import pytest
 import torch
 
 from pasture.errors import InputError
-from pasture.evaluation.forecasts import model_forecasts
+from pasture.forecasting.archive import Archive, origin_forecasts
+from pasture.forecasting.network import NetworkForecaster
 from pasture.grid import FieldGrid
 from pasture.prediction.models import SequenceShape, build_model
 from pasture.days import calendar_days
 from pasture.prediction.sequences import FeatureEncoder
 from adapters.catalog import HEIGHTMAPS
 from adapters.fanout import stream_items
-from adapters.forecast_jobs import ForecastJob, run_forecast_job
+from adapters.forecast_jobs import ForecastJob, StoredForecaster, run_forecast_job
 from adapters.model_store import CheckpointFile, load_trained, save_trained, single_torch_thread
 from adapters.tables import grid_metadata, write_parquet
 from adapters.tracking import dataset_hash
@@ -94,13 +95,14 @@ def test_forecast_jobs_give_the_same_forecasts_on_worker_processes(tmp_path):
                   maps / "index.parquet", metadata={"grid": grid_metadata(FieldGrid(9, 7, 9, 7))})
     np.save(maps / "heights.npy", heights)
     np.save(maps / "truth.npy", heights)
-    jobs = [ForecastJob(tmp_path / "m", maps, start, samples, 2, None, 5)
+    jobs = [ForecastJob(StoredForecaster("network", tmp_path / "m", chunk=2), maps, start, 3, 1,
+                        samples, 5)
             for start in (0, 2, 3) for samples in (0, 4)]
     here = list(stream_items(run_forecast_job, jobs, None, ahead=1))
     with ProcessPoolExecutor(2, initializer=single_torch_thread) as pool:
         pooled = list(stream_items(run_forecast_job, jobs, pool, ahead=3))
-    direct = model_forecasts(model, encoder, heights, calendar_days(days), np.array([2]), 4, 2,
-                             None, 5)
+    direct = origin_forecasts(NetworkForecaster(model, encoder, chunk=2),
+                              Archive(heights, calendar_days(days), 1.0), np.array([2]), 3, 1, 4, 5)
     assert [f.start for f in pooled] == [0, 0, 2, 2, 3, 3]
     np.testing.assert_allclose(pooled[3].mean_mm, next(direct).mean_mm, rtol=1e-5)
     for mine, theirs in zip(here, pooled, strict=True):

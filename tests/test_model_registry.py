@@ -24,7 +24,8 @@ from adapters.model_registry import (
 )
 from adapters.model_store import TrainedModel, load_trained, save_trained
 from adapters.tracking import configure_tracking
-from pasture.evaluation.forecasts import forecast_from_inputs
+from pasture.forecasting.interface import Inputs
+from pasture.forecasting.network import NetworkForecaster
 from pasture.prediction.models import SequenceShape, build_model
 from pasture.history.crop_prior import CropPrior
 from pasture.prediction.sequences import FeatureEncoder
@@ -96,6 +97,13 @@ def trained_folder(tmp_path: Path, name: str, seed: int) -> Path:
     return folder
 
 
+def deterministic_mean(trained: TrainedModel, inputs_mm: np.ndarray,
+                       days: np.ndarray) -> np.ndarray:
+    """The project's own forecast without dropout, which the pyfunc's must equal."""
+    network = NetworkForecaster(trained.module, trained.encoder)
+    return network.forecast(Inputs(inputs_mm, days, 1.0), 0, 0).mean_mm
+
+
 def pyfunc_order_mc(trained: TrainedModel, heights_mm: np.ndarray, days: np.ndarray,
                     samples: int, chunk: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Mean and std (mm) of the project's module, dropout on, over the rows in the order the
@@ -156,8 +164,7 @@ def test_a_registered_model_forecasts_through_pyfunc_without_the_project(store, 
     assert "heights_mm" in signature and "samples" in signature
     out = np.load(store / "outputs.npz")
     for b in range(2):
-        mean, _ = forecast_from_inputs(trained.module, trained.encoder, batch[b],
-                                       batch_days[b], 0, 1, None)
+        mean = deterministic_mean(trained, batch[b], batch_days[b])
         np.testing.assert_allclose(out["mean"][b], mean, rtol=FLOAT32, atol=0)
         assert np.isnan(out["std"][b]).all()
     # MC dropout of the batch: the project's module over the rows as the pyfunc runs them

@@ -26,11 +26,11 @@ import yaml
 from adapters import catalog
 from adapters.model_registry import register_forecaster
 from adapters.model_store import load_trained, save_trained
-from adapters.monitor_store import MonitorStore, PastureBusy
+from adapters.monitor_store import MonitorStore, PastureBusy, pasture_folder
 from adapters.params import PARAMS_FILE, load_params
 from adapters.pointclouds import write_cloud
 from adapters.tracking import configure_tracking
-from flows.monitor import MonitorRun, pasture_folder
+from flows.monitor import MonitorRun
 from pasture.errors import InputError
 from pasture.prediction.models import SequenceShape, build_model
 from pasture.prediction.sequences import FeatureEncoder
@@ -254,29 +254,31 @@ def test_a_registry_without_the_alias_is_a_clear_error(project):
 
 
 #: Runs the monitor in a fresh process and kills it with SIGKILL where argv[3] says: after a
-#: step (`after:<step>`) or inside one (`inside:<method>`: when that method first returns, e.g.
-#: a flight's record committed but the file not yet moved out of the inbox).
+#: step (`after:<step>`) or inside one (`inside:<name>`: when that method, or the flow's
+#: `move_out`, first returns, e.g. a flight's record committed but the file not yet moved out
+#: of the inbox).
 KILLED_RUN = textwrap.dedent("""
     import datetime, os, signal, sys
     from pathlib import Path
     from flows import monitor
-    from adapters.monitor_store import MonitorStore
+    from adapters.monitor_store import MonitorStore, pasture_folder
     from adapters.params import load_params
     root, pasture, where, as_of = Path(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4]
     kind, name = where.split(":")
-    owner = MonitorStore if name in ("record_flight", "assimilated") else monitor.MonitorRun
+    owner = (MonitorStore if name in ("record_flight", "assimilated")
+             else monitor if name == "move_out" else monitor.MonitorRun)
     original = getattr(owner, name)
-    def killed(self, *args, **kwargs):
-        original(self, *args, **kwargs)
+    def killed(*args, **kwargs):
+        original(*args, **kwargs)
         os.kill(os.getpid(), signal.SIGKILL)
     setattr(owner, name, killed)
     params = load_params(root / "params.yaml")
-    folder = monitor.pasture_folder(params, root, pasture)
+    folder = pasture_folder(params, root, pasture)
     with MonitorStore.open(folder) as store:
         monitor.MonitorRun(pasture, datetime.date.fromisoformat(as_of), params, root, store,
                            folder / "inbox", log=lambda _: None).run_steps()
 """)
-KILL_POINTS = ["inside:record_flight", "inside:_move_out", "inside:assimilated",
+KILL_POINTS = ["inside:record_flight", "inside:move_out", "inside:assimilated",
                "after:ingest", "after:assimilate", "after:forecast", "after:plan", "after:export",
                "after:publish"]
 

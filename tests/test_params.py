@@ -172,7 +172,7 @@ def test_domain_configs_are_built_from_the_validated_sections(defaults):
     assert objectives["paper"].w1 == 7.0 and objectives["paper"].w2 == params.plan.paper.w2
     assert objectives["variance_reduction"].footprint_m == \
         params.plan.variance_reduction.footprint_m
-    settings = build_trial_settings(params.plan, (1.0, 2.0))
+    settings = build_trial_settings(params.plan, params.sequences.alpha)
     assert list(settings.objectives) == params.plan.paper.w1
     assert settings.policies == tuple(params.plan.policies)
     setup = build_lingra_setup(params.growth.lingra)

@@ -277,18 +277,19 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
 def test_every_registered_model_forecasts_through_pyfunc_without_the_project(project):
     """Each registered version loads with `mlflow.pyfunc` in a process that cannot import the
     project and forecasts a real test sequence as the project does (MC dropout included)."""
-    from pasture.evaluation.forecasts import forecast_from_inputs, sequence_frames
-    from pasture.days import calendar_days
+    from adapters.forecast_jobs import open_archive
     from pasture.prediction.sequences import sequence_starts
-    from tests.test_model_registry import FLOAT32, WITHOUT_PROJECT, pyfunc_order_mc
+    from tests.test_model_registry import (FLOAT32, WITHOUT_PROJECT, deterministic_mean,
+                                           pyfunc_order_mc)
 
     project, env, home = project
     maps = open_heightmaps(project / "data/processed/heightmaps")
-    days_of_year = calendar_days(maps.index["date"])
+    archive = open_archive(maps)
     arguments, expected = [], []
     for delta in (1, 2):
         start = int(sequence_starts(maps.index, "test", 3, delta)[0])
-        frames, days = sequence_frames(maps.heights, days_of_year, start, 3, delta)
+        sequence = archive.frames(start, delta, 6)
+        frames, days = archive.maps(sequence), archive.days_of_year[sequence]
         inputs = project / f"inputs-{delta}.npz"
         np.savez(inputs, heights_mm=frames[None, :3], days_of_year=days[None])
         for model in ("convlstm_unet", "simvp"):
@@ -306,8 +307,7 @@ def test_every_registered_model_forecasts_through_pyfunc_without_the_project(pro
 
     for model, delta, frames, days, outputs in expected:
         trained = load_trained(project / f"data/models/{model}-delta{delta}")
-        mean, _ = forecast_from_inputs(trained.module, trained.encoder, frames[:3], days,
-                                       0, 1, None)
+        mean = deterministic_mean(trained, frames[:3], days)
         mc_mean, mc_std = pyfunc_order_mc(trained, frames[None, :3], days[None], 6, 4, 3)
         got = np.load(outputs)
         np.testing.assert_allclose(got["mean"][0], mean, rtol=FLOAT32, atol=1e-4)   # mm
@@ -404,8 +404,6 @@ def test_a_killed_training_resumes_from_its_checkpoint(project):
     apart from there; uninterrupted runs are bit-identical.)"""
     import signal
     import time
-
-    import torch
 
     project, env, home = project
     params_file = project / "params.yaml"
@@ -605,6 +603,109 @@ def test_the_gp_comparison_crosses_forecasters_and_placements_on_the_plan_trials
         assert (project / "plots/gp" / plot).read_bytes()[:4] == b"\x89PNG"
     series = sorted(p.name for p in (project / "plots/series/gp/pipeline").glob("*.csv"))
     assert len(series) == 10
+
+
+# The stages whose deps hold the GP fits (dvc.yaml), in DAG order: gp reads evaluate's scores.
+GP_READERS = ("evaluate", "gp")
+TRACKED_SUFFIXES = (".json", ".csv", ".md")
+
+
+def _declared_outputs(stage: dict) -> list[str]:
+    return [next(iter(out)) if isinstance(out, dict) else out
+            for key in ("outs", "metrics", "plots") for out in stage.get(key, [])]
+
+
+def _tracked_metric_files(root: Path, declared: list[str]) -> dict[str, str]:
+    """sha256 of each json, csv and md file among (or under) the declared outputs."""
+    files = {}
+    for name in declared:
+        path = root / name
+        for file in ([path] if path.is_file() else sorted(path.rglob("*"))):
+            if file.is_file() and file.suffix in TRACKED_SUFFIXES:
+                files[file.relative_to(root).as_posix()] = sha256(file)
+    return files
+
+
+def _stale_deps(root: Path, lock: dict, stages: tuple[str, ...]) -> list[str]:
+    """The deps of `stages` whose files are not those dvc.lock records."""
+    from adapters.tracking import dvc_md5
+
+    return sorted({dep["path"] for stage in stages for dep in lock["stages"][stage]["deps"]
+                   if not (root / dep["path"]).exists()
+                   or dvc_md5(root / dep["path"]) != dep["md5"]})
+
+
+def test_a_refit_differing_in_the_last_bits_changes_no_tracked_metric(project, tmp_path):
+    """Issue 34: a fit on another CPU differs from ours at ~1e-14 and must change no tracked
+    output. Every stored GP hyperparameter, as `load_gp` reads it, is moved by 1e-12 relative
+    (a seeded random sign each: below the 9 digits the fits are stored at, so written at full
+    precision past that rounding); the stages that read the fits rerun in a copy of the
+    project and write the same json, csv and md files, byte for byte, as `dvc repro` did."""
+    from adapters.gp_store import THETA_DIGITS
+    from adapters.tables import significant
+    from adapters.tracking import dvc_md5
+
+    project, env, home = project
+    pipeline = yaml.safe_load((project / "dvc.yaml").read_text())["stages"]
+    assert tuple(name for name, stage in pipeline.items()
+                 if "data/gp/fits" in stage["deps"]) == GP_READERS
+    declared = [out for name in GP_READERS for out in _declared_outputs(pipeline[name])]
+    before = _tracked_metric_files(project, declared)
+    assert {"metrics/evaluate.json", "metrics/headline/evaluate.json", "metrics/gp.json",
+            "metrics/headline/gp.json", "metrics/gp_tables.md"} <= set(before)
+    series = [name.rsplit("/", 1)[0] for name in before if name.endswith(".csv")]
+    assert {folder: series.count(folder) for folder in set(series)} == {
+        "plots/series/evaluate/rmse_by_lead": 2 * 12, "plots/series/evaluate/pit": 2 * 7,
+        "plots/series/evaluate/reliability": 2 * 7, "plots/series/gp/pipeline": 10}
+    # the fixture's outputs are still those `dvc repro` made (dvc.lock), not a later test's
+    lock = yaml.safe_load((project / "dvc.lock").read_text())
+    recorded = {out["path"]: out["md5"] for name in GP_READERS
+                for out in lock["stages"][name]["outs"]}
+    assert {path: dvc_md5(project / path) for path in recorded} == recorded
+
+    # the project less its DVC cache and MLflow store (the stages open a fresh one): 25 MB
+    copy = tmp_path / "project"
+    skipped = {project: {"mlflow.db", "mlruns", ".state", "offline-plots", "plans"},
+               project / ".dvc": {"cache", "tmp"}}
+    shutil.copytree(project, copy, symlinks=True,
+                    ignore=lambda folder, names: skipped.get(Path(folder), set()) & set(names))
+    home_copy = tmp_path / "home"
+    home_copy.mkdir()
+    env_copy = project_environment(copy, home_copy)
+    stale = _stale_deps(copy, lock, GP_READERS)
+    if stale:   # a test before this one changed an input (a model retrained): dvc.lock's again
+        for args in (("config", "--local", "cache.dir", str(project / ".dvc/cache")),
+                     ("config", "--local", "cache.type", "copy"),   # never a link into it
+                     ("checkout", "--force")):
+            restored = dvc(copy, env_copy, *args)
+            assert restored.returncode == 0, (stale, restored.stdout + restored.stderr)
+        assert _stale_deps(copy, lock, GP_READERS) == [], stale
+
+    rng = np.random.default_rng(34)
+    fits = sorted((copy / "data/gp/fits").glob("*.json"))
+    assert len(fits) == 2 * 2                                # paper and product, delta 1 and 2
+    for fit in fits:
+        description = json.loads(fit.read_text())
+        theta = description["theta"]
+        for name in sorted(theta):
+            stored = theta[name]
+            theta[name] = stored * (1 + 1e-12 * rng.choice((-1.0, 1.0)))
+            assert theta[name] != stored and significant(theta[name], THETA_DIGITS) == stored
+        fit.write_text(json.dumps(description, indent=2, sort_keys=True) + "\n")  # every digit
+        assert json.loads(fit.read_text())["theta"] == theta
+
+    for name in GP_READERS:                      # as `dvc repro` does: outputs removed first
+        for out in _declared_outputs(pipeline[name]):
+            path = copy / out
+            shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+        result = subprocess.run([sys.executable, "-m", f"stages.{name}"], cwd=copy,
+                                env=env_copy, capture_output=True, text=True, timeout=900)
+        assert result.returncode == 0, result.stderr[-3000:]
+    after = _tracked_metric_files(copy, declared)
+    changed = sorted(name for name in before.keys() | after.keys()
+                     if before.get(name) != after.get(name))
+    assert changed == [], changed
+    assert list(home_copy.iterdir()) == []
 
 
 def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):

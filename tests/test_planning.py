@@ -25,7 +25,8 @@ from pasture.planning.problem import (
     Robots,
     check_plan,
 )
-from pasture.planning.update import Measurements, krige_update, simulate_measurements
+from pasture.forecasting.assimilation import Measurements, krige_update
+from pasture.planning.update import simulate_measurements
 
 
 def paper_objective(**changes) -> PaperObjective:

@@ -182,12 +182,14 @@ def test_an_interrupted_training_resumed_from_its_checkpoint_equals_an_uninterru
 
 
 def test_scored_forecasts_never_go_below_bare_ground():
-    from pasture.evaluation.forecasts import baseline_forecasts
+    from pasture.forecasting.archive import Archive, origin_forecasts
+    from pasture.forecasting.baseline import BaselineForecaster
 
     cut = np.maximum(60 - 12 * np.arange(12.0), 0)[:, None, None] * np.ones((12, 2, 2))
     days = np.arange(1, 13)
-    forecast = next(baseline_forecasts(linear_trend, np.zeros(365), cut.astype(np.float32),
-                                       days, np.array([0]), alpha=3, delta=2))
+    forecast = next(origin_forecasts(BaselineForecaster(linear_trend, np.zeros(365)),
+                                     Archive(cut.astype(np.float32), days, 1.0), np.array([0]),
+                                     alpha=3, delta=2, samples=0, seed=0))
     # inputs 60, 36, 12 mm: the line goes on to -12, -36, -60 mm
     np.testing.assert_array_equal(forecast.mean_mm, 0.0)
     np.testing.assert_array_equal(forecast.truth_mm, 0.0)

@@ -19,17 +19,17 @@ import yaml
 
 from adapters import catalog
 from adapters.fanout import map_items, stream_items
-from adapters.forecast_jobs import ForecastJob, run_forecast_job
+from adapters.forecast_jobs import ForecastJob, StoredForecaster, run_forecast_job
 from adapters.model_store import save_trained, single_torch_thread
 from adapters.params import ParamsError, RunnerParams, parse_params
 from adapters.runner import open_executor
 from adapters.tables import grid_metadata, write_parquet
 from adapters.trials import TrialJob, picks, run_job
+from pasture.forecasting.assimilation import Kriging
 from pasture.grid import FieldGrid
 from pasture.planning.trials import TrialDraw, TrialResult
 from pasture.prediction.tiling import Tiling
 from pasture.prediction.models import SequenceShape, build_model
-from pasture.prediction.sequences import FeatureEncoder
 from tests.conftest import REPO_ROOT, project_environment
 from tests.test_pipelines import ALPHA, SIDE, settings, small_world
 
@@ -41,8 +41,8 @@ DASK = RunnerParams(kind="dask", address=None, workers=2, threads_per_worker=1)
 
 def write_world(root: Path) -> tuple[Path, Path]:
     """A trained-model folder and a heightmaps folder of the small planning world."""
-    world = small_world()
-    encoder = world.encoder
+    forecasters, archive = small_world()
+    encoder = forecasters["dl"].encoder
     shape = SequenceShape(encoder.input_channels, encoder.future_channels, ALPHA, ALPHA)
     torch.manual_seed(0)
     module = build_model("simvp", shape, HYPERPARAMETERS)
@@ -50,13 +50,13 @@ def write_world(root: Path) -> tuple[Path, Path]:
     save_trained(model, "simvp", shape, HYPERPARAMETERS, encoder, module.state_dict(), {})
     maps = root / "heightmaps"
     maps.mkdir(parents=True)
-    frames = len(world.heights_mm)
+    frames = len(archive.heights_mm)
     dates = pd.date_range("2020-06-01", periods=frames, freq="D")
     index = pd.DataFrame({"frame": np.arange(frames), "date": dates, "site": "small",
                           "split": "test", "doy": dates.day_of_year})
     write_parquet(index, maps / "index.parquet",
                   metadata={"grid": grid_metadata(FieldGrid(SIDE, SIDE, 2.0, 2.0))})
-    heights = world.heights_mm.astype(np.float32)
+    heights = archive.heights_mm.astype(np.float32)
     np.save(maps / "heights.npy", heights)
     np.save(maps / "truth.npy", heights)
     return model, maps
@@ -72,10 +72,12 @@ def trial_jobs(stored_world) -> list[TrialJob]:
     """Four small trials of the plan stage's kind (budgets of different sizes, one keeping its
     maps), on a model and heightmaps stored as the stage's are."""
     model, maps = stored_world
-    trial = settings(small_world()).trial
+    trial = settings(small_world()[0]).trial
     draws = [TrialDraw(index=k, start=1 + k % 2, days=1 + k % 2, per_day=2 + k, seed=10 + k)
              for k in range(4)]
-    return [TrialJob(draw, trial, model, maps, keep_maps=draw.index == 0) for draw in draws]
+    network = StoredForecaster("network", model, spread_scale=(1.0,) * ALPHA,
+                               kriging=Kriging(1.0, 3.0))
+    return [TrialJob(draw, trial, network, maps, keep_maps=draw.index == 0) for draw in draws]
 
 
 def assert_identical(results: list[TrialResult], expected: list[TrialResult]) -> None:
@@ -118,8 +120,8 @@ def test_tiled_forecasts_are_identical_on_a_two_worker_dask_cluster(stored_world
     """evaluate's jobs: MC dropout forecasts of overlapping tiles, streamed as the stage does,
     on workers that run the stage pool's initializer (one torch thread)."""
     model, maps = stored_world
-    jobs = [ForecastJob(model, maps, start, 4, 2, Tiling(tile=4, stride=2, pad=2), seed=3)
-            for start in range(3)]
+    tiled = StoredForecaster("network", model, chunk=2, tiling=Tiling(tile=4, stride=2, pad=2))
+    jobs = [ForecastJob(tiled, maps, start, ALPHA, 1, 4, seed=3) for start in range(3)]
     expected = list(stream_items(run_forecast_job, jobs, None, ahead=1))
     with open_executor(DASK, 1, single_torch_thread) as executor:
         got = list(stream_items(run_forecast_job, jobs, executor, ahead=2))

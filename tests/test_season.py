@@ -28,7 +28,8 @@ from pasture.monitoring.season import (
 )
 from pasture.registry import get_objective
 from pasture.planning.problem import Plan, Robots
-from pasture.planning.update import Measurements, simulate_measurements
+from pasture.forecasting.assimilation import Measurements
+from pasture.planning.update import simulate_measurements
 
 
 def test_strided_frames_become_daily_maps_linearly_between_frames():
@@ -171,9 +172,9 @@ def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: i
     setup = SeasonSetup(days, per_day, days // 7, Robots(np.full(per_day, 1.0),
                                                          np.ones(per_day)),
                         1.0, 3.0, 3.0, "intermittent_submodular",
-                        get_objective("variance_reduction")(footprint_m=2.0, tau_days=3.0,
-                                                            reference_mm=10.0,
-                                                            emphasis_days=None),
+                        {"variance_reduction": get_objective("variance_reduction")(
+                            footprint_m=2.0, tau_days=3.0, reference_mm=10.0,
+                            emphasis_days=None)},
                         level_share=0.9, forecast_lead=5)
     rng = np.random.default_rng(seed)
 

@@ -14,33 +14,38 @@ from pasture.planning.comparison import days_saved, paired_tests, policy_summary
 from pasture.planning.objectives import PaperObjective
 from pasture.registry import POLICIES, Registry, UnknownMethodError, get_policy
 from pasture.planning.problem import Budget, Instance, Plan, Robots
-from pasture.planning.trials import (
-    Assimilation,
-    Trial,
-    deployment_outcome,
-    draw_trials,
-    random_team,
-    run_trial,
-)
+from pasture.forecasting.assimilation import Measurements, krige_update
+from pasture.forecasting.interface import Assimilated, Forecast, Inputs
+from pasture.planning.trials import Trial, deployment_outcome, draw_trials, random_team, run_trial
 from pasture.prediction.layers import Dropout, Dropout2d, dropout_generator
 
 DAYS, ROWS, COLS = 3, 4, 4
-ASSIMILATION = Assimilation(footprint_cells=0, length_m=1.0, tau_days=3.0)
 PAPER = PaperObjective(w1=5.0, w2=0.1, w3=1.0, distance_floor_m=0.1, variance_scale_mm=10.0)
 
 
-def persistence(corrected: np.ndarray) -> np.ndarray:
-    """A stub forecaster: the last corrected frame, for every step after the horizon."""
-    return np.repeat(corrected[-1:], 2, axis=0)
+class Persistence:
+    """A stub forecaster: measurements kriged into the horizon (1 m, 3 days), then the last
+    corrected frame for every step after it."""
+
+    def forecast(self, inputs: Inputs, samples: int, seed: int) -> Forecast:
+        raise AssertionError("a trial given its horizon does not forecast it again")
+
+    def assimilate(self, inputs: Inputs, horizon: Forecast, measurements: Measurements,
+                   leads: int, seed: int) -> Assimilated:
+        corrected = krige_update(horizon.mean_mm, horizon.std_mm, measurements, 1.0, 3.0,
+                                 inputs.cell_m)
+        return Assimilated(corrected, np.repeat(corrected[-1:], leads, axis=0))
 
 
 def flat_trial(noise_mm: float = 0.0, robots: int = ROWS * COLS) -> Trial:
     """Forecast 100 mm everywhere, truth 110 mm on the horizon and after it."""
-    instance = Instance(np.full((DAYS, ROWS, COLS), 100.0), np.full((DAYS, ROWS, COLS), 25.0),
+    horizon = Forecast(np.full((DAYS, ROWS, COLS), 100.0), np.full((DAYS, ROWS, COLS), 5.0))
+    instance = Instance(horizon.mean_mm, horizon.std_mm**2,
                         Robots(np.full(robots, noise_mm), np.ones(robots)),
                         Budget(per_day=ROWS * COLS, days=DAYS), cell_m=0.5)
-    return Trial(instance, np.full((DAYS, ROWS, COLS), 5.0), np.full((DAYS, ROWS, COLS), 110.0),
-                 np.full((2, ROWS, COLS), 110.0))
+    inputs = Inputs(np.full((DAYS, ROWS, COLS), 100.0), np.arange(1, 3 * DAYS + 1), 0.5)
+    return Trial(instance, inputs, horizon, np.full((DAYS, ROWS, COLS), 110.0),
+                 np.full((2, ROWS, COLS), 110.0), seed=0)
 
 
 def every_cell_every_day() -> Plan:
@@ -49,7 +54,7 @@ def every_cell_every_day() -> Plan:
 
 
 def test_without_measurements_the_forecast_keeps_its_error():
-    outcome = deployment_outcome(flat_trial(), Plan.of([]), persistence, ASSIMILATION,
+    outcome = deployment_outcome(flat_trial(), Plan.of([]), Persistence(), 0,
                                  np.random.default_rng(0))
     assert outcome.horizon_error_mm == pytest.approx(10.0)
     assert outcome.post_error_mm == pytest.approx(10.0)
@@ -57,24 +62,24 @@ def test_without_measurements_the_forecast_keeps_its_error():
 
 
 def test_exact_measurements_everywhere_correct_the_horizon_and_what_follows():
-    outcome = deployment_outcome(flat_trial(), every_cell_every_day(), persistence,
-                                 ASSIMILATION, np.random.default_rng(0))
+    outcome = deployment_outcome(flat_trial(), every_cell_every_day(), Persistence(),
+                                 0, np.random.default_rng(0))
     assert outcome.horizon_error_mm < 0.01
     assert outcome.post_error_mm < 0.01
 
 
 def test_noisy_measurements_help_less_and_the_noise_stream_is_common():
-    exact = deployment_outcome(flat_trial(), every_cell_every_day(), persistence, ASSIMILATION,
+    exact = deployment_outcome(flat_trial(), every_cell_every_day(), Persistence(), 0,
                                np.random.default_rng(0))
-    noisy = [deployment_outcome(flat_trial(noise_mm=8.0), every_cell_every_day(), persistence,
-                                ASSIMILATION, np.random.default_rng(3)) for _ in range(2)]
+    noisy = [deployment_outcome(flat_trial(noise_mm=8.0), every_cell_every_day(), Persistence(),
+                                0, np.random.default_rng(3)) for _ in range(2)]
     assert exact.horizon_error_mm < noisy[0].horizon_error_mm < 10.0
     assert noisy[0].post_error_mm == noisy[1].post_error_mm   # same stream, same outcome
 
 
 def test_run_trial_plans_within_the_budget_and_scores_the_plan():
     trial = flat_trial()
-    outcome = run_trial(trial, persistence, get_policy("heuristic"), PAPER, ASSIMILATION,
+    outcome = run_trial(trial, Persistence(), get_policy("heuristic"), PAPER, 0,
                         np.random.default_rng(0), np.random.default_rng(1))
     assert len(outcome.plan) == 4 * 4 * 3   # the lattice of l_t = 16 on all 3 days
     assert outcome.post_error_mm < 10.0

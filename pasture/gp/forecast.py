@@ -95,17 +95,6 @@ class GPForecaster:
             return mean_mm, None
         return mean_mm, np.sqrt(latent + float(self.theta[self.kernel.noise]))
 
-    def forecast(self, inputs_mm: np.ndarray, days_of_year: np.ndarray,
-                 climatology_mm: np.ndarray, rng: np.random.Generator,
-                 ) -> tuple[np.ndarray, np.ndarray]:
-        """Mean and std (mm) of the frames after `inputs_mm` (alpha, M, N): as many as
-        `days_of_year` (all frames, inputs first) has beyond the inputs."""
-        alpha = len(inputs_mm)
-        prior = self.prior_mean(inputs_mm, days_of_year, climatology_mm)
-        posterior = self.posterior(self.training_points(inputs_mm, prior, rng))
-        frames = np.arange(alpha, len(days_of_year))
-        return self.predict(posterior, frames, alpha, np.shape(inputs_mm)[1:], prior)
-
 
 def fit_forecaster(base: GPForecaster, windows: Sequence[tuple[np.ndarray, np.ndarray]],
                    climatology_mm: np.ndarray, rng: np.random.Generator,

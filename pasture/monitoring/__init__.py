@@ -3,5 +3,6 @@ flights so far and the forecaster between them), the deployment budget of a seas
 closed-loop season simulation that compares deployment schedules.
 
 `nowcast` holds the daily state and how a flight's map or a plan's point measurements correct
-it; `season` plays a whole season for several schedules (`get_schedule`) on a known field.
+it; `budget` the deployment days a season leaves a plan; `season` plays a whole season for
+several schedules (`get_schedule`) on a known field.
 """

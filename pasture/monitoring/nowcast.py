@@ -16,11 +16,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pasture.prediction.sequences import FeatureEncoder
-
-if TYPE_CHECKING:  # a module forecaster imports torch; params reads the schedules beside it
+if TYPE_CHECKING:  # a network imports torch; params reads the schedules beside it
     import torch
-    from torch import nn
+
+    from pasture.forecasting.network import NetworkForecaster
 
 BatchForecaster = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """(B, alpha, M, N) input maps in mm at the stride, (B, 2 alpha) calendar days of the inputs
@@ -45,26 +44,22 @@ class Stride:
         return last + self.delta * np.arange(-(self.alpha - 1), self.alpha + 1)
 
 
-def module_forecaster(module: nn.Module, encoder: FeatureEncoder, samples: int, chunk: int,
-                      spread_scale: tuple[float, ...], generator: torch.Generator,
-                      soil_water_by_day: np.ndarray | None = None) -> BatchForecaster:
-    """A `BatchForecaster` of a trained module: MC dropout over the whole batch at once, the
-    spread calibrated per lead (`spread_scale`). `soil_water_by_day` (365,), the growth
-    model's soil water on each calendar day of the season's year, weights the crop prior's
-    members from each origin (None: the same weights)."""
-    from pasture.prediction.mc_dropout import forecast_field
-
-    scale = np.asarray(spread_scale, np.float64)[:, None, None]
+def network_forecaster(network: NetworkForecaster, samples: int, generator: torch.Generator,
+                       soil_water_by_day: np.ndarray | None = None) -> BatchForecaster:
+    """A `BatchForecaster` of a trained network: MC dropout over the whole batch at once, its
+    spread calibrated as the network is, the masks drawn in turn from the season's one
+    `generator`. `soil_water_by_day` (365,), the growth model's soil water on each calendar day
+    of the season's year, weights the crop prior's members from each origin (None: the same
+    weights)."""
 
     def forecast(inputs_mm: np.ndarray, days_of_year: np.ndarray) -> tuple[np.ndarray,
                                                                          np.ndarray]:
         water = (None if soil_water_by_day is None
-                 else soil_water_by_day[days_of_year[:, encoder.alpha - 1] - 1])
-        inputs, future = encoder.encode(np.asarray(inputs_mm, np.float64), days_of_year,
-                                        origin_soil_water=water)
-        mean, variance = forecast_field(module, inputs, future, samples, chunk, None, generator)
-        mean_mm = np.maximum(encoder.to_mm(mean.double().numpy()), 0.0)
-        return mean_mm, np.sqrt(variance.double().numpy()) * encoder.std_mm * scale
+                 else soil_water_by_day[days_of_year[:, network.alpha - 1] - 1])
+        mean, std = network.forecast_batch(inputs_mm, days_of_year, water, samples, generator)
+        if std is None:
+            raise ValueError("a season's forecasts need a spread: MC dropout samples >= 2")
+        return mean, std
 
     return forecast
 

@@ -24,7 +24,7 @@ arbitrary.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,9 +39,10 @@ from pasture.monitoring.nowcast import (
 )
 from pasture.planning.objectives import Objective
 from pasture.planning.policies import evenly_spaced_days, lattice
-from pasture.registry import get_policy, get_schedule
-from pasture.planning.problem import Budget, Instance, Plan, Robots
-from pasture.planning.update import Measurements, krige_update
+from pasture.planning.deployment import plan_deployment
+from pasture.registry import get_schedule
+from pasture.planning.problem import Budget, Plan, Robots
+from pasture.forecasting.assimilation import Measurements, krige_update
 
 Measure = Callable[[str, int, Plan], Measurements]
 """(schedule, season day index, the day's picks with day 0) -> their measurements."""
@@ -57,7 +58,7 @@ class SeasonSetup:
     length_m: float               # kriging of the measurements (plan.update)
     tau_days: float
     policy: str                   # adaptive's deployment policy
-    objective: Objective
+    objectives: Mapping[str, Objective]   # by name: the policy plans with its own
     level_share: float            # of the residual variance: one level over the field
     forecast_lead: int = 7
 
@@ -119,9 +120,8 @@ class Adaptive(Schedule):
         waiting = np.mean(aged[:horizon] ** 2, axis=(1, 2))
         if flights == 0 or 0 not in flight_days(waiting, by_lead, flights):
             return Plan.of([])
-        instance = Instance(mean_mm[:1], aged[:1] ** 2, setup.robots,
-                            Budget(setup.per_day, 1), setup.cell_m)
-        return get_policy(setup.policy).plan(instance, setup.objective, self.rng)
+        return plan_deployment(mean_mm[:1], aged[:1], setup.robots, Budget(setup.per_day, 1),
+                               setup.cell_m, setup.policy, setup.objectives, self.rng).plan
 
 
 def flight_days(waiting: np.ndarray, by_lead: np.ndarray, flights: int) -> list[int]:

@@ -1,10 +1,11 @@
 """Monte Carlo trials of deployment policies, the paper's comparison, as pure functions.
 
-A trial draws a forecast origin, a budget (l, l_t) and a team of l_t * l robots; the horizon
-(the model's alpha frames after the origin) is forecast with MC dropout and calibrated spread;
-every policy plans on that same instance; each plan's measurements are simulated on the true
-field, the horizon is corrected by kriging (`update`), and a forecaster predicts the frames
-after the horizon from the corrected frames, scored against the truth.
+A trial draws a forecast origin, a budget (l, l_t) and a team of l_t * l robots; any
+forecaster with an `assimilate` (`pasture.forecasting`) forecasts the horizon (the alpha
+frames after the origin) with its spread; every policy plans on that same instance; each
+plan's measurements are simulated on the true field, the forecaster takes them (a network:
+kriging of the horizon, then its forecast from the corrected frames; a GP: its exact
+posterior) and its corrected horizon and the frames after it are scored against the truth.
 
 Common random numbers: every plan of a trial meets the same measurement-noise stream and every
 policy the same policy stream, so paired differences between policies are theirs, not noise.
@@ -12,40 +13,31 @@ policy the same policy stream, so paired differences between policies are theirs
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from pasture.evaluation.forecasts import World, forecast_from_inputs
+from pasture.forecasting.archive import Archive
+from pasture.forecasting.interface import AssimilatingForecaster, Forecast, Inputs
 from pasture.planning.objectives import Objective
 from pasture.planning.policies import Policy
-from pasture.registry import get_policy
 from pasture.planning.problem import Budget, Instance, Plan, Robots
-from pasture.planning.update import krige_update, simulate_measurements
-
-NextForecast = Callable[[np.ndarray], np.ndarray]
-"""Corrected horizon frames (alpha, M, N) in mm -> the forecast mean of the frames after it."""
+from pasture.planning.update import simulate_measurements
+from pasture.registry import get_policy
 
 
 @dataclass(frozen=True)
 class Trial:
-    """What a trial plans on (the instance) and what it is scored against."""
+    """What a trial plans on (the instance, from the horizon forecast) and what it is scored
+    against; `inputs` cover the inputs, the horizon and the alpha frames after."""
 
     instance: Instance
-    std_mm: np.ndarray                # the horizon forecast's calibrated spread (alpha, M, N)
+    inputs: Inputs
+    horizon: Forecast                 # the forecast's mean and (calibrated) spread
     horizon_truth_mm: np.ndarray      # the true horizon frames
     after_truth_mm: np.ndarray        # the true frames after the horizon (leads, M, N)
-
-
-@dataclass(frozen=True)
-class Assimilation:
-    """How measurements correct the horizon (`update.krige_update`)."""
-
-    footprint_cells: int
-    length_m: float
-    tau_days: float
+    seed: int                         # the forecast's, which its assimilation reuses
 
 
 @dataclass(frozen=True)
@@ -64,27 +56,26 @@ def random_team(noise_mm: tuple[float, float], cost: tuple[float, float], count:
     return Robots(rng.uniform(*noise_mm, count), rng.uniform(*cost, count), capacity)
 
 
-def deployment_outcome(trial: Trial, plan: Plan, forecast_next: NextForecast,
-                       assimilation: Assimilation, noise_rng: np.random.Generator) -> Outcome:
-    """Measure the plan on the true horizon, correct the forecast, forecast on and score."""
-    instance = trial.instance
-    measured = simulate_measurements(plan, trial.horizon_truth_mm, instance.robots,
-                                     assimilation.footprint_cells, noise_rng)
-    corrected = krige_update(instance.mean_mm, trial.std_mm, measured, assimilation.length_m,
-                             assimilation.tau_days, instance.cell_m)
-    leads = len(trial.after_truth_mm)
-    error = forecast_next(corrected)[:leads] - trial.after_truth_mm
+def deployment_outcome(trial: Trial, plan: Plan, forecaster: AssimilatingForecaster,
+                       footprint_cells: int, noise_rng: np.random.Generator) -> Outcome:
+    """Measure the plan on the true horizon, let the forecaster take the measurements, and
+    score its corrected horizon and its forecast after."""
+    measured = simulate_measurements(plan, trial.horizon_truth_mm, trial.instance.robots,
+                                     footprint_cells, noise_rng)
+    result = forecaster.assimilate(trial.inputs, trial.horizon, measured,
+                                   len(trial.after_truth_mm), trial.seed)
+    error = result.after_mm - trial.after_truth_mm
     return Outcome(plan, float(np.sqrt(np.mean(error**2))),
-                   float(np.sqrt(np.mean((corrected - trial.horizon_truth_mm) ** 2))),
+                   float(np.sqrt(np.mean((result.horizon_mm - trial.horizon_truth_mm) ** 2))),
                    np.sqrt(np.mean(error**2, axis=0)))
 
 
-def run_trial(trial: Trial, forecast_next: NextForecast, policy: Policy, objective: Objective,
-              assimilation: Assimilation, policy_rng: np.random.Generator,
+def run_trial(trial: Trial, forecaster: AssimilatingForecaster, policy: Policy,
+              objective: Objective, footprint_cells: int, policy_rng: np.random.Generator,
               noise_rng: np.random.Generator) -> Outcome:
     """One policy on one trial: plan with `objective`, then measure, correct and score."""
     plan = policy.plan(trial.instance, objective, policy_rng)
-    return deployment_outcome(trial, plan, forecast_next, assimilation, noise_rng)
+    return deployment_outcome(trial, plan, forecaster, footprint_cells, noise_rng)
 
 
 @dataclass(frozen=True)
@@ -109,32 +100,34 @@ def draw_trials(count: int, starts: np.ndarray, days: tuple[int, int],
 
 @dataclass(frozen=True)
 class TrialSettings:
-    """Everything but the world that a Monte Carlo trial needs, from the plan params."""
+    """Everything but the forecaster and the archive that a Monte Carlo trial needs."""
 
+    alpha: int
     delta: int
     mc_samples: int
-    spread_scale: tuple[float, ...]      # per-lead calibration of the MC dropout spread
     noise_mm: tuple[float, float]
     cost: tuple[float, float]
     policies: tuple[str, ...]
     objectives: Mapping[float, Mapping[str, Objective]]   # per waiting weight w1, by name
-    assimilation: Assimilation
+    footprint_cells: int                  # what a measurement reads around its cell
     leads: int
 
 
-def horizon_forecast(world: World, start: int, delta: int, mc_samples: int,
-                     spread_scale: tuple[float, ...], generator: torch.Generator,
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Frames of a trial (alpha inputs, alpha horizon, alpha after) and the horizon's mean and
-    calibrated std (mm)."""
-    alpha = world.encoder.alpha
-    frames = start + delta * np.arange(3 * alpha)
-    mean, std = forecast_from_inputs(world.module, world.encoder,
-                                     np.asarray(world.heights_mm[frames[:alpha]], np.float64),
-                                     world.days_of_year[frames[:2 * alpha]], mc_samples,
-                                     mc_samples, None, generator,
-                                     world.soil_water_on(int(frames[alpha - 1])))
-    return frames, mean, std * np.asarray(spread_scale)[:, None, None]
+def draw_trial(draw: TrialDraw, forecaster: AssimilatingForecaster, archive: Archive,
+               settings: TrialSettings) -> Trial:
+    """The trial's horizon forecast (seeded by the draw), its team and its truth."""
+    alpha = settings.alpha
+    inputs = archive.inputs(draw.start, alpha, settings.delta, 3 * alpha)
+    horizon = forecaster.forecast(inputs, settings.mc_samples, draw.seed)
+    if horizon.std_mm is None:
+        raise ValueError("a trial plans on the forecast's spread: the forecaster gave none")
+    robots = random_team(settings.noise_mm, settings.cost, draw.per_day * draw.days,
+                         np.random.default_rng(draw.seed))
+    frames = archive.frames(draw.start, settings.delta, 3 * alpha)
+    return Trial(Instance(horizon.mean_mm, horizon.std_mm**2, robots,
+                          Budget(draw.per_day, draw.days), archive.cell_m),
+                 inputs, horizon, archive.maps(frames[alpha:2 * alpha]),
+                 archive.maps(frames[2 * alpha:2 * alpha + settings.leads]), draw.seed)
 
 
 @dataclass(frozen=True)
@@ -150,31 +143,17 @@ def _key(policy: str, w1: float, depends_on_w1: bool) -> str:
     return f"{policy}@w1={w1:g}" if depends_on_w1 else policy
 
 
-def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
-                      keep_maps: bool = False) -> TrialResult:
+def monte_carlo_trial(draw: TrialDraw, forecaster: AssimilatingForecaster, archive: Archive,
+                      settings: TrialSettings, keep_maps: bool = False) -> TrialResult:
     """Every policy of `settings` on the trial `draw`, scored under the paper's objective for
     each w1 (a policy that does not maximise that objective plans once). With `keep_maps`,
     the result also holds the plans and the horizon's mean and std maps (for figures)."""
-    alpha = world.encoder.alpha
-    frames, mean, std = horizon_forecast(world, draw.start, settings.delta,
-                                         settings.mc_samples, settings.spread_scale,
-                                         torch.Generator().manual_seed(draw.seed))
-    robots = random_team(settings.noise_mm, settings.cost, draw.per_day * draw.days,
-                         np.random.default_rng(draw.seed))
-    trial = Trial(Instance(mean, std**2, robots, Budget(draw.per_day, draw.days), world.cell_m),
-                  std, np.asarray(world.heights_mm[frames[alpha:2 * alpha]], np.float64),
-                  np.asarray(world.heights_mm[frames[2 * alpha:2 * alpha + settings.leads]],
-                             np.float64))
-    after_days = world.days_of_year[frames[alpha:3 * alpha]]
-
-    def forecast_next(corrected: np.ndarray) -> np.ndarray:
-        return forecast_from_inputs(world.module, world.encoder, corrected, after_days, 0, 1,
-                                    None, None, world.soil_water_on(int(frames[2 * alpha - 1])))[0]
+    trial = draw_trial(draw, forecaster, archive, settings)
 
     def noise() -> np.random.Generator:
         return np.random.default_rng(draw.seed + 1)
 
-    none = deployment_outcome(trial, Plan.of([]), forecast_next, settings.assimilation, noise())
+    none = deployment_outcome(trial, Plan.of([]), forecaster, settings.footprint_cells, noise())
     rows: list[dict[str, object]] = [{"policy": "no_deployment", "w1": None,
                                       "post_error_mm": none.post_error_mm,
                                       "horizon_error_mm": none.horizon_error_mm}]
@@ -187,8 +166,8 @@ def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
             depends_on_w1 = policy.maximises and policy.objective == "paper"
             key = _key(name, w1, depends_on_w1)
             if depends_on_w1 or name not in outcomes:
-                outcomes[name] = run_trial(trial, forecast_next, policy,
-                                           objectives[policy.objective], settings.assimilation,
+                outcomes[name] = run_trial(trial, forecaster, policy,
+                                           objectives[policy.objective], settings.footprint_cells,
                                            np.random.default_rng(draw.seed + 2), noise())
             outcome = outcomes[name]
             parts = paper.parts(trial.instance, outcome.plan)
@@ -205,4 +184,4 @@ def monte_carlo_trial(draw: TrialDraw, world: World, settings: TrialSettings,
                 "per_day": draw.per_day}
     if not keep_maps:
         return TrialResult(rows, error_maps)
-    return TrialResult(rows, error_maps, plans, mean, std)
+    return TrialResult(rows, error_maps, plans, trial.horizon.mean_mm, trial.horizon.std_mm)
