@@ -80,8 +80,16 @@ def write_parquet(
     path: Path,
     units: dict[str, str] | None = None,
     metadata: dict[str, object] | None = None,
+    digits: int | None = None,
 ) -> None:
-    """Parquet with each column's unit in its field metadata and extra table metadata as JSON."""
+    """Parquet with each column's unit in its field metadata and extra table metadata as JSON;
+    float columns at `digits` significant digits (None: as computed), for tables of results
+    whose hashes dvc.lock records, so that a summation order's last bits stay out of git."""
+    if digits is not None:
+        frame = frame.assign(**{name: [significant(v, digits) if np.isfinite(v) else v
+                                       for v in frame[name]]
+                                for name in frame.columns
+                                if pd.api.types.is_float_dtype(frame[name])})
     table = pa.Table.from_pandas(frame, preserve_index=False)
     units = units or {}
     unknown = sorted(set(units) - set(frame.columns))

@@ -30,7 +30,8 @@ from adapters.model_store import spread_scale
 from adapters.params import Params
 from adapters.runner import open_executor
 from adapters.stage import Progress, run
-from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
+from adapters.tables import (TRACKED_DIGITS, open_heightmaps, staged_outputs, write_json,
+                             write_parquet)
 from adapters.tracking import StageRun, flat_metrics
 from adapters.settings.planning import build_objectives
 from adapters.trials import build_trial_settings, trial_network
@@ -209,7 +210,8 @@ def main(params: Params, tracked: StageRun) -> None:
         folder = outputs.path(catalog.GP_COMPARISON)
         folder.mkdir()
         write_parquet(table, folder / "trials.parquet",
-                      units={"post_error_mm": "mm", "horizon_error_mm": "mm"})
+                      units={"post_error_mm": "mm", "horizon_error_mm": "mm"},
+                      digits=TRACKED_DIGITS)
         write_json(metrics, outputs.path(catalog.GP_METRICS))
         write_json({"rmse_mm": metrics["pipeline"]["dl+intermittent"]["post_error_mm_mean"],
                     "gp_rmse_mm": metrics["pipeline"]["gp+mutual_information"]

@@ -30,7 +30,8 @@ from adapters.model_store import spread_scale
 from adapters.params import Params
 from adapters.runner import open_executor
 from adapters.stage import run
-from adapters.tables import open_heightmaps, staged_outputs, write_json, write_parquet
+from adapters.tables import (TRACKED_DIGITS, open_heightmaps, staged_outputs, write_json,
+                             write_parquet)
 from adapters.tracking import StageRun, flat_metrics
 from adapters.trials import picks, plan_jobs, run_job
 from adapters.settings.planning import build_objectives
@@ -84,8 +85,10 @@ def main(params: Params, tracked: StageRun) -> None:
     with staged_outputs() as outputs:
         folder = outputs.path(catalog.PLAN)
         folder.mkdir()
-        write_parquet(table, folder / "trials.parquet", units={"post_error_mm": "mm"})
-        write_parquet(curve, folder / "budget_curve.parquet", units={"post_error_mm": "mm"})
+        write_parquet(table, folder / "trials.parquet", units={"post_error_mm": "mm"},
+                      digits=TRACKED_DIGITS)
+        write_parquet(curve, folder / "budget_curve.parquet", units={"post_error_mm": "mm"},
+                      digits=TRACKED_DIGITS)
         write_json(metrics, outputs.path(catalog.PLAN_METRICS))
         first = metrics[f"w1_{settings.paper.w1[0]:g}"]["intermittent"]
         write_json({"rmse_mm": first["post_error_mm_mean"],

@@ -62,6 +62,23 @@ def test_parquet_units_and_metadata_round_trip(tmp_path):
         write_parquet(frame, path, {"rain": "mm"})
 
 
+def test_a_results_table_written_at_stated_digits_hides_the_last_bits(tmp_path):
+    """Two summation orders' results (1e-15 apart) write the same file; text and integer
+    columns and missing values pass as they are."""
+    frame = pd.DataFrame({"error_mm": [5.123456789, np.nan, 2.5e-20], "w1": [None, 5.0, 1.0],
+                          "policy": ["a", "b", "c"], "picks": [1, 2, 3]})
+    nudged = frame.assign(error_mm=frame["error_mm"] * (1 + 1e-15))
+    write_parquet(frame, tmp_path / "a.parquet", digits=6)
+    write_parquet(nudged, tmp_path / "b.parquet", digits=6)
+    assert (tmp_path / "a.parquet").read_bytes() == (tmp_path / "b.parquet").read_bytes()
+    back = pd.read_parquet(tmp_path / "a.parquet")
+    assert back["error_mm"].iloc[0] == 5.12346 and back["error_mm"].iloc[2] == 2.5e-20
+    assert np.isnan(back["error_mm"].iloc[1]) and np.isnan(back["w1"].iloc[0])
+    assert back["policy"].tolist() == ["a", "b", "c"] and back["picks"].tolist() == [1, 2, 3]
+    write_parquet(nudged, tmp_path / "c.parquet")                     # as computed: differs
+    assert (tmp_path / "c.parquet").read_bytes() != (tmp_path / "a.parquet").read_bytes()
+
+
 def test_npy_memory_map_round_trip(tmp_path):
     array = create_npy(tmp_path / "a.npy", (3, 4, 5))
     array[:] = np.arange(60, dtype=np.float32).reshape(3, 4, 5)
