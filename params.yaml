@@ -258,7 +258,7 @@ gp:                               # the paper's second comparison: a Gaussian pr
     seed: 3
   comparison:                     # forecaster {dl, gp} x placement, each updated by its own
     kernel: product               # forecaster's rule, on the plan stage's trial instances
-    trials: 2                     # the first n of plan's trials (same budgets, teams, truth;
+    trials: 10                    # the first n of plan's trials (same budgets, teams, truth;
                                   # one per worker; the paper profile: all 50)
     placements: [intermittent, intermittent_submodular, mutual_information, heuristic]
     example_trial: 0              # its plans and maps are drawn

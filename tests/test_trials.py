@@ -143,8 +143,10 @@ def test_paired_tests_known_values():
     tests = paired_tests(table, ["intermittent", "heuristic", "random"])
     assert set(tests) == {"intermittent_vs_heuristic", "intermittent_vs_random"}
     # five negative differences: the exact two-sided signed-rank p is 2 / 2^5
-    assert tests["intermittent_vs_heuristic"] == {"mean_difference_mm": -3.0, "wins": 5,
-                                                  "trials": 5, "p_value": pytest.approx(0.0625)}
+    # differences -1..-5: sd sqrt(2.5), t(0.975, 4) = 2.776445, so -3 +- 1.963243
+    assert tests["intermittent_vs_heuristic"] == {
+        "mean_difference_mm": -3.0, "ci_95_mm": pytest.approx([-4.963243, -1.036757]),
+        "wins": 5, "trials": 5, "p_value": pytest.approx(0.0625)}
     assert tests["intermittent_vs_random"]["p_value"] == 1.0   # identical errors
     assert tests["intermittent_vs_random"]["wins"] == 0
 

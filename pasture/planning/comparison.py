@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy.stats import wilcoxon
+from scipy.stats import t, wilcoxon
 
 INTERMITTENT = ("intermittent", "intermittent_submodular")
 BASELINE_POLICIES = ("heuristic", "random", "lawnmower")
@@ -30,12 +30,17 @@ def policy_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
     return summary
 
 
-def paired_difference(ours: pd.Series, other: pd.Series) -> dict[str, float]:
-    """Paired by trial: mean difference (negative: `ours` better), trials won, Wilcoxon p."""
+def paired_difference(ours: pd.Series, other: pd.Series) -> dict[str, object]:
+    """Paired by trial: mean difference (negative: `ours` better) with its 95% Student t
+    interval, trials won, Wilcoxon p."""
     difference = ours - other
+    n = len(difference)
     p = float(wilcoxon(difference).pvalue) if np.any(difference != 0) else 1.0
-    return {"mean_difference_mm": float(difference.mean()), "wins": int((difference < 0).sum()),
-            "trials": int(len(difference)), "p_value": p}
+    mean = float(difference.mean())
+    half = (float(t.ppf(0.975, n - 1) * difference.std(ddof=1) / np.sqrt(n)) if n > 1
+            else float("inf"))
+    return {"mean_difference_mm": mean, "ci_95_mm": [mean - half, mean + half],
+            "wins": int((difference < 0).sum()), "trials": int(n), "p_value": p}
 
 
 def paired_tests(table: pd.DataFrame, policies: list[str]) -> dict[str, dict[str, float]]:
