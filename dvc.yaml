@@ -679,10 +679,13 @@ stages:
       - adapters/__init__.py
       - adapters/catalog.py
       - adapters/environment.py
+      - adapters/fanout.py
       - adapters/figures.py
       - adapters/model_store.py
       - adapters/networks.py
       - adapters/params.py
+      - adapters/runner.py
+      - adapters/season_jobs.py
       - adapters/settings/__init__.py
       - adapters/settings/lidar.py
       - adapters/settings/perception.py
@@ -694,6 +697,7 @@ stages:
       - pasture/days.py
       - pasture/errors.py
       - pasture/forecasting/__init__.py
+      - pasture/forecasting/archive.py
       - pasture/forecasting/assimilation.py
       - pasture/forecasting/interface.py
       - pasture/forecasting/network.py
@@ -704,6 +708,8 @@ stages:
       - pasture/history/crop_prior.py
       - pasture/history/lingra_parameters.py
       - pasture/monitoring/__init__.py
+      - pasture/monitoring/comparison.py
+      - pasture/monitoring/hindsight.py
       - pasture/monitoring/nowcast.py
       - pasture/monitoring/season.py
       - pasture/perception/__init__.py
@@ -715,6 +721,7 @@ stages:
       - pasture/perception/quality.py
       - pasture/perception/simulation.py
       - pasture/planning/__init__.py
+      - pasture/planning/comparison.py
       - pasture/planning/deployment.py
       - pasture/planning/greedy.py
       - pasture/planning/mutual_information.py
@@ -722,6 +729,7 @@ stages:
       - pasture/planning/policies.py
       - pasture/planning/problem.py
       - pasture/planning/routing.py
+      - pasture/planning/trials.py
       - pasture/planning/update.py
       - pasture/prediction/__init__.py
       - pasture/prediction/convlstm.py
@@ -736,8 +744,9 @@ stages:
       - stages/season.py
     params:
       - season
+      - growth.backend
+      - growth.lingra.mowing
       - sequences.alpha
-      - train.loop.threads
       - plan.paper
       - plan.variance_reduction
       - plan.update
@@ -749,6 +758,7 @@ stages:
       - perceive.ground_sigmas
       - tracking
     outs:
+      - data/season
       - metrics/season.json:
           cache: false
       - plots/season:

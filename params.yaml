@@ -270,24 +270,36 @@ gp:                               # the paper's second comparison: a Gaussian pr
       locations: 50
 
 season:                           # the closed-loop season (stage `season`): schedules compared
-  model: simvp                    # on one test-year season of the synthesised field
+  model: simvp                    # on every test year's season of the synthesised field
   delta: 1                        # the stride that forecasts each day
-  start: "05-01"                  # first and last day (MM-DD) in the first test year
+  start: "05-01"                  # first and last day (MM-DD) of each test year
   end: "09-30"
   per_day: 16                     # picks on a deployment day (fixed schedules: the 4 x 4 lattice)
   budget_days: null               # deployment days of adaptive and heuristic (null: as many
                                   # as every_7_days flies)
-  schedules: [adaptive, heuristic, every_7_days, every_14_days]
+  schedules: [adaptive, heuristic, every_7_days]   # also every_14_days (14 phases: 14 more
+                                  # fields a day; the paper profile plays it)
   policy: intermittent_submodular # adaptive's planner over each horizon
   robot_noise_mm: 4.0             # each robot's measurement noise
-  mc_samples: 6                   # MC dropout passes of each day's forecast (all schedules
-  mc_chunk: 1                     # and phases in one batch), this many passes at a time (23
-                                  # fields a batch: 6.0 ms a field, 46: 6.9 ms; SimVP, 2 cores)
+  mc_samples: 3                   # MC dropout passes of each day's forecast (all schedules
+  mc_chunk: 1                     # and phases in one batch), this many passes at a time
+                                  # (SimVP, one thread: ~8 ms a field and pass)
   level_share: 0.5                # share of the forecast's error that is one level over the
                                   # field (kriging: the rest decays over plan.update.length_m)
   lidar_flights: 2                # adaptive's first flights: a simulated LiDAR flight over the
                                   # true field (lidar params), perceived as `perceive` does
-  seed: 31
+  triggers: []                    # adaptive's extra flights (pasture.registry.TRIGGERS):
+                                  # innovation (the day after a flight whose innovation passed
+                                  # its 95% bound), management (the day after a recorded cut or
+                                  # grazing); every other set is played beside it (measured:
+                                  # each costs more than it buys, docs/monitoring.md)
+  management_dates: null          # the farm's cuts or grazings, MM-DD each year (null: the
+                                  # growth model's mowing dates, growth.lingra.mowing)
+  oracle_max_gap_days: 14         # the hindsight oracle's flights are at most this far apart
+  seeds: [31]                     # one season per test year (and site) and seed: a seed
+                                  # draws the dropout masks, the robots' noise and the
+                                  # policy's choices, not the weather (docs/monitoring.md)
+  workers: 2                      # seasons played at once, one process of one thread each
 
 flight:                           # how a robot flies a day's picks (`pasture plan --out` writes
                                   # a tour and ground-station missions per robot and day)

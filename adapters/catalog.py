@@ -96,6 +96,7 @@ SEASON_METRICS = Path("metrics/season.json")
 SEASON_HEADLINE = Path("metrics/headline/season.json")
 SEASON_FIGURES = Path("plots/season")
 SEASON_SERIES = Path("plots/series/season/nowcast")    # one CSV per schedule
+SEASON_TABLE = Path("data/season/seasons.parquet")     # every season's figures per schedule
 
 MONITOR_STATE = "state.sqlite"         # files of a pasture's folder under monitor.folder
 MONITOR_INBOX = "inbox"

@@ -257,10 +257,11 @@ def percentile_tables_figure(percentiles: pd.DataFrame, truth_mean_mm: np.ndarra
     _save(figure, path)
 
 
-def policy_boxplots_figure(table: pd.DataFrame, baseline: pd.DataFrame, w1: float,
+def policy_boxplots_figure(table: pd.DataFrame, references: pd.DataFrame, w1: float,
                            path: Path) -> None:
     """The paper's box plots over trials: utility, collected uncertainty, waiting penalty,
-    and the forecast error after the deployment (with no deployment for reference)."""
+    and the forecast error after the deployment (with no deployment and the perfect horizon,
+    the ceiling, for reference)."""
     policies = list(dict.fromkeys(table["policy"]))
     panels = [("utility", "utility"), ("uncertainty", "collected uncertainty"),
               ("waiting", "waiting penalty"), ("post_error_mm", "error after deployment (mm)")]
@@ -269,8 +270,9 @@ def policy_boxplots_figure(table: pd.DataFrame, baseline: pd.DataFrame, w1: floa
         groups = [table.loc[table["policy"] == p, column].to_numpy() for p in policies]
         labels = list(policies)
         if column == "post_error_mm":
-            groups.append(baseline[column].to_numpy())
-            labels.append("no_deployment")
+            for reference, rows in references.groupby("policy", sort=False):
+                groups.append(rows[column].to_numpy())
+                labels.append(str(reference))
         axis.boxplot(groups, tick_labels=labels)
         axis.tick_params(axis="x", rotation=35)
         axis.set_title(title)
@@ -340,9 +342,9 @@ def plan_figures(table: pd.DataFrame, curve: pd.DataFrame, trials: list, w1s: li
     raster, the budget curve) in `folder`, and the budget curve per policy in `series`."""
     folder.mkdir()
     series.mkdir()
-    baseline = table[table["policy"] == "no_deployment"]
+    references = table[table["w1"].isna()]
     for w1 in w1s:
-        policy_boxplots_figure(table[table["w1"] == w1], baseline, w1,
+        policy_boxplots_figure(table[table["w1"] == w1], references, w1,
                                folder / f"policies_w1_{w1:g}.png")
     first = trials[0]
     first_w1 = f"intermittent@w1={w1s[0]:g}"

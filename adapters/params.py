@@ -34,6 +34,7 @@ from pasture.registry import (
     ROUTERS,
     SCHEDULES,
     STATIONARY_SHAPES,
+    TRIGGERS,
     WEATHER_REPAIRS,
 )
 
@@ -41,6 +42,7 @@ ModelName = Literal[MODELS.names()]
 PolicyName = Literal[POLICIES.names()]
 RouterName = Literal[ROUTERS.names()]
 ScheduleName = Literal[SCHEDULES.names()]
+TriggerName = Literal[TRIGGERS]
 KernelName = Literal[KERNELS.names()]
 PriorName = Literal[PRIORS.names()]
 GroundFitName = Literal[GROUND_FITS.names()]
@@ -644,7 +646,21 @@ class SeasonParams(Section):
     mc_chunk: int = Field(ge=1, description="passes batched together")
     level_share: float = Field(ge=0, lt=1, description="field-level share of the residual")
     lidar_flights: int = Field(ge=0, description="adaptive's first flights flown as LiDAR")
-    seed: int = Field(ge=0)
+    oracle_max_gap_days: int = Field(ge=1, description="longest wait between the hindsight "
+                                     "oracle's flights (its error table's reach)")
+    triggers: list[TriggerName] = Field(description="adaptive's triggered flights")
+    management_dates: list[MonthDay] | None = Field(
+        description="the farm's cuts or grazings (MM-DD each year; null: the growth model's "
+                    "mowing dates where growth.backend is lingra)")
+    seeds: list[int] = Field(min_length=1, description="one season per test year and seed")
+    workers: int = Field(ge=1, description="seasons played at once (one process each)")
+
+    @field_validator("seeds")
+    @classmethod
+    def _distinct_seeds(cls, seeds: list[int]) -> list[int]:
+        if len(set(seeds)) != len(seeds) or min(seeds) < 0:
+            raise ValueError("seeds must be distinct and non-negative")
+        return seeds
 
     @field_validator("schedules")
     @classmethod

@@ -102,8 +102,9 @@ def _main(argv: list[str] | None) -> int:
                       help="last input day of the forecast, YYYY-MM-DD")
     plan.add_argument("--days", type=int, required=True, help="deployment days at most (l)")
     plan.add_argument("--per-day", type=int, required=True, help="picks a day at most (l_t)")
-    plan.add_argument("--policy", default="intermittent",
-                      choices=POLICIES.names())
+    plan.add_argument("--policy", default=None, choices=POLICIES.names(),
+                      help="default: monitor.policy, the placement the monitoring flow flies "
+                           "(the one that measured best: metrics/plan.json captured_share)")
     plan.add_argument("--w1", type=float, default=None,
                       help="waiting penalty (default: the first plan.paper.w1)")
     plan.add_argument("--team", type=Path, default=None,
@@ -154,7 +155,8 @@ def _main(argv: list[str] | None) -> int:
         except ParamsError as exc:
             raise UsageError(str(exc)) from None
         w1 = args.w1 if args.w1 is not None else params.plan.paper.w1[0]
-        table = write_plan(params, args.origin, args.days, args.per_day, args.policy, w1,
+        policy = args.policy or params.monitor.policy
+        table = write_plan(params, args.origin, args.days, args.per_day, policy, w1,
                            args.team, args.out, team_size=args.robots)
         print(describe(table))
         return 0

@@ -226,3 +226,11 @@ SCHEDULES: Registry[type[Schedule]] = Registry("deployment schedule", {
 
 def get_schedule(name: str) -> type[Schedule]:
     return SCHEDULES.get(name)
+
+
+TRIGGERS = ("innovation", "management")
+"""The adaptive schedule's triggered flights (`pasture.monitoring.season.Adaptive.triggered`),
+each switchable: `innovation`, fly again the next day when the last flight's squared
+innovation ratio passed its 95% bound (the forecaster is off by more than its calibrated
+spread says); `management`, fly the day after a cut or a grazing the farm records (the sward
+was reset; its regrowth is not known)."""

@@ -44,3 +44,8 @@ plan:
 gp:
   comparison:
     trials: 50                    # all of the plan stage's trials, as the paper
+season:                           # enough seasons for 0.5 mm intervals (metrics/season.json
+  seeds: [31, 32, 33, 34, 35]     # seasons_for_half_mm), every 14 days beside every 7
+  schedules: [adaptive, heuristic, every_7_days, every_14_days]
+  mc_samples: 6
+  workers: 8

@@ -36,7 +36,7 @@ from adapters.tracking import StageRun, flat_metrics
 from adapters.settings.planning import build_objectives
 from adapters.trials import build_trial_settings, trial_network
 from pasture.errors import InputError
-from pasture.planning.comparison import pipeline_summary, pipeline_tests
+from pasture.planning.comparison import pipeline_ceilings, pipeline_summary, pipeline_tests
 from pasture.planning.mi_check import dense_check
 from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.pipelines import PipelineResult, PipelineSettings, pipeline_trial
@@ -174,7 +174,7 @@ def main(params: Params, tracked: StageRun) -> None:
     objectives = build_objectives(plan, plan.paper.w1[0]) | {
         "mutual_information": mutual_information}
     pipeline = PipelineSettings(build_trial_settings(plan, alpha, plan.paper.w1[:1]),
-                                tuple(comparison.placements), objectives)
+                                tuple(comparison.placements), objectives, ceiling_for=("dl",))
     forecasters = {
         "dl": trial_network(plan, catalog.TRAINED_MODEL(model=plan.model, delta=plan.delta),
                             spread_scale(catalog.EVALUATE_METRICS, plan.model, plan.delta)),
@@ -193,6 +193,7 @@ def main(params: Params, tracked: StageRun) -> None:
     metrics: dict[str, object] = {"trials": len(draws), "kernel": comparison.kernel,
                                   "prediction": prediction_table(params)}
     metrics["pipeline"] = pipeline_summary(table)
+    metrics["ceiling"] = pipeline_ceilings(table)
     metrics["paired_tests"] = pipeline_tests(table, comparison.placements, PAPER_PAIR)
     mi_rows = table[table["placement"] == "mutual_information"]
     started = time.perf_counter()

@@ -35,7 +35,13 @@ from adapters.tables import (TRACKED_DIGITS, open_heightmaps, staged_outputs, wr
 from adapters.tracking import StageRun, flat_metrics
 from adapters.trials import picks, plan_jobs, run_job
 from adapters.settings.planning import build_objectives
-from pasture.planning.comparison import days_saved, paired_tests, policy_summary
+from pasture.planning.comparison import (
+    captured_share,
+    ceiling,
+    days_saved,
+    paired_tests,
+    policy_summary,
+)
 from pasture.planning.greedy import greedy
 from pasture.planning.problem import Budget, Instance
 from pasture.planning.trials import random_team
@@ -73,11 +79,14 @@ def main(params: Params, tracked: StageRun) -> None:
     print("plan: " + ", ".join(f"{k} {v:.2f}" for k, v in timings.items()), file=sys.stderr)
     table = pd.DataFrame([row for result in trials for row in result.rows])
     curve = pd.DataFrame([row for result in curve_results for row in result.rows])
-    baseline = table[table["policy"] == "no_deployment"]
-    metrics: dict[str, object] = {"trials": settings.trials}
+    references = table[table["w1"].isna()]          # no deployment and the perfect horizon
+    metrics: dict[str, object] = {"trials": settings.trials, "ceiling": ceiling(references)}
     for w1 in settings.paper.w1:
-        rows = pd.concat([table[table["w1"] == w1], baseline])
-        metrics[f"w1_{w1:g}"] = policy_summary(rows) | {
+        rows = pd.concat([table[table["w1"] == w1], references])
+        summary = policy_summary(rows)
+        for policy in settings.policies:
+            summary[policy] |= captured_share(rows, policy)
+        metrics[f"w1_{w1:g}"] = summary | {
             "paired_tests": paired_tests(table[table["w1"] == w1], settings.policies)}
     metrics["days_saved_at_heuristic_error"] = days_saved(curve, "intermittent")
     metrics["days_saved_at_heuristic_error_submodular"] = days_saved(

@@ -1,19 +1,23 @@
-"""Stage `season`: the closed-loop season. The simulated team monitors the first test year's
-season (`season.start` to `season.end`) day by day under each schedule of `season.schedules`
-(`pasture.monitoring.season`), forecasting with the trained `season.model` at `season.delta`
-(MC dropout, the spread calibrated by `evaluate`), measuring only what a schedule flies and
-kriging it in as the `plan` stage does (`plan.update`).
+"""Stage `season`: the closed-loop season, played on every test year of every site with each
+of `season.seeds`. The simulated team monitors each season (`season.start` to `season.end`)
+day by day under each schedule of `season.schedules` (`pasture.monitoring.season`),
+forecasting with the trained `season.model` at `season.delta` (MC dropout, the spread
+calibrated by `evaluate`), measuring only what a schedule flies and kriging it in as the
+`plan` stage does (`plan.update`). Beside them: the hindsight oracle (the flight days that
+minimise the season's error given the truth, `pasture.monitoring.hindsight`) and every 7
+days' best phase in hindsight, so the gap between a fixed schedule and the oracle says what
+timing can buy.
 
 Measurements read the synthesised field with each robot's noise; adaptive's first
-`season.lidar_flights` flights instead fly the simulated LiDAR over the true field (the
-`lidar` stage's pasture: its params, calibrated on `lidar.origin`) and read the picks off the
-heightmap `perceive` would make of it (its ground fit, quality gates and best statistic). The
-budgeted schedules get `season.budget_days` deployment days (null: as many as every_7_days
-flies).
+`season.lidar_flights` flights of each season instead fly the simulated LiDAR over the true
+field (the `lidar` stage's pasture) and read the picks off the heightmap `perceive` would make
+of it. The budgeted schedules and the oracle get `season.budget_days` deployment days (null:
+as many as every_7_days flies, rounded down).
 
-Writes metrics/season.json (per schedule: nowcast_rmse_mm, forecast7_rmse_mm,
-deployment_days, measurements), its headline, the daily errors (plots/series/season/) and the
-season figure (plots/season/).
+Writes metrics/season.json (per schedule the figures pooled over the seasons, `by_year`,
+`paired_vs_every_7_days` with 95% intervals; `pasture.monitoring.comparison`), its headline,
+data/season/seasons.parquet (every season's figures), the first season's daily errors
+(plots/series/season/) and its figure (plots/season/).
 """
 
 from __future__ import annotations
@@ -21,181 +25,101 @@ from __future__ import annotations
 import json
 import sys
 import time
-import zlib
+from concurrent.futures import Executor
 
 import numpy as np
 import pandas as pd
-import torch
 
 from adapters import catalog
+from adapters.fanout import map_items
 from adapters.figures import season_figure
-from adapters.model_store import spread_scale
-from adapters.networks import load_network
 from adapters.params import Params
-from adapters.stage import run
-from adapters.tables import open_heightmaps, staged_outputs, write_json
+from adapters.runner import open_executor
+from adapters.season_jobs import (
+    CALIBRATION,
+    ORACLE,
+    SCHEDULES,
+    PlayedSeason,
+    SeasonJob,
+    SeasonSources,
+    job_cost,
+    play_season_job,
+    season_jobs,
+)
+from adapters.stage import Progress, run
+from adapters.tables import TRACKED_DIGITS, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
-from adapters.settings.lidar import build_scene, build_sensor
-from adapters.settings.perception import build_perception
-from adapters.settings.planning import build_objectives
-from pasture.errors import InputError
-from pasture.monitoring.nowcast import Stride, network_forecaster
-from pasture.grid import FieldGrid
-from pasture.monitoring.season import Measure, SeasonSetup, play_season
-from pasture.perception.flight import Refusal, perceive_flight, statistic_name
-from pasture.perception.placement import PlotFrame
-from pasture.planning.problem import Plan, Robots
-from pasture.forecasting.assimilation import Measurements
-from pasture.planning.update import footprint_values, simulate_measurements
-from pasture.days import DAYS_IN_YEAR, calendar_days
-from pasture.prediction.sequences import frame_soil_water
-
-
-def season_frames(index: pd.DataFrame, start: str, end: str, survey_days: int) -> np.ndarray:
-    """Frames of the first test year's season, after `survey_days` days that must exist too,
-    all consecutive days of one site."""
-    source = str(catalog.HEIGHTMAPS / "index.parquet")
-    test = index[index["split"] == "test"]
-    if test.empty:
-        raise InputError(source, "no test year to play the season in")
-    year, site = int(test["year"].min()), test["site"].iloc[0]
-    first, last = pd.Timestamp(f"{year}-{start}"), pd.Timestamp(f"{year}-{end}")
-    if last < first:
-        raise InputError("params.yaml", f"season.end {end} is before season.start {start}")
-    rows = index[(index["site"] == site)
-                 & pd.to_datetime(index["date"]).between(first - pd.Timedelta(days=survey_days),
-                                                         last)]
-    expected = (last - first).days + 1 + survey_days
-    if len(rows) != expected or not (np.diff(rows["frame"].to_numpy()) == 1).all():
-        raise InputError(source, f"the season {first.date()}..{last.date()} and the "
-                         f"{survey_days} days before it are not all daily maps of {site}")
-    return rows["frame"].to_numpy()
-
-
-def season_soil_water(index: pd.DataFrame, span: slice) -> np.ndarray:
-    """The growth model's soil water on each calendar day (1..365 at 0..364) of the season's
-    frames; days outside them NaN (the crop prior's members then weigh the same)."""
-    by_day = np.full(DAYS_IN_YEAR, np.nan)
-    by_day[calendar_days(index["date"].iloc[span]) - 1] = frame_soil_water(index)[span]
-    return by_day
+from pasture.monitoring.comparison import REFERENCE, season_comparison, season_rows
+from pasture.monitoring.season import spread_factor
 
 
 def main(params: Params, tracked: StageRun) -> None:
-    settings, alpha = params.season, params.sequences.alpha
-    stride = Stride(alpha, settings.delta)
-    survey = stride.delta * (alpha - 1) + 1
-    maps = open_heightmaps(catalog.HEIGHTMAPS)
-    frames = season_frames(maps.index, settings.start, settings.end, survey)
-    season = frames[survey:]
-    # the whole span plus the forecast horizon where the maps have it (scores stop at the end)
-    span = slice(int(frames[0]), int(season[-1]) + 1)
-    heights = np.asarray(maps.heights[span], np.float64)
-    truth_mm = maps.truth[span]
-    dates = pd.DatetimeIndex(pd.to_datetime(maps.index["date"].to_numpy()[span]))
-    calendar = calendar_days(pd.date_range(   # past the season: the last forecasts' days
-        dates[0], periods=len(dates) + SeasonSetup.forecast_lead + stride.horizon_days))
-    network = load_network(
-        catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta),
-        chunk=settings.mc_chunk,
-        spread_scale=spread_scale(catalog.EVALUATE_METRICS, settings.model, settings.delta))
-    torch.set_num_threads(params.train.loop.threads)
-    forecaster = network_forecaster(network, settings.mc_samples,
-                                    torch.Generator().manual_seed(settings.seed),
-                                    season_soil_water(maps.index, span))
-    plan, grid = params.plan, maps.grid
-    budget = settings.budget_days or len(season) // 7
-    robots = Robots(np.full(settings.per_day, settings.robot_noise_mm), np.ones(settings.per_day))
-    setup = SeasonSetup(len(season), settings.per_day, budget, robots, grid.square_cell_m,
-                        plan.update.length_m, plan.update.tau_days, settings.policy,
-                        build_objectives(plan, plan.paper.w1[0]), settings.level_share)
-    calibration_mm = maps.truth[_lidar_origin_frame(maps.index, params.lidar.origin)]
-    measure, lidar_log = _measure(params, heights, truth_mm, grid, survey, robots,
-                                  np.asarray(calibration_mm, np.float64) / 1000.0)
+    settings = params.season
+    sources = SeasonSources(catalog.HEIGHTMAPS,
+                            catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta),
+                            catalog.EVALUATE_METRICS, catalog.PERCEPTION_METRICS)
     started = time.perf_counter()
-    traces = play_season(heights, calendar, survey, stride, forecaster, settings.schedules,
-                         setup, measure, settings.robot_noise_mm, settings.seed)
+    with open_executor(params.runner, settings.workers) as executor:
+        validation = _play(season_jobs(params, sources, "validation", CALIBRATION), executor,
+                           "season: calibrating on the validation years")
+        factor = spread_factor(season.traces["adaptive"] for season in validation)
+        jobs = [job for part in (SCHEDULES, ORACLE)
+                for job in season_jobs(params, sources, "test", part, factor)]
+        played = _play(jobs, executor, "season: the test seasons' schedules and oracles")
     seconds = time.perf_counter() - started
-    season_dates = dates[survey:]
-    metrics = {name: trace.summary() for name, trace in traces.items()}
-    adaptive, fixed = metrics["adaptive"], metrics["every_7_days"]
-    headline = {"rmse_mm": adaptive["nowcast_rmse_mm"],        # shared names: a screen wide
-                "days_saved": round(fixed["deployment_days"] - adaptive["deployment_days"], 3)}
+    table = pd.DataFrame([row for traces, job in _by_season(played)
+                          for row in season_rows(traces, job.site, job.year, job.seed)])
+    def median_ratio(factor_used: float) -> float:
+        return float(np.median(np.concatenate(
+            [season.traces["adaptive"].innovation_ratios(factor_used) for season in validation])))
+
+    metrics = season_comparison(table) | {"calibration": {
+        "spread_factor": factor, "validation_seasons": len(validation),
+        "innovation_ratio_median_uncalibrated": median_ratio(1.0),
+        "innovation_ratio_median": median_ratio(factor)}}
+    adaptive = metrics["paired_vs_every_7_days"]["adaptive"]
+    headline = {"rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],   # shared names: a screen wide
+                f"vs_{REFERENCE}_mm": adaptive["mean_difference_mm"]}
+    example_traces, _ = _by_season(played)[0]
+    example = next(season for season in played if season.job.part == SCHEDULES)
     with staged_outputs() as outputs:
         write_json(metrics, outputs.path(catalog.SEASON_METRICS))
         write_json(headline, outputs.path(catalog.SEASON_HEADLINE))
+        write_parquet(table, outputs.path(catalog.SEASON_TABLE),
+                      units={"nowcast_rmse_mm": "mm", "forecast7_rmse_mm": "mm"},
+                      digits=TRACKED_DIGITS)
         series = outputs.path(catalog.SEASON_SERIES)
         series.mkdir()
-        for name, trace in traces.items():     # phase 0 of a fixed schedule
-            pd.DataFrame({"date": season_dates.strftime("%Y-%m-%d"),
-                          "nowcast_rmse_mm": np.round(trace.nowcast_rmse_mm[0], 4),
+        for name, trace in example_traces.items():     # phase 0 of a fixed schedule
+            pd.DataFrame({"date": example.dates,
+                          "nowcast_rmse_mm": trace.nowcast_rmse_mm[0].round(4),
                           "flown": trace.flown[0]}).to_csv(series / f"{name}.csv", index=False)
         figures = outputs.path(catalog.SEASON_FIGURES)
         figures.mkdir()
-        season_figure(season_dates, traces, figures / "season.png")
-    print(f"season: {len(season)} days x {len(traces)} schedules in {seconds:.1f} s; "
-          f"{json.dumps(headline)}", file=sys.stderr)
+        season_figure(pd.DatetimeIndex(example.dates), example_traces, figures / "season.png")
+    print(f"season: {metrics['seasons']} seasons x {len(example_traces)} schedules in "
+          f"{seconds:.1f} s; {json.dumps(headline)}", file=sys.stderr)
+    lidar = {"error_mm": [e for s in played for e in s.lidar["error_mm"]],
+             "points": [p for s in played for p in s.lidar["points"]]}
     tracked.log_metrics(flat_metrics(metrics) | headline | {"seconds": seconds}
-                        | flat_metrics({"lidar": lidar_log}))
+                        | flat_metrics({"lidar": lidar}))
     tracked.log_artifacts([catalog.SEASON_METRICS, catalog.SEASON_FIGURES / "season.png"])
 
 
-def _lidar_origin_frame(index: pd.DataFrame, origin: str) -> int:
-    """The frame the `lidar` stage calibrates its pasture on (`lidar.origin` of the first test
-    year), so the season flies the same simulated pasture."""
-    test = index[index["split"] == "test"]
-    day = pd.Timestamp(f"{int(test['year'].min())}-{origin}")
-    rows = test[(test["site"] == test["site"].iloc[0]) & (pd.to_datetime(test["date"]) == day)]
-    if rows.empty:
-        raise InputError(str(catalog.HEIGHTMAPS / "index.parquet"), f"no map on lidar.origin "
-                         f"{day.date()} to calibrate the simulated pasture on")
-    return int(rows["frame"].iloc[0])
+def _play(jobs: list[SeasonJob], executor: Executor | None, label: str) -> list[PlayedSeason]:
+    progress = Progress(len(jobs), label)
+    return map_items(play_season_job, jobs, executor=executor, done=progress.advance,
+                     cost=job_cost)
 
 
-def _measure(params: Params, heights: np.ndarray, truth_mm: np.ndarray, grid: FieldGrid,
-             survey: int, robots: Robots, calibration_m: np.ndarray,
-             ) -> tuple[Measure, dict[str, list[float]]]:
-    """The season's `Measure`: the synthesised field with robot noise (drawn per schedule and
-    day, so one schedule's choices never shift another's noise), except adaptive's first
-    `season.lidar_flights` flights, read off a perceived simulated LiDAR flight."""
-    settings, update, lidar = params.season, params.plan.update, params.lidar
-    statistic = _best_statistic(params.perceive.statistics)
-    method = build_perception(params.perceive)
-    log: dict[str, list[float]] = {"error_mm": [], "points": []}
-    scene, sensor = None, build_sensor(lidar)
-
-    def measure(schedule: str, day: int, picks: Plan) -> Measurements:
-        nonlocal scene
-        frame = survey + day
-        if schedule != "adaptive" or len(log["points"]) >= settings.lidar_flights:
-            noise = np.random.default_rng([settings.seed, zlib.crc32(schedule.encode()), day])
-            return simulate_measurements(picks, heights[frame][None], robots,
-                                         update.footprint_cells, noise)
-        field_m = np.asarray(truth_mm[frame], np.float64) / 1000.0
-        if scene is None:                    # the lidar stage's pasture, calibrated alike
-            scene = build_scene(lidar, grid.extent_x_m, grid.extent_y_m, calibration_m)
-        flown = scene.fly(field_m, sensor, np.random.default_rng([lidar.seed, day]))
-        flight = perceive_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
-                                 {"statistic": statistic}, method, refuse_failed=False)
-        if isinstance(flight, Refusal):
-            raise InputError(f"season day {day}", f"the simulated flight: {flight.reason}")
-        perceived = flight.maps["statistic"].processed_m * 1000
-        log["error_mm"].append(float(np.sqrt(np.mean((perceived - heights[frame]) ** 2))))
-        log["points"].append(float(len(flown.points)))
-        return Measurements(picks.day, picks.row, picks.col,
-                            footprint_values(picks, perceived[None], update.footprint_cells),
-                            robots.noise_mm[picks.robot])
-
-    return measure, log
-
-
-def _best_statistic(statistics: list) -> str | float:
-    """The per-cell statistic the perceive stage found best (metrics/perception.json)."""
-    chosen = json.loads(catalog.PERCEPTION_METRICS.read_text())["statistic"]
-    for statistic in statistics:
-        if statistic_name(statistic) == chosen:
-            return statistic
-    raise InputError(str(catalog.PERCEPTION_METRICS), f"statistic {chosen!r} is not one of "
-                     f"perceive.statistics {statistics}")
+def _by_season(played: list[PlayedSeason]) -> list[tuple[dict, SeasonJob]]:
+    """Each season's traces of all its parts, in the jobs' order of seasons."""
+    seasons: dict[tuple, tuple[dict, SeasonJob]] = {}
+    for season in played:
+        job = season.job
+        traces, _ = seasons.setdefault((job.site, job.year, job.seed), ({}, job))
+        traces |= season.traces
+    return list(seasons.values())
 
 
 if __name__ == "__main__":

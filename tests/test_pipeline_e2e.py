@@ -528,12 +528,16 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
     project, env, home = project
     metrics = json.loads((project / "metrics/plan.json").read_text())
     policies = {"intermittent", "intermittent_submodular", "heuristic", "random", "lawnmower"}
+    ceiling = metrics["ceiling"]           # knowing the horizon beats not deploying
+    assert 0 < ceiling["perfect_horizon_mm"] < ceiling["no_deployment_mm"]
     for w1 in ("w1_5", "w1_10"):
         summary = metrics[w1]
-        assert policies | {"no_deployment", "paired_tests"} == set(summary)
+        assert policies | {"no_deployment", "perfect_horizon", "paired_tests"} == set(summary)
         for policy in policies:
             assert summary[policy]["post_error_mm_mean"] > 0
             assert 0 < summary[policy]["days_used_mean"] <= 3
+            low, high = summary[policy]["captured_share_ci_95"]
+            assert low <= summary[policy]["captured_share"] <= high, policy
         assert summary["paired_tests"]["intermittent_vs_heuristic"]["trials"] == 4
     # only `intermittent` maximises the paper objective, so only its plans change with w1
     planned = pd.read_parquet(project / "data/plan/trials.parquet")
@@ -544,7 +548,7 @@ def test_the_monte_carlo_trials_compare_every_policy_on_the_same_instances(proje
     np.testing.assert_allclose(others, 2.0)   # the same plans, penalised twice as hard
     # every policy plans on the same instances, within the same budget
     trials = pd.read_parquet(project / "data/plan/trials.parquet")
-    planned = trials[trials["policy"] != "no_deployment"]
+    planned = trials[trials["w1"].notna()]
     assert planned.groupby("trial")["per_day"].nunique().max() == 1
     assert (planned["picks"] <= planned["per_day"] * planned["days"]).all()
     assert (planned["days_used"] <= planned["days"]).all()
@@ -582,7 +586,10 @@ def test_the_gp_comparison_crosses_forecasters_and_placements_on_the_plan_trials
     assert len(truths) == 1, truths
     placements = ("no_deployment", "intermittent", "intermittent_submodular",
                   "mutual_information", "heuristic")
-    assert set(metrics["pipeline"]) == {f"{f}+{p}" for f in ("dl", "gp") for p in placements}
+    assert set(metrics["pipeline"]) == ({f"{f}+{p}" for f in ("dl", "gp") for p in placements}
+                                        | {"dl+perfect_horizon"})     # the DL's ceiling
+    assert set(metrics["ceiling"]) == {"dl"}
+    assert set(metrics["ceiling"]["dl"]["captured_share"]) == set(placements) - {"no_deployment"}
     for row in metrics["pipeline"].values():
         assert row["post_error_mm_mean"] > 0 and "second" not in json.dumps(row)
     assert metrics["paired_tests"]["dl+intermittent_vs_gp+mutual_information"]["trials"] == 3
@@ -602,7 +609,7 @@ def test_the_gp_comparison_crosses_forecasters_and_placements_on_the_plan_trials
                  "deployments_gp.png"):
         assert (project / "plots/gp" / plot).read_bytes()[:4] == b"\x89PNG"
     series = sorted(p.name for p in (project / "plots/series/gp/pipeline").glob("*.csv"))
-    assert len(series) == 10
+    assert len(series) == 11
 
 
 # The stages whose deps hold the GP fits (dvc.yaml), in DAG order: gp reads evaluate's scores.
@@ -750,27 +757,51 @@ def test_pasture_plan_writes_a_deployment_plan_and_its_forecast(project):
     assert not (project / "plans/bad").exists()
 
 
-def test_the_season_compares_every_schedule_over_the_test_year(project):
+def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project):
     project, env, home = project
     season = json.loads((project / "metrics/season.json").read_text())
-    assert set(season) == {"adaptive", "heuristic", "every_7_days", "every_14_days"}
-    for name, entry in season.items():
-        assert {"nowcast_rmse_mm", "forecast7_rmse_mm", "deployment_days",
-                "measurements"} <= set(entry), name
+    schedules = {"adaptive", "heuristic", "every_7_days", "oracle", "best_phase",
+                 # adaptive with every other set of triggers than its default (none)
+                 "adaptive_with_innovation", "adaptive_with_management",
+                 "adaptive_with_innovation_management"}
+    assert set(season) == schedules | {"by_year", "paired_vs_every_7_days", "seasons", "years",
+                                       "calibration"}
+    assert season["seasons"] == 2 and season["years"] == [2019, 2020]    # two test years
+    for name in schedules:
+        entry = season[name]
+        assert set(entry) == {"nowcast_rmse_mm", "forecast7_rmse_mm", "deployment_days",
+                              "measurements"}, name
         assert 0 < entry["nowcast_rmse_mm"] < 200 and 0 < entry["forecast7_rmse_mm"] < 300
-    assert season["every_7_days"]["phases"] == 7
+        assert set(season["by_year"]["2020"][name]) == set(entry)
     assert season["every_7_days"]["deployment_days"] == pytest.approx(70 / 7, abs=1)
-    assert season["adaptive"]["deployment_days"] <= 70 // 7
+    for budgeted in schedules - {"every_7_days", "best_phase"}:
+        assert season[budgeted]["deployment_days"] <= 70 // 7, budgeted
+    calibration = season["calibration"]        # on the one validation year's season
+    assert calibration["validation_seasons"] == 1 and calibration["spread_factor"] > 0
+    assert abs(np.log(calibration["innovation_ratio_median"])) < abs(
+        np.log(calibration["innovation_ratio_median_uncalibrated"])) or (
+        calibration["spread_factor"] == pytest.approx(1.0, abs=0.05))
     assert season["adaptive"]["measurements"] == 16 * season["adaptive"]["deployment_days"]
+    # the best phase in hindsight is never worse than the phases' mean, season by season
+    assert season["best_phase"]["nowcast_rmse_mm"] <= season["every_7_days"]["nowcast_rmse_mm"]
+    paired = season["paired_vs_every_7_days"]
+    assert set(paired) == schedules - {"every_7_days"}
+    for name, entry in paired.items():
+        low, high = entry["ci95"]
+        assert low <= entry["mean_difference_mm"] <= high and entry["n"] == 2, name
+    assert paired["best_phase"]["mean_difference_mm"] <= 0
     headline = json.loads((project / "metrics/headline/season.json").read_text())
-    assert headline["rmse_mm"] == season["adaptive"]["nowcast_rmse_mm"]
-    assert headline["days_saved"] == pytest.approx(season["every_7_days"]["deployment_days"]
-                                                   - season["adaptive"]["deployment_days"],
-                                                   abs=1e-3)
+    assert headline == {"rmse_mm": season["adaptive"]["nowcast_rmse_mm"],
+                        "vs_every_7_days_mm": paired["adaptive"]["mean_difference_mm"]}
+    table = pd.read_parquet(project / "data/season/seasons.parquet")
+    assert len(table) == 2 * len(schedules)
+    first = table[(table["year"] == 2019) & (table["schedule"] == "adaptive")]
     series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
     assert len(series) == 70 and series["date"].iloc[0] == "2019-05-01"
     assert series["date"].iloc[-1] == "2019-07-09"
-    assert (series["flown"] > 0).sum() == season["adaptive"]["deployment_days"]
+    assert (series["flown"] > 0).sum() == first["deployment_days"].item()
+    oracle = pd.read_csv(project / "plots/series/season/nowcast/oracle.csv")
+    assert 0 < (oracle["flown"] > 0).sum() <= 10
     assert (project / "plots/season/season.png").read_bytes()[:4] == b"\x89PNG"
 
 

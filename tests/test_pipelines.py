@@ -13,7 +13,7 @@ from pasture.forecasting.assimilation import Kriging
 from pasture.forecasting.gp import GPFieldForecaster
 from pasture.forecasting.network import NetworkForecaster
 from pasture.gp.forecast import GPForecaster
-from pasture.planning.comparison import pipeline_summary, pipeline_tests
+from pasture.planning.comparison import pipeline_ceilings, pipeline_summary, pipeline_tests
 from pasture.planning.mutual_information import MutualInformation
 from pasture.planning.objectives import PaperObjective, VarianceReduction
 from pasture.planning.pipelines import PipelineSettings, pipeline_trial
@@ -63,7 +63,7 @@ def settings(forecasters: dict) -> PipelineSettings:
     gp = forecasters["gp"].gp
     objectives = {"paper": paper, "variance_reduction": reduction,
                   "mutual_information": MutualInformation(gp.kernel, gp.theta, 1.0, 1.0)}
-    return PipelineSettings(trial, PLACEMENTS, objectives)
+    return PipelineSettings(trial, PLACEMENTS, objectives, ceiling_for=("dl",))
 
 
 @pytest.fixture(scope="module")
@@ -73,14 +73,32 @@ def outcome():
                                                 settings(forecasters), keep_maps=True)
 
 
-def test_every_forecaster_meets_every_placement_and_no_deployment(outcome):
+REFERENCES = ("perfect_horizon", "no_deployment")
+
+
+def test_every_forecaster_meets_every_placement_and_the_references(outcome):
     _, _, result = outcome
     combinations = [row["combination"] for row in result.rows]
-    assert combinations == [f"{f}+{p}" for f in ("dl", "gp")
-                            for p in ("no_deployment", *PLACEMENTS)]
+    assert combinations == [*(f"dl+{p}" for p in (*REFERENCES, *PLACEMENTS)),
+                            *(f"gp+{p}" for p in ("no_deployment", *PLACEMENTS))]
     for row in result.rows:
-        expected = 0 if row["placement"] == "no_deployment" else 8
+        expected = 0 if row["placement"] in REFERENCES else 8
         assert row["picks"] == expected and row["days_used"] <= 2
+    errors = {row["combination"]: row["post_error_mm"] for row in result.rows}
+    # knowing the horizon beats every plan of it
+    assert errors["dl+perfect_horizon"] < min(errors[f"dl+{p}"]
+                                              for p in ("no_deployment", *PLACEMENTS))
+
+
+def test_the_ceiling_is_reported_where_the_perfect_horizon_was_scored(outcome):
+    _, _, result = outcome
+    table = pd.DataFrame(result.rows)
+    ceilings = pipeline_ceilings(table)
+    assert list(ceilings) == ["dl"]
+    dl = table[table["forecaster"] == "dl"].set_index("placement")["post_error_mm"]
+    assert ceilings["dl"]["perfect_horizon_mm"] == dl["perfect_horizon"]
+    assert ceilings["dl"]["no_deployment_mm"] == dl["no_deployment"]
+    assert set(ceilings["dl"]["captured_share"]) == set(PLACEMENTS)
 
 
 def test_dl_rows_are_the_plan_stages_trial(outcome):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pasture.monitoring.nowcast import (
@@ -18,12 +19,17 @@ from pasture.monitoring.nowcast import (
     fuse_map,
     horizon_budget,
 )
+from pasture.monitoring.comparison import season_comparison
+from pasture.monitoring.hindsight import hindsight_days, hindsight_errors
 from pasture.monitoring.season import (
+    GivenDays,
     SeasonSetup,
-    aged_spread,
-    flight_days,
+    SeasonTrace,
+    Variant,
     innovation,
+    lattice_plan,
     play_season,
+    spread_factor,
     variants,
 )
 from pasture.registry import get_objective
@@ -106,38 +112,6 @@ def test_the_budget_is_paced_to_last_the_season():
     assert horizon_budget(20, 15, 15) == 15          # the season's last horizon: spend it
     assert horizon_budget(1, 15, 150) == 1           # at least one while any is left
     assert horizon_budget(0, 15, 150) == 0
-    assert horizon_budget(20, 15, 150, urgency=10.0) == 4      # clipped to twice the pace
-    assert horizon_budget(20, 15, 150, urgency=0.01) == 1
-
-
-def summed_variance(days: tuple[int, ...], waiting: np.ndarray, by_lead: np.ndarray) -> float:
-    total, last = 0.0, None
-    for j in range(len(waiting)):
-        if j in days:
-            last = j
-        total += waiting[j] if last is None else (0.0 if j == last else by_lead[j - last - 1])
-    return total
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_flight_days_are_the_brute_force_optimum(seed):
-    rng = np.random.default_rng(seed)
-    horizon = 9
-    by_lead = np.cumsum(rng.uniform(0.1, 2.0, horizon))
-    waiting = by_lead[np.minimum(np.arange(horizon) + rng.integers(1, 5), horizon - 1)]
-    for flights in (1, 2, 3):
-        chosen = flight_days(waiting, by_lead, flights)
-        best = min(summed_variance(days, waiting, by_lead)
-                   for k in range(flights + 1)
-                   for days in itertools.combinations(range(horizon), k))
-        assert len(chosen) <= flights
-        assert summed_variance(tuple(chosen), waiting, by_lead) == pytest.approx(best)
-
-
-def test_old_information_flies_today_and_fresh_information_waits():
-    by_lead = np.arange(1.0, 16.0)
-    assert 0 in flight_days(aged_spread(np.sqrt(by_lead), 12) ** 2, by_lead, 2)
-    assert 0 not in flight_days(aged_spread(np.sqrt(by_lead), 1) ** 2, by_lead, 2)
 
 
 def test_innovation_is_one_when_the_prior_misses_by_its_spread():
@@ -153,9 +127,11 @@ def test_every_fixed_phase_is_played():
     assert variants("every_7_days") == list(range(7)) and variants("adaptive") == [0]
 
 
-def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: int = 3):
+def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: int = 3,
+               oracle: bool = False, **settings):
     """A field that grows 2 mm a day with a cut to 60 mm on day 20 of the season, forecast by
-    persistence whose spread grows with the lead."""
+    persistence whose spread grows with the lead; with `oracle`, the hindsight oracle's days
+    (flights at most 7 days apart) are played too and its error table is returned."""
     rows = cols = 8
     span = 3
     level = 60 + 2.0 * np.arange(span + days + frames_beyond)
@@ -175,15 +151,24 @@ def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: i
                         {"variance_reduction": get_objective("variance_reduction")(
                             footprint_m=2.0, tau_days=3.0, reference_mm=10.0,
                             emphasis_days=None)},
-                        level_share=0.9, forecast_lead=5)
+                        level_share=0.9, forecast_lead=5, **settings)
     rng = np.random.default_rng(seed)
 
     def measure(name: str, day: int, picks: Plan) -> Measurements:
         return simulate_measurements(picks, truth[span + day][None], setup.robots, 0, rng)
 
-    traces = play_season(truth, np.arange(len(truth) + 10) % 365 + 1, span, stride,
-                         persistence, names, setup, measure, 1.0, seed)
-    return traces, setup
+    calendar = np.arange(len(truth) + 10) % 365 + 1
+    if not oracle:
+        return play_season(truth, calendar, span, stride, persistence, names, setup, measure,
+                           1.0, seed), setup
+    errors = hindsight_errors(truth, calendar, span, stride, persistence,
+                              lambda inputs, days: persistence(inputs, days)[0], days,
+                              lattice_plan((rows, cols), per_day),
+                              lambda day, picks: measure("oracle", day, picks),
+                              (3.0, 3.0, 1.0, 0.9), 1.0, max_gap=7)
+    given = {"oracle": Variant(GivenDays, frozenset(hindsight_days(errors, setup.total_days)))}
+    return play_season(truth, calendar, span, stride, persistence, names, setup, measure, 1.0,
+                       seed, given), setup, errors
 
 
 def test_the_closed_loop_season_flies_within_its_budget_and_measuring_pays():
@@ -207,3 +192,113 @@ def test_the_closed_loop_season_flies_within_its_budget_and_measuring_pays():
 def test_a_season_that_does_not_fit_the_maps_is_refused():
     with pytest.raises(ValueError, match="surveyed days"):
         toy_season(["adaptive"], frames_beyond=-5)
+
+
+# --- the hindsight oracle and the paired season comparison ------------------------------------
+def brute_force_days(errors: np.ndarray, budget: int) -> tuple[float, list[int]]:
+    """Every set of at most `budget` flight days, scored by the table (NaN: not allowed)."""
+    days = errors.shape[1]
+    best = (np.inf, [])
+    for k in range(budget + 1):
+        for flights in itertools.combinations(range(days), k):
+            last = [max([f for f in flights if f <= d], default=-1) for d in range(days)]
+            total = sum(errors[f + 1, d] for d, f in enumerate(last))
+            if np.isfinite(total) and total < best[0] - 1e-12:
+                best = (total, list(flights))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_oracle_days_match_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    days, gap = 9, 4
+    errors = np.full((days + 1, days), np.nan)
+    for b in range(days + 1):               # errors grow with the days since the last flight
+        for d in range(max(b - 1, 0), min(b - 1 + gap, days - 1) + 1):
+            errors[b, d] = (d - (b - 1)) * rng.uniform(0.5, 2.0) + rng.uniform(0, 0.5)
+    total, expected = brute_force_days(errors, 3)
+    chosen = hindsight_days(errors, 3)
+    assert chosen == expected
+    last = [max([f for f in chosen if f <= d], default=-1) for d in range(days)]
+    assert sum(errors[f + 1, d] for d, f in enumerate(last)) == pytest.approx(total)
+
+
+def test_the_oracle_refuses_a_budget_that_cannot_cover_the_season():
+    errors = np.full((11, 10), np.nan)
+    for b in range(11):
+        errors[b, max(b - 1, 0):min(b + 2, 10)] = 1.0        # reach: 2 days after a flight
+    with pytest.raises(ValueError, match="no 2 flights cover the season's 10 days"):
+        hindsight_days(errors, 2)
+
+
+def test_the_oracle_flies_after_the_cut_and_beats_every_fixed_phase():
+    """The toy field grows 2 mm a day and is cut on day 20: persistence misses the growth
+    and the cut, so the days chosen in hindsight beat every phase of flying every 7 days at
+    the same budget."""
+    traces, setup, errors = toy_season(["every_7_days"], oracle=True)
+    assert errors[21, 20] < 1.0 < errors[20, 20]         # a flight on the cut day fixes it
+    assert np.isnan(errors[1, 1 + 7])                     # past the table's reach
+    oracle, every_7 = traces["oracle"], traces["every_7_days"]
+    assert oracle.summary()["deployment_days"] == setup.total_days
+    assert oracle.flown[0, 20] > 0
+    phases = np.sqrt(np.mean(every_7.nowcast_rmse_mm**2, axis=1))
+    assert oracle.summary()["nowcast_rmse_mm"] < phases.min()
+    assert every_7.best_phase() == int(np.argmin(phases))
+
+
+def test_seasons_are_compared_in_pairs_with_their_intervals():
+    rows = []
+    for year, reference, adaptive in [(2018, 8.0, 7.0), (2019, 6.0, 5.5), (2020, 7.0, 6.9)]:
+        for name, error in [("every_7_days", reference), ("adaptive", adaptive)]:
+            rows.append({"schedule": name, "site": "a", "year": year, "seed": 1,
+                         "nowcast_rmse_mm": error, "forecast7_rmse_mm": error + 1,
+                         "deployment_days": 21.0, "measurements": 336.0})
+    metrics = season_comparison(pd.DataFrame(rows))
+    assert metrics["adaptive"]["nowcast_rmse_mm"] == pytest.approx((7.0 + 5.5 + 6.9) / 3)
+    assert metrics["by_year"]["2019"]["adaptive"]["nowcast_rmse_mm"] == 5.5
+    paired = metrics["paired_vs_every_7_days"]["adaptive"]
+    differences = np.array([-1.0, -0.5, -0.1])
+    half = 4.302653 * differences.std(ddof=1) / np.sqrt(3)    # t(0.975, 2)
+    assert paired["mean_difference_mm"] == pytest.approx(-0.5333333)
+    assert paired["ci95"] == pytest.approx([-0.5333333 - half, -0.5333333 + half], rel=1e-5)
+    assert paired["n"] == 3 and paired["wins"] == 3
+    # s = 0.4509: t(0.975, n - 1) s / sqrt(n) is 0.560 at n = 5, 0.473 at n = 6
+    assert paired["seasons_for_half_mm"] == 6
+    assert "every_7_days" not in metrics["paired_vs_every_7_days"]
+    assert metrics["seasons"] == 3 and metrics["years"] == [2018, 2019, 2020]
+
+
+def test_the_spread_factor_makes_the_innovations_as_large_as_the_spread_says():
+    nan = np.nan
+    trace = SeasonTrace(np.zeros((1, 3)), np.zeros((1, 3)), np.array([[16, 0, 16]]),
+                        residual_mm2=np.array([[41.0, nan, 21.0]]),
+                        prior_var_mm2=np.array([[100.0, nan, 100.0]]),
+                        noise_var_mm2=np.array([[16.0, nan, 16.0]]))
+    factor = spread_factor([trace])            # (62 - 32) / 200: the spread over-stated 2.6x
+    assert factor == pytest.approx(np.sqrt(30 / 200))
+    ratios = trace.innovation_ratios(factor)
+    assert np.mean(ratios**2) == pytest.approx(1.0, abs=0.02)
+    assert trace.innovation_ratios().max() < 0.6      # uncalibrated: far below 1
+
+
+def test_the_management_trigger_flies_the_day_after_each_cut():
+    """A cut recorded on day 5: adaptive flies day 6 whatever its pacing says (paced alone, it
+    flies the odd days of the toy season)."""
+    paced, _ = toy_season(["adaptive"], management_days=frozenset({5}))
+    triggered, _ = toy_season(["adaptive"], triggers=frozenset({"management"}),
+                              management_days=frozenset({5}))
+    assert paced["adaptive"].flown[0, 6] == 0 and triggered["adaptive"].flown[0, 6] > 0
+    assert triggered["adaptive"].summary()["deployment_days"] == 42 // 7
+
+
+def test_a_surprising_flight_is_followed_up_the_next_day_once():
+    """Persistence misses the growth by far more than a tiny calibrated spread says, so
+    every backbone flight's innovation passes its bound and the next day is flown too (once:
+    a follow-up calls none); without the trigger the flights are paced apart."""
+    triggered, _ = toy_season(["adaptive"], triggers=frozenset({"innovation"}),
+                              spread_factor=0.05)
+    paced, _ = toy_season(["adaptive"], spread_factor=0.05)
+    days = np.flatnonzero(triggered["adaptive"].flown[0])
+    assert len(days) == 42 // 7
+    assert np.diff(days).tolist()[::2] == [1, 1, 1]          # three pairs of days
+    assert np.diff(np.flatnonzero(paced["adaptive"].flown[0])).min() > 1

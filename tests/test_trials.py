@@ -10,13 +10,26 @@ import pytest
 import torch
 from torch import nn
 
-from pasture.planning.comparison import days_saved, paired_tests, policy_summary
+from pasture.planning.comparison import (
+    captured_share,
+    ceiling,
+    days_saved,
+    paired_tests,
+    policy_summary,
+)
 from pasture.planning.objectives import PaperObjective
 from pasture.registry import POLICIES, Registry, UnknownMethodError, get_policy
 from pasture.planning.problem import Budget, Instance, Plan, Robots
 from pasture.forecasting.assimilation import Measurements, krige_update
 from pasture.forecasting.interface import Assimilated, Forecast, Inputs
-from pasture.planning.trials import Trial, deployment_outcome, draw_trials, random_team, run_trial
+from pasture.planning.trials import (
+    Trial,
+    deployment_outcome,
+    draw_trials,
+    perfect_horizon_outcome,
+    random_team,
+    run_trial,
+)
 from pasture.prediction.layers import Dropout, Dropout2d, dropout_generator
 
 DAYS, ROWS, COLS = 3, 4, 4
@@ -75,6 +88,25 @@ def test_noisy_measurements_help_less_and_the_noise_stream_is_common():
                                 0, np.random.default_rng(3)) for _ in range(2)]
     assert exact.horizon_error_mm < noisy[0].horizon_error_mm < 10.0
     assert noisy[0].post_error_mm == noisy[1].post_error_mm   # same stream, same outcome
+
+
+class LastFrame:
+    """A stub forecaster that repeats its last input map (a forecast from the true horizon
+    then carries the horizon's last true frame)."""
+
+    def forecast(self, inputs: Inputs, samples: int, seed: int) -> Forecast:
+        assert samples == 0 and len(inputs.days_of_year) == 2 * DAYS
+        return Forecast(np.repeat(inputs.maps_mm[-1:], inputs.alpha, axis=0), None)
+
+
+def test_the_perfect_horizon_forecasts_from_the_true_horizon():
+    trial = flat_trial()
+    truth = trial.horizon_truth_mm.copy()
+    truth[-1] += 3.0                     # the last true frame 113 mm against 110 after it
+    trial = Trial(trial.instance, trial.inputs, trial.horizon, truth, trial.after_truth_mm, 0)
+    outcome = perfect_horizon_outcome(trial, LastFrame())
+    assert outcome.post_error_mm == pytest.approx(3.0)
+    assert outcome.horizon_error_mm == 0.0 and len(outcome.plan) == 0
 
 
 def test_run_trial_plans_within_the_budget_and_scores_the_plan():
@@ -136,6 +168,18 @@ def test_policy_summary_known_values():
                                         "horizon_error_mm_mean": 5.0}
 
 
+def test_ceiling_and_captured_share_known_values():
+    table = trial_table({"no_deployment": [10.0, 14.0], "perfect_horizon": [4.0, 6.0],
+                         "heuristic": [7.0, 10.0], "lawnmower": [10.0, 14.0]})
+    assert ceiling(table) == {"no_deployment_mm": 12.0, "perfect_horizon_mm": 5.0}
+    share = captured_share(table, "heuristic")
+    assert share["captured_share"] == pytest.approx((12.0 - 8.5) / 7.0)
+    low, high = share["captured_share_ci_95"]
+    assert low <= share["captured_share"] <= high and share["trials"] == 2
+    assert captured_share(table, "lawnmower")["captured_share"] == 0.0
+    assert captured_share(table, "heuristic") == share           # the draws are seeded
+
+
 def test_paired_tests_known_values():
     table = trial_table({"intermittent": [1.0, 2.0, 3.0, 4.0, 5.0],
                          "heuristic": [2.0, 4.0, 6.0, 8.0, 10.0],
@@ -146,7 +190,9 @@ def test_paired_tests_known_values():
     # differences -1..-5: sd sqrt(2.5), t(0.975, 4) = 2.776445, so -3 +- 1.963243
     assert tests["intermittent_vs_heuristic"] == {
         "mean_difference_mm": -3.0, "ci_95_mm": pytest.approx([-4.963243, -1.036757]),
-        "wins": 5, "trials": 5, "p_value": pytest.approx(0.0625)}
+        "wins": 5, "trials": 5, "p_value": pytest.approx(0.0625),
+        # t(0.975, n - 1) sqrt(2.5) / sqrt(n): 0.5057 at n = 40, 0.4991 at n = 41
+        "trials_for_half_mm": 41}
     assert tests["intermittent_vs_random"]["p_value"] == 1.0   # identical errors
     assert tests["intermittent_vs_random"]["wins"] == 0
 

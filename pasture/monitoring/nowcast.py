@@ -46,20 +46,39 @@ class Stride:
 
 def network_forecaster(network: NetworkForecaster, samples: int, generator: torch.Generator,
                        soil_water_by_day: np.ndarray | None = None) -> BatchForecaster:
-    """A `BatchForecaster` of a trained network: MC dropout over the whole batch at once, its
-    spread calibrated as the network is, the masks drawn in turn from the season's one
-    `generator`. `soil_water_by_day` (365,), the growth model's soil water on each calendar day
-    of the season's year, weights the crop prior's members from each origin (None: the same
-    weights)."""
+    """A `BatchForecaster` of a trained network: the deterministic forecast (dropout off) as
+    the mean, the spread of MC dropout over the whole batch at once, calibrated as the
+    network is, the masks drawn in turn from the season's one `generator`. The mean of a few
+    MC passes would carry their masks' luck into every nowcast (two batches of the same
+    season differed by up to 2 mm in a season's RMSE), and a field's place in the batch would
+    decide its masks; the deterministic mean is the same in any batch, so schedules compared
+    in one differ by their decisions. `soil_water_by_day` (365,), the growth model's soil
+    water on each calendar day of the season's year, weights the crop prior's members from
+    each origin (None: the same weights)."""
+    mean_of = network_mean_forecaster(network, soil_water_by_day)
 
     def forecast(inputs_mm: np.ndarray, days_of_year: np.ndarray) -> tuple[np.ndarray,
                                                                          np.ndarray]:
         water = (None if soil_water_by_day is None
                  else soil_water_by_day[days_of_year[:, network.alpha - 1] - 1])
-        mean, std = network.forecast_batch(inputs_mm, days_of_year, water, samples, generator)
+        _, std = network.forecast_batch(inputs_mm, days_of_year, water, samples, generator)
         if std is None:
             raise ValueError("a season's forecasts need a spread: MC dropout samples >= 2")
-        return mean, std
+        return mean_of(inputs_mm, days_of_year), std
+
+    return forecast
+
+
+def network_mean_forecaster(network: NetworkForecaster,
+                            soil_water_by_day: np.ndarray | None = None,
+                            ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The network's deterministic forecast alone (dropout off: one pass, no spread), the
+    crop prior's members weighed by `soil_water_by_day` as in `network_forecaster`."""
+
+    def forecast(inputs_mm: np.ndarray, days_of_year: np.ndarray) -> np.ndarray:
+        water = (None if soil_water_by_day is None
+                 else soil_water_by_day[days_of_year[:, network.alpha - 1] - 1])
+        return network.forecast_batch(inputs_mm, days_of_year, water, 0, None)[0]
 
     return forecast
 
@@ -182,14 +201,11 @@ def fuse_map(prior_mean: np.ndarray, prior_std: np.ndarray, observed_mm: np.ndar
     return np.maximum(mean, 0.0), std
 
 
-def horizon_budget(remaining_days: int, horizon_days: int, season_days_left: int,
-                   urgency: float = 1.0) -> int:
+def horizon_budget(remaining_days: int, horizon_days: int, season_days_left: int) -> int:
     """Deployment days a plan over the next `horizon_days` may use: the season's remaining
-    days at the pace that spends them by the season's end (at least one while any is left),
-    times `urgency` (clipped to 0.5 .. 2: faster while the forecaster is off more than it
-    says, slower while it is right; the pace corrects itself as the days run out)."""
+    days at the pace that spends them by the season's end (at least one while any is left;
+    the pace corrects itself as the days run out)."""
     if remaining_days <= 0 or horizon_days <= 0 or season_days_left <= 0:
         return 0
-    paced = int(round(remaining_days * horizon_days / season_days_left
-                      * float(np.clip(urgency, 0.5, 2.0))))
+    paced = int(round(remaining_days * horizon_days / season_days_left))
     return max(1, min(remaining_days, horizon_days, paced))

@@ -11,23 +11,28 @@ of all schedules run as one batch per day.
 The spread a day's prior carries grows with the age of the information (`aged_spread`): the
 forecaster's lead profile read from the last measured day, not from yesterday's nowcast.
 
-Schedules: `adaptive` decides each morning: over the forecast horizon, with the season's
-remaining days at the pace that spends them (`nowcast.horizon_budget`), more of them while the
-last flight found the forecaster off by more than its spread (`innovation`), the flight days that
-minimise the summed field variance (`flight_days`); when today is one of them it flies the
-day's picks of a deployment policy on the day's spread map; `heuristic` flies the paper's
-heuristic at the same total budget (days evenly over the season, lattice cells);
-`every_<n>_days` flies the lattice every n days, played in each of its n phases (which day of
-the first n it starts on) and scored as their mean, since a fixed schedule's start day is
-arbitrary.
+Schedules: `adaptive` flies a periodic backbone paced to its budget and the flights its
+triggers call (`registry.TRIGGERS`: the day after a surprising flight, the day after a
+recorded cut), each day's picks from a deployment policy on the day's spread map; `heuristic`
+flies the paper's heuristic at the same total budget (days evenly over the season, lattice
+cells); `every_<n>_days` flies the lattice every n days, played in each of its n phases (which
+day of the first n it starts on) and scored as their mean, since a fixed schedule's start day
+is arbitrary. A `Variant` plays a schedule under another name: adaptive with other triggers,
+or the hindsight oracle's given days (`hindsight`).
+
+The spread the decisions read (the innovation's bound, the policy's map) is calibrated on
+validation seasons (`spread_factor`: the innovations as large as it says); the kriging keeps
+the forecaster's own, larger spread (it weighs the measurements more, as ensemble assimilation
+inflates its prior covariance).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.stats import chi2
 
 from pasture.monitoring.nowcast import (
     BatchForecaster,
@@ -35,7 +40,6 @@ from pasture.monitoring.nowcast import (
     Stride,
     daily_forecast,
     forecast_ahead,
-    horizon_budget,
 )
 from pasture.planning.objectives import Objective
 from pasture.planning.policies import evenly_spaced_days, lattice
@@ -61,6 +65,18 @@ class SeasonSetup:
     objectives: Mapping[str, Objective]   # by name: the policy plans with its own
     level_share: float            # of the residual variance: one level over the field
     forecast_lead: int = 7
+    spread_factor: float = 1.0    # the aged spread's calibration for decisions (the kriging
+                                  # keeps the forecaster's: `spread_factor`)
+    triggers: frozenset[str] = frozenset()   # adaptive's extra flights (`registry.TRIGGERS`)
+    management_days: frozenset[int] = frozenset()   # season days of a cut or a grazing
+
+    @property
+    def innovation_bound(self) -> float:
+        """The 95% bound of a calibrated flight's squared innovation ratio: the mean of
+        `per_day` squared normalised residuals, chi-square over its degrees of freedom."""
+        return float(chi2.ppf(0.95, self.per_day) / self.per_day)
+
+
 
 
 @dataclass
@@ -76,6 +92,8 @@ class Schedule:
     surprise: float = 1.0                       # the last flight's innovation ratio
     phase: int = 0                              # fixed intervals: days the first flight is
                                                 # brought forward
+    given_days: frozenset[int] = frozenset()    # GivenDays: the days it flies
+    triggers: frozenset[str] | None = None      # Adaptive: its triggers (None: the setup's)
 
     def observed(self, ratio: float) -> None:
         self.surprise = ratio
@@ -87,9 +105,13 @@ class Schedule:
         raise NotImplementedError
 
     def lattice_picks(self) -> Plan:
-        rows, cols = self.shape
-        cells = lattice(rows, cols, self.setup.per_day)
-        return Plan.of([(0, int(r), int(c), k) for k, (r, c) in enumerate(cells)])
+        return lattice_plan(self.shape, self.setup.per_day)
+
+
+def lattice_plan(shape: tuple[int, int], per_day: int) -> Plan:
+    """A day's `per_day` picks on the field's lattice (day 0), what fixed schedules fly."""
+    cells = lattice(*shape, per_day)
+    return Plan.of([(0, int(r), int(c), k) for k, (r, c) in enumerate(cells)])
 
 
 class EveryNDays(Schedule):
@@ -108,57 +130,91 @@ class Heuristic(Schedule):
         return self.lattice_picks() if day in set(flown.tolist()) else Plan.of([])
 
 
+class GivenDays(Schedule):
+    """Flies the lattice on the days it is given (the hindsight oracle's, `hindsight`): not
+    a registered schedule, since no one knows them before the season."""
+
+    def picks_today(self, day: int, mean_mm: np.ndarray, std_mm: np.ndarray,
+                    age: int) -> Plan:
+        return self.lattice_picks() if day in self.given_days else Plan.of([])
+
+
 class Adaptive(Schedule):
+    """A periodic backbone paced to the budget, with triggered flights: it flies when the
+    information is as old as the season's days left over its flights left
+    (`backbone_interval`), or when one of its triggers calls (`triggered`), the day's picks of a
+    deployment policy on the day's calibrated spread map."""
+
+    follow_up = False             # today's flight is a surprising flight's follow-up
+
     def picks_today(self, day: int, mean_mm: np.ndarray, std_mm: np.ndarray,
                     age: int) -> Plan:
         setup = self.setup
-        horizon = min(len(mean_mm), setup.days - day)
-        flights = horizon_budget(setup.total_days - self.used, horizon, setup.days - day,
-                                 self.surprise**2)
-        aged = aged_spread(std_mm, age)
-        by_lead = np.mean(std_mm[:horizon] ** 2, axis=(1, 2))
-        waiting = np.mean(aged[:horizon] ** 2, axis=(1, 2))
-        if flights == 0 or 0 not in flight_days(waiting, by_lead, flights):
+        due = age + 0.5 >= self.backbone_interval(day)
+        triggered = self.triggered(day)
+        if self.used >= setup.total_days or not (triggered or due):
             return Plan.of([])
+        self.follow_up = triggered and not due and self.surprised(day)
+        aged = aged_spread(std_mm, age) * setup.spread_factor
         return plan_deployment(mean_mm[:1], aged[:1], setup.robots, Budget(setup.per_day, 1),
                                setup.cell_m, setup.policy, setup.objectives, self.rng).plan
 
+    @property
+    def active_triggers(self) -> frozenset[str]:
+        return self.setup.triggers if self.triggers is None else self.triggers
 
-def flight_days(waiting: np.ndarray, by_lead: np.ndarray, flights: int) -> list[int]:
-    """When to fly in a horizon: at most `flights` days minimising the summed field variance,
-    where `waiting[j]` is day j's with no flight before it (by the information's present age)
-    and a flight on day f makes day f + j's `by_lead[j - 1]` instead (0 on day f itself).
-    Dynamic programming over the previous flight; ties keep the fewer flights."""
-    days = len(waiting)
-    profile = np.concatenate([[0.0], by_lead])              # by age since a flight
+    def backbone_interval(self, day: int) -> float:
+        """Days between backbone flights from `day` on: the season's days left over the flights
+        left, less those the recorded cuts ahead will call (kept for them)."""
+        setup = self.setup
+        reserved = (sum(1 for cut in setup.management_days if day <= cut + 1 < setup.days)
+                    if "management" in self.active_triggers else 0)
+        flights = setup.total_days - self.used - reserved
+        return (setup.days - day) / flights if flights > 0 else np.inf
 
-    def after(f: int, g: int) -> float:                     # flight on f, the next on g
-        return float(profile[:g - f].sum())
+    def triggered(self, day: int) -> bool:
+        """Whether one of its triggers calls a flight today (`registry.TRIGGERS`)."""
+        return self.surprised(day) or ("management" in self.active_triggers
+                                        and day - 1 in self.setup.management_days)
 
-    # best[(k, g)]: the least variance of the days before g with k flights, the k-th on g
-    best: dict[tuple[int, int], tuple[float, list[int]]] = {}
-    for g in range(days):
-        best[(1, g)] = (float(waiting[:g].sum()), [g])
-        for k in range(2, flights + 1):
-            options = [(best[(k - 1, f)][0] + after(f, g), best[(k - 1, f)][1] + [g])
-                       for f in range(g) if (k - 1, f) in best]
-            if options:
-                best[(k, g)] = min(options, key=lambda option: option[0])
-    chosen, lowest = [], float(waiting.sum())               # no flight at all
-    for (k, f), (value, days_flown) in sorted(best.items()):
-        total = value + after(f, days)
-        if total < lowest - 1e-12 * max(1.0, abs(lowest)):
-            chosen, lowest = days_flown, total
-    return chosen
+    def surprised(self, day: int) -> bool:
+        """Yesterday's flight passed its innovation bound, and was no follow-up itself (one
+        follow-up a surprise: a chain would spend the budget on one event)."""
+        return ("innovation" in self.active_triggers and self.last_flown == day - 1
+                and not self.follow_up and self.surprise**2 > self.setup.innovation_bound)
 
 
 def innovation(measured: Measurements, prior_mm: np.ndarray, prior_std_mm: np.ndarray) -> float:
     """How far the prior missed the measurements, relative to what it expected: RMS residual
     over the RMS of the prior's spread and the measurement noise at the picks (1: as
     expected; above 1: the forecaster is off more than it says)."""
-    expected = prior_std_mm[measured.row, measured.col] ** 2 + measured.noise_mm**2
+    residual, prior_var, noise_var = innovation_terms(measured, prior_mm, prior_std_mm)
+    return float(np.sqrt(residual / max(prior_var + noise_var, 1e-12)))
+
+
+def innovation_terms(measured: Measurements, prior_mm: np.ndarray,
+                     prior_std_mm: np.ndarray) -> tuple[float, float, float]:
+    """At the picks: the mean squared residual of the prior, the prior's mean variance and
+    the measurements' mean noise variance (mm^2)."""
     residual = measured.value_mm - prior_mm[measured.row, measured.col]
-    return float(np.sqrt(np.mean(residual**2) / max(np.mean(expected), 1e-12)))
+    return (float(np.mean(residual**2)),
+            float(np.mean(prior_std_mm[measured.row, measured.col] ** 2)),
+            float(np.mean(measured.noise_mm**2)))
+
+
+def spread_factor(traces: Iterable[SeasonTrace]) -> float:
+    """The factor on the aged spread that makes the flights' innovations as large as it says
+    on average (the mean squared innovation ratio 1): over every flight of `traces`, the
+    residuals' variance less the noise's, over the prior's (at least 0.05)."""
+    residual = prior = noise = 0.0
+    for trace in traces:
+        flown = np.isfinite(trace.residual_mm2)
+        residual += float(trace.residual_mm2[flown].sum())
+        prior += float(trace.prior_var_mm2[flown].sum())
+        noise += float(trace.noise_var_mm2[flown].sum())
+    if prior <= 0:
+        raise ValueError("no flight to calibrate the spread on")
+    return float(max(np.sqrt(max(residual - noise, 0.0) / prior), 0.05))
 
 
 def aged_spread(std_mm: np.ndarray, age: int) -> np.ndarray:
@@ -168,6 +224,16 @@ def aged_spread(std_mm: np.ndarray, age: int) -> np.ndarray:
     old its inputs' information is: its inputs are maps, measured or forecast alike."""
     leads = np.minimum(age + np.arange(len(std_mm)), len(std_mm)) - 1
     return std_mm[leads]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A schedule played under a name of its own: a registered kind with other triggers (an
+    adaptive schedule measured without some), or `GivenDays` with its days (the oracle)."""
+
+    kind: str | type[Schedule]
+    given_days: frozenset[int] = frozenset()
+    triggers: frozenset[str] | None = None
 
 
 def _every(interval: int) -> type[Schedule]:
@@ -209,6 +275,24 @@ class SeasonTrace:
     forecast_rmse_mm: np.ndarray       # (phases, days) error of the forecast_lead-day forecast
                                        # made at the end of each day (NaN past the season)
     flown: np.ndarray                  # (phases, days) picks measured that day
+    residual_mm2: np.ndarray           # (phases, days) a flight's `innovation_terms` (NaN:
+    prior_var_mm2: np.ndarray          # no flight), with the forecaster's aged spread
+    noise_var_mm2: np.ndarray          # (before `SeasonSetup.spread_factor`)
+
+    def phase(self, index: int) -> SeasonTrace:
+        return SeasonTrace(*(np.asarray(getattr(self, name))[index:index + 1]
+                             for name in self.__dataclass_fields__))
+
+    def innovation_ratios(self, spread_factor: float = 1.0) -> np.ndarray:
+        """Every flight's innovation ratio (`innovation`) with the aged spread times
+        `spread_factor`, over the phases."""
+        flown = np.isfinite(self.residual_mm2)
+        return np.sqrt(self.residual_mm2[flown] / (spread_factor**2 * self.prior_var_mm2[flown]
+                                                   + self.noise_var_mm2[flown]))
+
+    def best_phase(self) -> int:
+        """The phase with the least nowcast error (in hindsight; ties: the first)."""
+        return int(np.argmin(np.mean(self.nowcast_rmse_mm**2, axis=1)))
 
     def summary(self) -> dict[str, object]:
         """The season's RMSEs and counts, each the mean over the phases."""
@@ -230,11 +314,14 @@ class SeasonTrace:
 
 def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: Stride,
                 forecaster: BatchForecaster, names: list[str], setup: SeasonSetup,
-                measure: Measure, survey_std_mm: float, seed: int) -> dict[str, SeasonTrace]:
+                measure: Measure, survey_std_mm: float, seed: int,
+                extra: Mapping[str, Variant] | None = None,
+                ) -> dict[str, SeasonTrace]:
     """Play `names` over the season of `setup.days` days from frame `first` of the daily true
     field `truth_mm` (frames, M, N; `calendar` their 365-day calendar days). The days before
     `first` that the forecaster takes as inputs are surveyed for every schedule; `calendar`
-    runs a lead and a horizon past the season's end (the last forecasts' calendar days)."""
+    runs a lead and a horizon past the season's end (the last forecasts' calendar days).
+    `extra` adds schedules by name (`Variant`), each played in one phase."""
     lead = setup.forecast_lead
     span = stride.delta * (stride.alpha - 1) + 1
     if first < span or first + setup.days > len(truth_mm):
@@ -244,16 +331,23 @@ def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: 
         raise ValueError("the calendar must run a forecast horizon past the season's end")
     rows, cols = truth_mm.shape[1:]
     survey = np.asarray(truth_mm[first - span:first], np.float64)
-    played = [(name, phase) for name in names for phase in variants(name)]
+    extra = dict(extra or {})
+    given = {name: Variant(name) for name in names} | extra
+    kinds = {name: get_schedule(v.kind) if isinstance(v.kind, str) else v.kind
+             for name, v in given.items()}
+    played = [(name, phase) for name in kinds
+              for phase in ([0] if name in extra else variants(name))]
     states = {key: Nowcast(first - span, survey.copy(), np.full(survey.shape, survey_std_mm))
               for key in played}
-    schedules = {(name, phase): get_schedule(name)(name, setup,
-                                                   np.random.default_rng([seed, k]),
-                                                   (rows, cols), phase=phase)
+    schedules = {(name, phase): kinds[name](name, setup, np.random.default_rng([seed, k]),
+                                            (rows, cols), phase=phase,
+                                            given_days=given[name].given_days,
+                                            triggers=given[name].triggers)
                  for k, (name, phase) in enumerate(played)}
     nowcast_error = {key: np.zeros(setup.days) for key in played}
     forecast_error = {key: np.full(setup.days, np.nan) for key in played}
     flown = {key: np.zeros(setup.days, np.int64) for key in played}
+    terms = {key: np.full((setup.days, 3), np.nan) for key in played}
     for day in range(setup.days):
         frame = first + day
         last = frame - 1
@@ -283,13 +377,17 @@ def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: 
                 today_mean = krige_update(today_mean[None], today_std[None], measured,
                                           setup.length_m, setup.tau_days, setup.cell_m,
                                           setup.level_share)[0]
-                schedule.observed(innovation(measured, mean[0], today_std))
+                terms[key][day] = innovation_terms(measured, mean[0], today_std)
+                schedule.observed(innovation(measured, mean[0],
+                                             today_std * setup.spread_factor))
                 schedule.used += 1
                 schedule.last_flown = day
                 flown[key][day] = len(picks)
             state.append(today_mean[None], today_std[None])
             state.keep_last(span)
             nowcast_error[key][day] = np.sqrt(np.mean((today_mean - truth) ** 2))
-    return {name: SeasonTrace(*(np.stack([series[(name, phase)] for phase in variants(name)])
-                                for series in (nowcast_error, forecast_error, flown)))
-            for name in names}
+    series = (nowcast_error, forecast_error, flown,
+              *({key: values[:, k] for key, values in terms.items()} for k in range(3)))
+    return {name: SeasonTrace(*(np.stack([by_key[key] for key in played if key[0] == name])
+                                for by_key in series))
+            for name in kinds}

@@ -7,7 +7,10 @@ import numpy as np
 import pandas as pd
 from scipy.stats import t, wilcoxon
 
+from pasture.planning.trials import NO_DEPLOYMENT, PERFECT_HORIZON
+
 INTERMITTENT = ("intermittent", "intermittent_submodular")
+HALF_WIDTH_MM = 0.5               # the interval a comparison is sized for
 BASELINE_POLICIES = ("heuristic", "random", "lawnmower")
 
 
@@ -30,17 +33,65 @@ def policy_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
     return summary
 
 
+def student_interval(differences: np.ndarray) -> tuple[float, list[float]]:
+    """The mean of paired differences and its 95% Student t interval (unbounded for one)."""
+    values = np.asarray(differences, np.float64)
+    n, mean = len(values), float(np.mean(values))
+    half = (float(t.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n)) if n > 1
+            else float("inf"))
+    return mean, [mean - half, mean + half]
+
+
+def units_for_half_width(differences: np.ndarray, half_width: float) -> int | None:
+    """How many paired units (trials, seasons) a 95% Student t interval of `half_width` needs
+    at the differences' spread (None: fewer than two differences to measure it by)."""
+    values = np.asarray(differences, np.float64)
+    if len(values) < 2:
+        return None
+    spread, n = float(values.std(ddof=1)), 2
+    while t.ppf(0.975, n - 1) * spread / np.sqrt(n) > half_width:
+        n += 1
+    return n
+
+
 def paired_difference(ours: pd.Series, other: pd.Series) -> dict[str, object]:
     """Paired by trial: mean difference (negative: `ours` better) with its 95% Student t
-    interval, trials won, Wilcoxon p."""
+    interval, trials won, Wilcoxon p, and the trials a 0.5 mm interval would need."""
     difference = ours - other
-    n = len(difference)
     p = float(wilcoxon(difference).pvalue) if np.any(difference != 0) else 1.0
-    mean = float(difference.mean())
-    half = (float(t.ppf(0.975, n - 1) * difference.std(ddof=1) / np.sqrt(n)) if n > 1
-            else float("inf"))
-    return {"mean_difference_mm": mean, "ci_95_mm": [mean - half, mean + half],
-            "wins": int((difference < 0).sum()), "trials": int(n), "p_value": p}
+    mean, interval = student_interval(difference.to_numpy())
+    return {"mean_difference_mm": mean, "ci_95_mm": interval,
+            "wins": int((difference < 0).sum()), "trials": len(difference), "p_value": p,
+            "trials_for_half_mm": units_for_half_width(difference.to_numpy(), HALF_WIDTH_MM)}
+
+
+def ceiling(table: pd.DataFrame) -> dict[str, float]:
+    """The span a deployment can buy: the mean post-deployment error with no deployment and
+    with the horizon known exactly (`trials.PERFECT_HORIZON`)."""
+    means = table.groupby("policy")["post_error_mm"].mean()
+    return {"no_deployment_mm": float(means[NO_DEPLOYMENT]),
+            "perfect_horizon_mm": float(means[PERFECT_HORIZON])}
+
+
+def captured_share(table: pd.DataFrame, policy: str, draws: int = 2000,
+                   seed: int = 0) -> dict[str, object]:
+    """The share of the ceiling's span (no deployment -> perfect horizon) that `policy`'s
+    plans capture: a ratio of the trial means, with a 95% interval from a paired bootstrap
+    over trials (each draw resamples whole trials, all three errors together; the seed fixes
+    the draws, so the interval is reproducible)."""
+    errors = table.pivot_table(index="trial", columns="policy", values="post_error_mm")
+    none, perfect = errors[NO_DEPLOYMENT].to_numpy(), errors[PERFECT_HORIZON].to_numpy()
+    ours = errors[policy].to_numpy()
+
+    def share(rows: np.ndarray) -> np.ndarray:
+        bought = none[rows].mean(axis=-1) - ours[rows].mean(axis=-1)
+        span = none[rows].mean(axis=-1) - perfect[rows].mean(axis=-1)
+        return bought / np.where(span > 0, span, np.nan)
+
+    resampled = np.random.default_rng(seed).integers(0, len(ours), (draws, len(ours)))
+    low, high = np.nanpercentile(share(resampled), [2.5, 97.5])
+    return {"captured_share": float(share(np.arange(len(ours)))),
+            "captured_share_ci_95": [float(low), float(high)], "trials": len(ours)}
 
 
 def paired_tests(table: pd.DataFrame, policies: list[str]) -> dict[str, dict[str, float]]:
@@ -59,6 +110,21 @@ def pipeline_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
                        "horizon_error_mm_mean": float(rows["horizon_error_mm"].mean()),
                        "picks_mean": float(rows["picks"].mean())}
             for key, rows in table.groupby("combination", sort=False)}
+
+
+def pipeline_ceilings(table: pd.DataFrame) -> dict[str, dict[str, object]]:
+    """Per forecaster with perfect-horizon rows: its ceiling (`ceiling`) and each placement's
+    captured share of it."""
+    result = {}
+    for forecaster, rows in table.groupby("forecaster", sort=False):
+        if PERFECT_HORIZON not in set(rows["placement"]):
+            continue
+        by_policy = rows.rename(columns={"placement": "policy"})
+        placements = [p for p in dict.fromkeys(by_policy["policy"])
+                      if p not in (NO_DEPLOYMENT, PERFECT_HORIZON)]
+        result[str(forecaster)] = ceiling(by_policy) | {
+            "captured_share": {p: captured_share(by_policy, p) for p in placements}}
+    return result
 
 
 def pipeline_tests(table: pd.DataFrame, placements: list[str],

@@ -22,10 +22,17 @@ from pasture.forecasting.archive import Archive
 from pasture.forecasting.interface import AssimilatingForecaster
 from pasture.planning.objectives import Objective
 from pasture.planning.problem import Plan
-from pasture.planning.trials import TrialDraw, TrialSettings, deployment_outcome, draw_trial
+from pasture.planning.trials import (
+    NO_DEPLOYMENT,
+    PERFECT_HORIZON,
+    Outcome,
+    TrialDraw,
+    TrialSettings,
+    deployment_outcome,
+    draw_trial,
+    perfect_horizon_outcome,
+)
 from pasture.registry import get_policy
-
-NO_DEPLOYMENT = "no_deployment"
 
 
 @dataclass(frozen=True)
@@ -33,11 +40,17 @@ class PipelineSettings:
     trial: TrialSettings                  # the plan stage's forecast, team, update and leads
     placements: tuple[str, ...]           # policy names
     objectives: Mapping[str, Objective]   # by objective name, mutual_information included
+    ceiling_for: tuple[str, ...] = ()     # forecasters scored on the perfect horizon too: those
+                                          # that forecast from every pixel of their inputs (a
+                                          # GP conditions on a sample of them, so the true
+                                          # horizon read that way is no ceiling: worse than its
+                                          # own posterior with the measurements)
 
 
 @dataclass(frozen=True)
 class PipelineResult:
-    rows: list[dict[str, object]]         # one per forecaster and placement (and none)
+    rows: list[dict[str, object]]         # one per forecaster and placement (and the two
+                                          # references: none and the perfect horizon)
     error_maps: dict[str, np.ndarray]     # per "<forecaster>+<placement>"
     plans: dict[str, Plan] | None = None
     horizon: dict[str, tuple[np.ndarray, np.ndarray]] | None = None   # mean, std per forecaster
@@ -45,6 +58,15 @@ class PipelineResult:
 
 def combination(forecaster: str, placement: str) -> str:
     return f"{forecaster}+{placement}"
+
+
+def _row(draw: TrialDraw, forecaster: str, placement: str, plan: Plan,
+         outcome: Outcome) -> dict[str, object]:
+    return {"trial": draw.index, "start": draw.start, "days": draw.days,
+            "per_day": draw.per_day, "forecaster": forecaster, "placement": placement,
+            "combination": combination(forecaster, placement), "picks": len(plan),
+            "days_used": len(set(plan.day.tolist())), "post_error_mm": outcome.post_error_mm,
+            "horizon_error_mm": outcome.horizon_error_mm}
 
 
 def pipeline_trial(draw: TrialDraw, forecasters: Mapping[str, AssimilatingForecaster],
@@ -61,6 +83,10 @@ def pipeline_trial(draw: TrialDraw, forecasters: Mapping[str, AssimilatingForeca
     rows, error_maps, plans = [], {}, {}
     shared: dict[str, Plan] = {}        # plans that do not depend on the forecast (MI)
     for forecaster, trial in trials.items():
+        if forecaster in settings.ceiling_for:
+            perfect = perfect_horizon_outcome(trial, forecasters[forecaster])
+            rows.append(_row(draw, forecaster, PERFECT_HORIZON, Plan.of([]), perfect))
+            error_maps[combination(forecaster, PERFECT_HORIZON)] = perfect.error_map_mm
         for placement in (NO_DEPLOYMENT, *settings.placements):
             if placement == NO_DEPLOYMENT:
                 plan = Plan.of([])
@@ -75,12 +101,7 @@ def pipeline_trial(draw: TrialDraw, forecasters: Mapping[str, AssimilatingForeca
             outcome = deployment_outcome(trial, plan, forecasters[forecaster],
                                          settings.trial.footprint_cells, noise())
             key = combination(forecaster, placement)
-            rows.append({"trial": draw.index, "start": draw.start, "days": draw.days,
-                         "per_day": draw.per_day, "forecaster": forecaster,
-                         "placement": placement, "combination": key, "picks": len(plan),
-                         "days_used": len(set(plan.day.tolist())),
-                         "post_error_mm": outcome.post_error_mm,
-                         "horizon_error_mm": outcome.horizon_error_mm})
+            rows.append(_row(draw, forecaster, placement, plan, outcome))
             error_maps[key], plans[key] = outcome.error_map_mm, plan
     if not keep_maps:
         return PipelineResult(rows, error_maps)

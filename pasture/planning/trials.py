@@ -26,6 +26,9 @@ from pasture.planning.problem import Budget, Instance, Plan, Robots
 from pasture.planning.update import simulate_measurements
 from pasture.registry import get_policy
 
+NO_DEPLOYMENT = "no_deployment"
+PERFECT_HORIZON = "perfect_horizon"      # the ceiling: the horizon known exactly
+
 
 @dataclass(frozen=True)
 class Trial:
@@ -67,6 +70,20 @@ def deployment_outcome(trial: Trial, plan: Plan, forecaster: AssimilatingForecas
     error = result.after_mm - trial.after_truth_mm
     return Outcome(plan, float(np.sqrt(np.mean(error**2))),
                    float(np.sqrt(np.mean((result.horizon_mm - trial.horizon_truth_mm) ** 2))),
+                   np.sqrt(np.mean(error**2, axis=0)))
+
+
+def perfect_horizon_outcome(trial: Trial, forecaster: AssimilatingForecaster) -> Outcome:
+    """The ceiling of any deployment: the horizon known exactly (every pixel, no noise) and the
+    forecaster's deterministic forecast of the frames after it from there. What a plan buys is
+    measured against the span from no deployment to this."""
+    alpha, inputs = trial.inputs.alpha, trial.inputs
+    water = None if inputs.soil_water is None else np.asarray(inputs.soil_water)[alpha:]
+    after = forecaster.forecast(Inputs(trial.horizon_truth_mm,
+                                       inputs.days_of_year[alpha:3 * alpha], inputs.cell_m,
+                                       water), 0, trial.seed).mean_mm[:len(trial.after_truth_mm)]
+    error = after - trial.after_truth_mm
+    return Outcome(Plan.of([]), float(np.sqrt(np.mean(error**2))), 0.0,
                    np.sqrt(np.mean(error**2, axis=0)))
 
 
@@ -132,7 +149,7 @@ def draw_trial(draw: TrialDraw, forecaster: AssimilatingForecaster, archive: Arc
 
 @dataclass(frozen=True)
 class TrialResult:
-    rows: list[dict[str, object]]        # one per policy and w1, plus no deployment
+    rows: list[dict[str, object]]        # one per policy and w1, plus the two references
     error_maps: dict[str, np.ndarray]    # per policy (and w1 for `intermittent`)
     plans: dict[str, Plan] | None = None
     mean_mm: np.ndarray | None = None
@@ -154,10 +171,14 @@ def monte_carlo_trial(draw: TrialDraw, forecaster: AssimilatingForecaster, archi
         return np.random.default_rng(draw.seed + 1)
 
     none = deployment_outcome(trial, Plan.of([]), forecaster, settings.footprint_cells, noise())
-    rows: list[dict[str, object]] = [{"policy": "no_deployment", "w1": None,
-                                      "post_error_mm": none.post_error_mm,
-                                      "horizon_error_mm": none.horizon_error_mm}]
-    error_maps, plans = {"no_deployment": none.error_map_mm}, {}
+    perfect = perfect_horizon_outcome(trial, forecaster)
+    rows: list[dict[str, object]] = [{"policy": name, "w1": None,
+                                      "post_error_mm": outcome.post_error_mm,
+                                      "horizon_error_mm": outcome.horizon_error_mm}
+                                     for name, outcome in ((NO_DEPLOYMENT, none),
+                                                           (PERFECT_HORIZON, perfect))]
+    error_maps = {NO_DEPLOYMENT: none.error_map_mm, PERFECT_HORIZON: perfect.error_map_mm}
+    plans: dict[str, Plan] = {}
     outcomes: dict[str, Outcome] = {}
     for w1, objectives in settings.objectives.items():
         paper = objectives["paper"]
