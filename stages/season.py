@@ -49,7 +49,7 @@ from adapters.season_jobs import (
 from adapters.stage import Progress, run
 from adapters.tables import TRACKED_DIGITS, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
-from pasture.monitoring.comparison import REFERENCE, season_comparison, season_rows
+from pasture.monitoring.comparison import season_comparison, season_rows
 from pasture.monitoring.season import spread_factor
 
 
@@ -78,8 +78,8 @@ def main(params: Params, tracked: StageRun) -> None:
         "innovation_ratio_median_uncalibrated": median_ratio(1.0),
         "innovation_ratio_median": median_ratio(factor)}}
     adaptive = metrics["paired_vs_every_7_days"]["adaptive"]
-    headline = {"rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],   # shared names: a screen wide
-                f"vs_{REFERENCE}_mm": adaptive["mean_difference_mm"]}
+    headline = {"rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],   # short names: a screen wide
+                "gain_mm": -adaptive["mean_difference_mm"]}              # over every 7 days
     example_traces, _ = _by_season(played)[0]
     example = next(season for season in played if season.job.part == SCHEDULES)
     with staged_outputs() as outputs:

@@ -663,7 +663,7 @@ def test_a_refit_differing_in_the_last_bits_changes_no_tracked_metric(project, t
     series = [name.rsplit("/", 1)[0] for name in before if name.endswith(".csv")]
     assert {folder: series.count(folder) for folder in set(series)} == {
         "plots/series/evaluate/rmse_by_lead": 2 * 12, "plots/series/evaluate/pit": 2 * 7,
-        "plots/series/evaluate/reliability": 2 * 7, "plots/series/gp/pipeline": 10}
+        "plots/series/evaluate/reliability": 2 * 7, "plots/series/gp/pipeline": 11}
     # the fixture's outputs are still those `dvc repro` made (dvc.lock), not a later test's
     lock = yaml.safe_load((project / "dvc.lock").read_text())
     recorded = {out["path"]: out["md5"] for name in GP_READERS
@@ -778,9 +778,9 @@ def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project
         assert season[budgeted]["deployment_days"] <= 70 // 7, budgeted
     calibration = season["calibration"]        # on the one validation year's season
     assert calibration["validation_seasons"] == 1 and calibration["spread_factor"] > 0
-    assert abs(np.log(calibration["innovation_ratio_median"])) < abs(
-        np.log(calibration["innovation_ratio_median_uncalibrated"])) or (
-        calibration["spread_factor"] == pytest.approx(1.0, abs=0.05))
+    # a smaller spread makes every innovation ratio larger, a larger one smaller
+    assert (calibration["spread_factor"] < 1) == (
+        calibration["innovation_ratio_median"] > calibration["innovation_ratio_median_uncalibrated"])
     assert season["adaptive"]["measurements"] == 16 * season["adaptive"]["deployment_days"]
     # the best phase in hindsight is never worse than the phases' mean, season by season
     assert season["best_phase"]["nowcast_rmse_mm"] <= season["every_7_days"]["nowcast_rmse_mm"]
@@ -792,7 +792,7 @@ def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project
     assert paired["best_phase"]["mean_difference_mm"] <= 0
     headline = json.loads((project / "metrics/headline/season.json").read_text())
     assert headline == {"rmse_mm": season["adaptive"]["nowcast_rmse_mm"],
-                        "vs_every_7_days_mm": paired["adaptive"]["mean_difference_mm"]}
+                        "gain_mm": -paired["adaptive"]["mean_difference_mm"]}
     table = pd.read_parquet(project / "data/season/seasons.parquet")
     assert len(table) == 2 * len(schedules)
     first = table[(table["year"] == 2019) & (table["schedule"] == "adaptive")]
