@@ -27,7 +27,6 @@ import sys
 import time
 from concurrent.futures import Executor
 
-import numpy as np
 import pandas as pd
 
 from adapters import catalog
@@ -49,7 +48,7 @@ from adapters.season_jobs import (
 from adapters.stage import Progress, run
 from adapters.tables import TRACKED_DIGITS, staged_outputs, write_json, write_parquet
 from adapters.tracking import StageRun, flat_metrics
-from pasture.monitoring.comparison import season_comparison, season_rows
+from pasture.monitoring.comparison import calibration_report, season_comparison, season_rows
 from pasture.monitoring.season import spread_factor
 
 
@@ -69,14 +68,8 @@ def main(params: Params, tracked: StageRun) -> None:
     seconds = time.perf_counter() - started
     table = pd.DataFrame([row for traces, job in _by_season(played)
                           for row in season_rows(traces, job.site, job.year, job.seed)])
-    def median_ratio(factor_used: float) -> float:
-        return float(np.median(np.concatenate(
-            [season.traces["adaptive"].innovation_ratios(factor_used) for season in validation])))
-
-    metrics = season_comparison(table) | {"calibration": {
-        "spread_factor": factor, "validation_seasons": len(validation),
-        "innovation_ratio_median_uncalibrated": median_ratio(1.0),
-        "innovation_ratio_median": median_ratio(factor)}}
+    metrics = season_comparison(table) | {"calibration": calibration_report(
+        [season.traces["adaptive"] for season in validation], factor)}
     adaptive = metrics["paired_vs_every_7_days"]["adaptive"]
     headline = {"rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],   # short names: a screen wide
                 "gain_mm": -adaptive["mean_difference_mm"]}              # over every 7 days

@@ -19,7 +19,7 @@ from pasture.monitoring.nowcast import (
     fuse_map,
     horizon_budget,
 )
-from pasture.monitoring.comparison import season_comparison
+from pasture.monitoring.comparison import calibration_report, season_comparison
 from pasture.monitoring.hindsight import hindsight_days, hindsight_errors
 from pasture.monitoring.season import (
     GivenDays,
@@ -279,6 +279,11 @@ def test_the_spread_factor_makes_the_innovations_as_large_as_the_spread_says():
     ratios = trace.innovation_ratios(factor)
     assert np.mean(ratios**2) == pytest.approx(1.0, abs=0.02)
     assert trace.innovation_ratios().max() < 0.6      # uncalibrated: far below 1
+    report = calibration_report([trace], factor)
+    assert report["validation_seasons"] == 1 and report["spread_factor"] == factor
+    assert report["innovation_ratio_median"] == pytest.approx(np.median(ratios))
+    assert report["innovation_ratio_median_uncalibrated"] == pytest.approx(
+        np.median([np.sqrt(41 / 116), np.sqrt(21 / 116)]))
 
 
 def test_the_management_trigger_flies_the_day_after_each_cut():

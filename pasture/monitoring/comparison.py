@@ -9,6 +9,7 @@ years are what the schedules are really compared over.
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from pasture.monitoring.season import SeasonTrace
@@ -59,6 +60,17 @@ def season_comparison(table: pd.DataFrame) -> dict[str, object]:
     return pooled | {"by_year": by_year, "paired_vs_every_7_days": paired,
                      "seasons": int(len(errors)),
                      "years": sorted(int(year) for year in table["year"].unique())}
+
+
+def calibration_report(traces: list[SeasonTrace], factor: float) -> dict[str, float]:
+    """What the spread's calibration did on the validation seasons' flights: the factor and
+    the innovation ratios' median before and after it."""
+    def median_ratio(applied: float) -> float:
+        return float(np.median(np.concatenate([t.innovation_ratios(applied) for t in traces])))
+
+    return {"spread_factor": factor, "validation_seasons": len(traces),
+            "innovation_ratio_median_uncalibrated": median_ratio(1.0),
+            "innovation_ratio_median": median_ratio(factor)}
 
 
 def _means(rows: pd.DataFrame) -> dict[str, float]:
