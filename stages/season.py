@@ -66,15 +66,15 @@ def main(params: Params, tracked: StageRun) -> None:
                 for job in season_jobs(params, sources, "test", part, factor)]
         played = _play(jobs, executor, "season: the test seasons' schedules and oracles")
     seconds = time.perf_counter() - started
-    table = pd.DataFrame([row for traces, job in _by_season(played)
-                          for row in season_rows(traces, job.site, job.year, job.seed)])
+    table = pd.DataFrame([row for traces, season in _by_season(played)
+                          for row in season_rows(traces, season.job.site, season.job.year,
+                                                 season.job.seed, season.dates)])
     metrics = season_comparison(table) | {"calibration": calibration_report(
         [season.traces["adaptive"] for season in validation], factor)}
     adaptive = metrics["paired_vs_every_7_days"]["adaptive"]
     headline = {"rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],   # short names: a screen wide
                 "gain_mm": -adaptive["mean_difference_mm"]}              # over every 7 days
-    example_traces, _ = _by_season(played)[0]
-    example = next(season for season in played if season.job.part == SCHEDULES)
+    example_traces, example = _by_season(played)[0]
     with staged_outputs() as outputs:
         write_json(metrics, outputs.path(catalog.SEASON_METRICS))
         write_json(headline, outputs.path(catalog.SEASON_HEADLINE))
@@ -105,12 +105,12 @@ def _play(jobs: list[SeasonJob], executor: Executor | None, label: str) -> list[
                      cost=job_cost)
 
 
-def _by_season(played: list[PlayedSeason]) -> list[tuple[dict, SeasonJob]]:
-    """Each season's traces of all its parts, in the jobs' order of seasons."""
-    seasons: dict[tuple, tuple[dict, SeasonJob]] = {}
+def _by_season(played: list[PlayedSeason]) -> list[tuple[dict, PlayedSeason]]:
+    """Each season's traces of all its parts (and its first part), in the jobs' order."""
+    seasons: dict[tuple, tuple[dict, PlayedSeason]] = {}
     for season in played:
         job = season.job
-        traces, _ = seasons.setdefault((job.site, job.year, job.seed), ({}, job))
+        traces, _ = seasons.setdefault((job.site, job.year, job.seed), ({}, season))
         traces |= season.traces
     return list(seasons.values())
 

@@ -764,9 +764,10 @@ def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project
                  # adaptive with every other set of triggers than its default (none)
                  "adaptive_with_innovation", "adaptive_with_management",
                  "adaptive_with_innovation_management"}
-    assert set(season) == schedules | {"by_year", "paired_vs_every_7_days", "seasons", "years",
-                                       "calibration"}
+    assert set(season) == schedules | {"by_year", "paired_vs_every_7_days", "seasons", "months",
+                                       "years", "calibration"}
     assert season["seasons"] == 2 and season["years"] == [2019, 2020]    # two test years
+    assert season["months"] == 2 * 3                      # May to July 9 of each, paired
     for name in schedules:
         entry = season[name]
         assert set(entry) == {"nowcast_rmse_mm", "forecast7_rmse_mm", "deployment_days",
@@ -788,14 +789,15 @@ def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project
     assert set(paired) == schedules - {"every_7_days"}
     for name, entry in paired.items():
         low, high = entry["ci95"]
-        assert low <= entry["mean_difference_mm"] <= high and entry["n"] == 2, name
+        assert low <= entry["mean_difference_mm"] <= high and entry["n"] == 6, name
     assert paired["best_phase"]["mean_difference_mm"] <= 0
     headline = json.loads((project / "metrics/headline/season.json").read_text())
     assert headline == {"rmse_mm": season["adaptive"]["nowcast_rmse_mm"],
                         "gain_mm": -paired["adaptive"]["mean_difference_mm"]}
     table = pd.read_parquet(project / "data/season/seasons.parquet")
-    assert len(table) == 2 * len(schedules)
-    first = table[(table["year"] == 2019) & (table["schedule"] == "adaptive")]
+    assert len(table) == 2 * (1 + 3) * len(schedules)     # each season whole and by month
+    first = table[(table["year"] == 2019) & (table["schedule"] == "adaptive")
+                  & (table["period"] == "season")]
     series = pd.read_csv(project / "plots/series/season/nowcast/adaptive.csv")
     assert len(series) == 70 and series["date"].iloc[0] == "2019-05-01"
     assert series["date"].iloc[-1] == "2019-07-09"

@@ -19,7 +19,7 @@ from pasture.monitoring.nowcast import (
     fuse_map,
     horizon_budget,
 )
-from pasture.monitoring.comparison import calibration_report, season_comparison
+from pasture.monitoring.comparison import calibration_report, season_comparison, season_rows
 from pasture.monitoring.hindsight import hindsight_days, hindsight_errors
 from pasture.monitoring.season import (
     GivenDays,
@@ -246,16 +246,19 @@ def test_the_oracle_flies_after_the_cut_and_beats_every_fixed_phase():
     assert every_7.best_phase() == int(np.argmin(phases))
 
 
-def test_seasons_are_compared_in_pairs_with_their_intervals():
+def test_seasons_are_compared_in_pairs_of_months_with_their_intervals():
+    """Pooled figures come from the whole seasons' rows, the paired test from the months'."""
     rows = []
     for year, reference, adaptive in [(2018, 8.0, 7.0), (2019, 6.0, 5.5), (2020, 7.0, 6.9)]:
-        for name, error in [("every_7_days", reference), ("adaptive", adaptive)]:
-            rows.append({"schedule": name, "site": "a", "year": year, "seed": 1,
-                         "nowcast_rmse_mm": error, "forecast7_rmse_mm": error + 1,
-                         "deployment_days": 21.0, "measurements": 336.0})
+        for period, shift in (("season", 1.0), (f"{year}-05", 0.0)):
+            for name, error in [("every_7_days", reference), ("adaptive", adaptive)]:
+                rows.append({"schedule": name, "period": period, "site": "a", "year": year,
+                             "seed": 1, "nowcast_rmse_mm": error + shift,
+                             "forecast7_rmse_mm": error + 1, "deployment_days": 21.0,
+                             "measurements": 336.0})
     metrics = season_comparison(pd.DataFrame(rows))
-    assert metrics["adaptive"]["nowcast_rmse_mm"] == pytest.approx((7.0 + 5.5 + 6.9) / 3)
-    assert metrics["by_year"]["2019"]["adaptive"]["nowcast_rmse_mm"] == 5.5
+    assert metrics["adaptive"]["nowcast_rmse_mm"] == pytest.approx((8.0 + 6.5 + 7.9) / 3)
+    assert metrics["by_year"]["2019"]["adaptive"]["nowcast_rmse_mm"] == 6.5
     paired = metrics["paired_vs_every_7_days"]["adaptive"]
     differences = np.array([-1.0, -0.5, -0.1])
     half = 4.302653 * differences.std(ddof=1) / np.sqrt(3)    # t(0.975, 2)
@@ -263,9 +266,25 @@ def test_seasons_are_compared_in_pairs_with_their_intervals():
     assert paired["ci95"] == pytest.approx([-0.5333333 - half, -0.5333333 + half], rel=1e-5)
     assert paired["n"] == 3 and paired["wins"] == 3
     # s = 0.4509: t(0.975, n - 1) s / sqrt(n) is 0.560 at n = 5, 0.473 at n = 6
-    assert paired["seasons_for_half_mm"] == 6
+    assert paired["months_for_half_mm"] == 6
     assert "every_7_days" not in metrics["paired_vs_every_7_days"]
-    assert metrics["seasons"] == 3 and metrics["years"] == [2018, 2019, 2020]
+    assert metrics["seasons"] == 3 and metrics["months"] == 3
+    assert metrics["years"] == [2018, 2019, 2020]
+
+
+def test_a_season_is_also_cut_into_its_calendar_months():
+    traces, setup = toy_season(["adaptive", "every_7_days"])
+    dates = [str(d.date()) for d in pd.date_range("2020-05-15", periods=setup.days)]
+    rows = pd.DataFrame(season_rows(traces, "a", 2020, 1, dates))
+    assert set(rows["period"]) == {"season", "2020-05", "2020-06"}
+    assert set(rows["schedule"]) == {"adaptive", "every_7_days", "best_phase"}
+    for name, by_schedule in rows.groupby("schedule"):
+        season = by_schedule[by_schedule["period"] == "season"].iloc[0]
+        months = by_schedule[by_schedule["period"] != "season"]
+        assert months["deployment_days"].sum() == pytest.approx(season["deployment_days"])
+        # the season's RMSE lies between its months' (17 May days, 25 June days)
+        assert months["nowcast_rmse_mm"].min() <= season["nowcast_rmse_mm"] \
+            <= months["nowcast_rmse_mm"].max(), name
 
 
 def test_the_spread_factor_makes_the_innovations_as_large_as_the_spread_says():

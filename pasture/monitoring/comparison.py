@@ -1,10 +1,14 @@
 """What the played seasons say: each schedule's figures pooled over the seasons and by year,
-and every schedule against flying every 7 days, paired by season (the same year, site, seed
-and noise), with 95% intervals and the seasons a 0.5 mm interval would need.
+and every schedule against flying every 7 days, paired by month of a season (the same year,
+site, seed, month and noise), with 95% intervals and the months a 0.5 mm interval would need.
 
 A season is one (site, year, seed). Seeds share their year's weather and field, so they narrow
 an interval only by the noise they draw (dropout masks, robot noise, the policy's choices); the
-years are what the schedules are really compared over.
+weather is what the schedules are really compared over. So the paired unit is a season's
+month: months have weather of their own, and a month's error hardly carries the month before
+(each flight corrects the level; the schedules fly at least every two weeks), so three test
+years give fifteen nearly independent pairs where their seasons give three. The months are not
+quite independent (a state crosses each boundary), so the intervals are a little narrow.
 """
 
 from __future__ import annotations
@@ -19,17 +23,22 @@ FIGURES = ("nowcast_rmse_mm", "forecast7_rmse_mm", "deployment_days", "measureme
 REFERENCE = "every_7_days"
 BEST_PHASE = "best_phase"         # the reference's phase that was best in hindsight
 SEASON_KEYS = ("site", "year", "seed")
+SEASON = "season"                 # the `period` of a whole season's row
 
 
-def season_rows(traces: dict[str, SeasonTrace], site: str, year: int,
-                seed: int) -> list[dict[str, object]]:
-    """One row per schedule of a played season (a fixed schedule: the mean over its phases),
-    and `best_phase`: the reference's best phase."""
-    rows = [{"schedule": name} | _figures(trace) for name, trace in traces.items()]
-    reference = traces[REFERENCE]
-    best = reference.best_phase()
-    rows.append({"schedule": BEST_PHASE, "phase": best} | _figures(reference.phase(best)))
-    return [row | {"site": site, "year": year, "seed": seed} for row in rows]
+def season_rows(traces: dict[str, SeasonTrace], site: str, year: int, seed: int,
+                dates: list[str]) -> list[dict[str, object]]:
+    """Rows per schedule of a played season (a fixed schedule: the mean over its phases) and
+    `best_phase` (the reference's best phase over the season): one of the whole season
+    (`period` "season") and one per calendar month of its days `dates` (ISO; "YYYY-MM")."""
+    best = traces[REFERENCE].best_phase()
+    played = traces | {BEST_PHASE: traces[REFERENCE].phase(best)}
+    months = np.array([day[:7] for day in dates])
+    periods = [(SEASON, slice(None))] + [(month, months == month)
+                                         for month in dict.fromkeys(months)]
+    return [{"schedule": name, "period": period, "site": site, "year": year, "seed": seed}
+            | ({"phase": best} if name == BEST_PHASE else {}) | _figures(trace.days(days))
+            for period, days in periods for name, trace in played.items()]
 
 
 def _figures(trace: SeasonTrace) -> dict[str, float]:
@@ -38,15 +47,17 @@ def _figures(trace: SeasonTrace) -> dict[str, float]:
 
 
 def season_comparison(table: pd.DataFrame) -> dict[str, object]:
-    """The season metrics from `season_rows` of every season: `<schedule>` the figures'
-    means over the seasons, `by_year` the same per year, `paired_vs_every_7_days` each
-    schedule's nowcast RMSE minus the reference's, paired by season."""
-    schedules = list(dict.fromkeys(table["schedule"]))
-    pooled = {name: _means(table[table["schedule"] == name]) for name in schedules}
+    """The season metrics from `season_rows` of every season: `<schedule>` the whole seasons'
+    figures' means, `by_year` the same per year, `paired_vs_every_7_days` each schedule's
+    nowcast RMSE minus the reference's, paired by month of a season (module docstring)."""
+    seasons = table[table["period"] == SEASON]
+    schedules = list(dict.fromkeys(seasons["schedule"]))
+    pooled = {name: _means(seasons[seasons["schedule"] == name]) for name in schedules}
     by_year = {str(year): {name: _means(rows[rows["schedule"] == name]) for name in schedules}
-               for year, rows in table.groupby("year", sort=True)}
-    errors = table.pivot_table(index=list(SEASON_KEYS), columns="schedule",
-                               values="nowcast_rmse_mm")
+               for year, rows in seasons.groupby("year", sort=True)}
+    months = table[table["period"] != SEASON]
+    errors = months.pivot_table(index=[*SEASON_KEYS, "period"], columns="schedule",
+                                values="nowcast_rmse_mm")
     paired = {}
     for name in schedules:
         if name == REFERENCE:
@@ -55,11 +66,11 @@ def season_comparison(table: pd.DataFrame) -> dict[str, object]:
         mean, interval = student_interval(difference)
         paired[name] = {"mean_difference_mm": mean, "ci95": interval, "n": len(difference),
                         "wins": int((difference < 0).sum()),
-                        "seasons_for_half_mm": units_for_half_width(difference,
-                                                                    HALF_WIDTH_MM)}
+                        "months_for_half_mm": units_for_half_width(difference, HALF_WIDTH_MM)}
     return pooled | {"by_year": by_year, "paired_vs_every_7_days": paired,
-                     "seasons": int(len(errors)),
-                     "years": sorted(int(year) for year in table["year"].unique())}
+                     "seasons": int(seasons[[*SEASON_KEYS]].drop_duplicates().shape[0]),
+                     "months": int(len(errors)),
+                     "years": sorted(int(year) for year in seasons["year"].unique())}
 
 
 def calibration_report(traces: list[SeasonTrace], factor: float) -> dict[str, float]:

@@ -283,6 +283,11 @@ class SeasonTrace:
         return SeasonTrace(*(np.asarray(getattr(self, name))[index:index + 1]
                              for name in self.__dataclass_fields__))
 
+    def days(self, chosen: np.ndarray) -> SeasonTrace:
+        """The trace of the days `chosen` (a mask or indices over the season's days)."""
+        return SeasonTrace(*(np.asarray(getattr(self, name))[:, chosen]
+                             for name in self.__dataclass_fields__))
+
     def innovation_ratios(self, spread_factor: float = 1.0) -> np.ndarray:
         """Every flight's innovation ratio (`innovation`) with the aged spread times
         `spread_factor`, over the phases."""
