@@ -314,6 +314,7 @@ stages:
       - data/gp/fits
       - adapters/__init__.py
       - adapters/catalog.py
+      - adapters/crop_tables.py
       - adapters/environment.py
       - adapters/fanout.py
       - adapters/figures.py
@@ -673,11 +674,14 @@ stages:
     cmd: python -m stages.season
     deps:
       - data/processed/heightmaps
+      - data/processed/height.parquet
+      - data/processed/crop_ensemble.parquet
       - data/models
       - metrics/evaluate.json
       - metrics/perception.json
       - adapters/__init__.py
       - adapters/catalog.py
+      - adapters/crop_tables.py
       - adapters/environment.py
       - adapters/fanout.py
       - adapters/figures.py
@@ -699,6 +703,7 @@ stages:
       - pasture/forecasting/__init__.py
       - pasture/forecasting/archive.py
       - pasture/forecasting/assimilation.py
+      - pasture/forecasting/crop_ensemble.py
       - pasture/forecasting/interface.py
       - pasture/forecasting/network.py
       - pasture/gp/__init__.py

@@ -238,8 +238,9 @@ plan:                             # Monte Carlo trials of deployment policies (t
     emphasis_days: 3.0            # weight days towards the horizon end (null: all days alike)
   update:                         # measurements -> corrected forecast -> 10 more steps
     footprint_cells: 1
-    length_m: 1.0
-    tau_days: 3.0
+    length_m: 6.0                 # the kriging of a horizon's residual (its correlation
+    tau_days: 6.0                 # length and time, its field-level share): chosen on the
+    level_share: 0.0              # validation years' trials (docs/planning.md)
     leads: 10
   budget_curve: {per_day: 16, days: [2, 4, 6, 8, 10, 12], instances: 5}
   workers: 2                      # trial processes (a plain process pool; 1: in the stage)
@@ -284,15 +285,20 @@ season:                           # the closed-loop season (stage `season`): sch
   mc_samples: 3                   # MC dropout passes of each day's forecast (all schedules
   mc_chunk: 1                     # and phases in one batch), this many passes at a time
                                   # (SimVP, one thread: ~8 ms a field and pass)
-  level_share: 0.5                # share of the forecast's error that is one level over the
-                                  # field (kriging: the rest decays over plan.update.length_m)
+  kriging:                        # a flight's lattice into the day's map: half the residual
+    length_m: 1.0                 # one level over the field, the rest local (a long reach,
+    tau_days: 3.0                 # as plan.update's, blurs the 16-pick map: every 7 days
+    level_share: 0.5              # 8.29 -> 8.87 mm)
   lidar_flights: 2                # adaptive's first flights: a simulated LiDAR flight over the
                                   # true field (lidar params), perceived as `perceive` does
   triggers: []                    # adaptive's extra flights (pasture.registry.TRIGGERS):
                                   # innovation (the day after a flight whose innovation passed
                                   # its 95% bound), management (the day after a recorded cut or
-                                  # grazing); every other set is played beside it (measured:
-                                  # each costs more than it buys, docs/monitoring.md)
+                                  # grazing), growth (the crop ensemble's forecast growth since
+                                  # the last flight passed growth_trigger_mm); none, each alone
+                                  # and all are played beside it (measured: each costs more
+                                  # than it buys, docs/monitoring.md)
+  growth_trigger_mm: 30.0         # ~ the validation seasons' 70th percentile of 7 days' growth
   management_dates: null          # the farm's cuts or grazings, MM-DD each year (null: the
                                   # growth model's mowing dates, growth.lingra.mowing)
   oracle_max_gap_days: 14         # the hindsight oracle's flights are at most this far apart

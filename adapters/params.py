@@ -503,10 +503,14 @@ class VarianceReductionParams(Section):
     emphasis_days: float | None = Field(gt=0, description="weight days towards the horizon end")
 
 
-class UpdateParams(Section):
-    footprint_cells: int = Field(ge=0, description="measurement window half-width")
+class KrigingParams(Section):
     length_m: float = Field(gt=0, description="residual correlation length")
     tau_days: float = Field(gt=0, description="residual correlation time")
+    level_share: float = Field(ge=0, lt=1, description="field-level share of the residual")
+
+
+class UpdateParams(KrigingParams):
+    footprint_cells: int = Field(ge=0, description="measurement window half-width")
     leads: int = Field(ge=1, description="predicted steps scored after the horizon")
 
 
@@ -644,11 +648,13 @@ class SeasonParams(Section):
     robot_noise_mm: float = Field(ge=0)
     mc_samples: int = Field(ge=2)
     mc_chunk: int = Field(ge=1, description="passes batched together")
-    level_share: float = Field(ge=0, lt=1, description="field-level share of the residual")
+    kriging: KrigingParams
     lidar_flights: int = Field(ge=0, description="adaptive's first flights flown as LiDAR")
     oracle_max_gap_days: int = Field(ge=1, description="longest wait between the hindsight "
                                      "oracle's flights (its error table's reach)")
     triggers: list[TriggerName] = Field(description="adaptive's triggered flights")
+    growth_trigger_mm: float = Field(gt=0, description="the crop ensemble's forecast growth "
+                                     "since the last flight that calls the growth trigger's")
     management_dates: list[MonthDay] | None = Field(
         description="the farm's cuts or grazings (MM-DD each year; null: the growth model's "
                     "mowing dates where growth.backend is lingra)")

@@ -9,7 +9,6 @@ give the same seasons on one worker or many.
 
 from __future__ import annotations
 
-import itertools
 import json
 import zlib
 from dataclasses import dataclass
@@ -19,12 +18,13 @@ import numpy as np
 import pandas as pd
 import torch
 
+from adapters.crop_tables import open_frame_ensemble
 from adapters.model_store import spread_scale
 from adapters.networks import load_network
 from adapters.params import Params
 from adapters.settings.lidar import build_scene, build_sensor
 from adapters.settings.perception import build_perception
-from adapters.settings.planning import build_objectives
+from adapters.settings.planning import build_kriging, build_objectives
 from adapters.tables import open_heightmaps
 from pasture.days import DAYS_IN_YEAR, calendar_days
 from pasture.errors import InputError
@@ -34,6 +34,7 @@ from pasture.monitoring.hindsight import hindsight_days, hindsight_errors
 from pasture.monitoring.nowcast import Stride, network_forecaster, network_mean_forecaster
 from pasture.monitoring.season import (
     GivenDays,
+    GrowthOutlook,
     Measure,
     SeasonSetup,
     SeasonTrace,
@@ -62,6 +63,8 @@ class SeasonSources:
     model: Path                        # the trained network's folder
     evaluation: Path                   # metrics/evaluate.json: the spread's calibration
     perception: Path                   # metrics/perception.json: the best statistic
+    crop_ensemble: Path                # the crop_ensemble stage's table (the growth trigger)
+    height_history: Path               # the height stage's table (the ensemble's origins)
 
 
 @dataclass(frozen=True)
@@ -113,11 +116,11 @@ def job_cost(job: SeasonJob) -> float:
 
 
 def trigger_variants(default: list[str]) -> dict[str, Variant]:
-    """Adaptive with every other set of triggers than its default's (`registry.TRIGGERS`):
+    """Adaptive with the other sets of triggers than its default's (`registry.TRIGGERS`):
     none (`adaptive_paced`, the backbone alone), each alone and all together
     (`adaptive_with_<names>`), so each trigger is measured alone and together."""
-    sets = [frozenset(chosen) for k in range(len(TRIGGERS) + 1)
-            for chosen in itertools.combinations(TRIGGERS, k)]
+    sets = ([frozenset()] + [frozenset([name]) for name in TRIGGERS]
+            + [frozenset(TRIGGERS)])
     return {(f"adaptive_with_{'_'.join(sorted(chosen))}" if chosen else PACED):
             Variant("adaptive", triggers=chosen)
             for chosen in sets if chosen != frozenset(default)}
@@ -185,11 +188,15 @@ def play_season_job(job: SeasonJob) -> PlayedSeason:
     robots = Robots(np.full(settings.per_day, settings.robot_noise_mm), np.ones(settings.per_day))
     calibrating = job.part == CALIBRATION
     setup = SeasonSetup(days, settings.per_day, settings.budget_days or days // 7, robots,
-                        grid.square_cell_m, plan.update.length_m, plan.update.tau_days,
+                        grid.square_cell_m, build_kriging(settings.kriging),
                         settings.policy, build_objectives(plan, plan.paper.w1[0]),
-                        settings.level_share, spread_factor=job.spread_factor,
+                        spread_factor=job.spread_factor,
                         triggers=frozenset() if calibrating else frozenset(settings.triggers),
-                        management_days=management_days(params, job.year, dates[survey:]))
+                        management_days=management_days(params, job.year, dates[survey:]),
+                        growth=GrowthOutlook.of(open_frame_ensemble(
+                            maps.index.iloc[span], sources.crop_ensemble,
+                            sources.height_history), survey, days),
+                        growth_trigger_mm=settings.growth_trigger_mm)
     calibration_mm = maps.truth[_lidar_origin_frame(maps.index, params.lidar.origin,
                                                     sources.heightmaps)]
     measure, lidar_log = _measure(params, sources, job.seed, heights, maps.truth[span], grid,
@@ -204,7 +211,7 @@ def play_season_job(job: SeasonJob) -> PlayedSeason:
             heights, calendar, survey, stride, forecaster, network_mean_forecaster(network, water),
             days, lattice_plan(heights.shape[1:], setup.per_day),
             lambda day, picks: measure(ORACLE, day, picks),
-            (setup.length_m, setup.tau_days, setup.cell_m, setup.level_share),
+            setup.kriging, setup.cell_m,
             settings.robot_noise_mm, settings.oracle_max_gap_days)
         names = []
         extra = {ORACLE: Variant(GivenDays, frozenset(hindsight_days(errors, setup.total_days)))}

@@ -11,10 +11,9 @@ from pathlib import Path
 
 from adapters.forecast_jobs import StoredForecaster, worker_forecaster
 from adapters.params import Params, PlanParams
-from adapters.settings.planning import build_objectives
+from adapters.settings.planning import build_kriging, build_objectives
 from adapters.tables import Heightmaps
 from pasture.errors import InputError
-from pasture.forecasting.assimilation import Kriging
 from pasture.planning.trials import (
     TrialDraw,
     TrialResult,
@@ -41,7 +40,7 @@ def trial_network(section: PlanParams, model: Path,
     """The plan's network as the trials forecast with it: its MC spread calibrated by
     `spread_scale`, and measurements kriged into its horizon (`plan.update`)."""
     return StoredForecaster("network", model, spread_scale=spread_scale,
-                            kriging=Kriging(section.update.length_m, section.update.tau_days))
+                            kriging=build_kriging(section.update))
 
 
 @dataclass(frozen=True)

@@ -228,9 +228,11 @@ def get_schedule(name: str) -> type[Schedule]:
     return SCHEDULES.get(name)
 
 
-TRIGGERS = ("innovation", "management")
+TRIGGERS = ("innovation", "management", "growth")
 """The adaptive schedule's triggered flights (`pasture.monitoring.season.Adaptive.triggered`),
 each switchable: `innovation`, fly again the next day when the last flight's squared
 innovation ratio passed its 95% bound (the forecaster is off by more than its calibrated
 spread says); `management`, fly the day after a cut or a grazing the farm records (the sward
-was reset; its regrowth is not known)."""
+was reset; its regrowth is not known); `growth`, fly when the crop ensemble forecast, on the
+last flight's day, that the field would by now have grown by the setup's
+`growth_trigger_mm`."""

@@ -23,6 +23,7 @@ import pandas as pd
 import torch
 
 from adapters import catalog
+from adapters.crop_tables import open_frame_ensemble
 from adapters.fanout import stream_items
 from adapters.figures import (
     FigureSamples,
@@ -134,26 +135,6 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
     return result
 
 
-def frame_ensemble(index: pd.DataFrame) -> FrameEnsemble:
-    """The crop ensemble and the growth model's height at every heightmap frame (its site and
-    date), from the crop_ensemble and height stages' tables."""
-    table = pd.read_parquet(catalog.CROP_ENSEMBLE)
-    history = pd.read_parquet(catalog.HEIGHT_HISTORY, columns=["site", "date", "height_mm"])
-    keys = pd.MultiIndex.from_arrays([index["site"].astype(str),
-                                      pd.to_datetime(index["date"])])
-    leads = int(table["lead"].max())
-    wide = table.assign(site=table["site"].astype(str)).pivot_table(
-        index=["site", "date"], columns="lead", values=["mean_mm", "std_mm"])
-    wide = wide.reindex(keys)
-    origin = history.assign(site=history["site"].astype(str)).set_index(
-        ["site", "date"])["height_mm"].reindex(keys).to_numpy()
-    mean = wide["mean_mm"].to_numpy()
-    if np.isnan(origin).any() or mean.shape[1] != leads:
-        raise InputError(str(catalog.CROP_ENSEMBLE), "the crop ensemble does not cover every "
-                         "heightmap frame: run the crop_ensemble stage on the same history")
-    return FrameEnsemble(mean, wide["std_mm"].to_numpy(), origin)
-
-
 def evaluate_headline(summary: dict[str, object]) -> dict[str, object]:
     """The best trained model of one stride: its RMSE, its skill (1 - its RMSE over the best
     simple baseline's) and its calibrated 90% coverage, and their bootstrap ranges (lists,
@@ -184,7 +165,7 @@ def write_curves(curves: dict[str, dict], delta: int, pit: Path, reliability: Pa
 def main(params: Params, tracked: StageRun) -> None:
     torch.set_num_threads(params.train.loop.threads)
     maps = open_heightmaps(catalog.HEIGHTMAPS)
-    ensemble = frame_ensemble(maps.index)
+    ensemble = open_frame_ensemble(maps.index, catalog.CROP_ENSEMBLE, catalog.HEIGHT_HISTORY)
     rng = np.random.default_rng(params.evaluate.seed)
     results, figures, curves = {}, {}, {}
     baselines = [s.name for s in scorings(params) if not s.mc_dropout]

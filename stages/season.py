@@ -2,11 +2,11 @@
 of `season.seeds`. The simulated team monitors each season (`season.start` to `season.end`)
 day by day under each schedule of `season.schedules` (`pasture.monitoring.season`),
 forecasting with the trained `season.model` at `season.delta` (MC dropout, the spread
-calibrated by `evaluate`), measuring only what a schedule flies and kriging it in as the
-`plan` stage does (`plan.update`). Beside them: the hindsight oracle (the flight days that
-minimise the season's error given the truth, `pasture.monitoring.hindsight`) and every 7
-days' best phase in hindsight, so the gap between a fixed schedule and the oracle says what
-timing can buy.
+calibrated by `evaluate`), measuring only what a schedule flies and kriging it into the day's
+map (`season.kriging`); adaptive's growth trigger reads the crop ensemble's outlook. Beside
+them: the hindsight oracle (the flight days that minimise the season's error given the truth,
+`pasture.monitoring.hindsight`) and every 7 days' best phase in hindsight, so the gap between
+a fixed schedule and the oracle says what timing can buy.
 
 Measurements read the synthesised field with each robot's noise; adaptive's first
 `season.lidar_flights` flights of each season instead fly the simulated LiDAR over the true
@@ -56,7 +56,8 @@ def main(params: Params, tracked: StageRun) -> None:
     settings = params.season
     sources = SeasonSources(catalog.HEIGHTMAPS,
                             catalog.TRAINED_MODEL(model=settings.model, delta=settings.delta),
-                            catalog.EVALUATE_METRICS, catalog.PERCEPTION_METRICS)
+                            catalog.EVALUATE_METRICS, catalog.PERCEPTION_METRICS,
+                            catalog.CROP_ENSEMBLE, catalog.HEIGHT_HISTORY)
     started = time.perf_counter()
     with open_executor(params.runner, settings.workers) as executor:
         validation = _play(season_jobs(params, sources, "validation", CALIBRATION), executor,

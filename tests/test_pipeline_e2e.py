@@ -761,9 +761,9 @@ def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project
     project, env, home = project
     season = json.loads((project / "metrics/season.json").read_text())
     schedules = {"adaptive", "heuristic", "every_7_days", "oracle", "best_phase",
-                 # adaptive with every other set of triggers than its default (none)
+                 # adaptive with each trigger alone and all together (its default: none)
                  "adaptive_with_innovation", "adaptive_with_management",
-                 "adaptive_with_innovation_management"}
+                 "adaptive_with_growth", "adaptive_with_growth_innovation_management"}
     assert set(season) == schedules | {"by_year", "paired_vs_every_7_days", "seasons", "months",
                                        "years", "calibration"}
     assert season["seasons"] == 2 and season["years"] == [2019, 2020]    # two test years

@@ -25,7 +25,7 @@ from pasture.planning.problem import (
     Robots,
     check_plan,
 )
-from pasture.forecasting.assimilation import Measurements, krige_update
+from pasture.forecasting.assimilation import Kriging, Measurements, krige_update
 from pasture.planning.update import simulate_measurements
 
 
@@ -279,16 +279,19 @@ def test_kriging_pulls_the_forecast_to_a_measurement_and_leaves_far_cells_alone(
     std = np.full((3, 30, 30), 10.0)
     exact = Measurements(np.array([1]), np.array([5]), np.array([5]), np.array([130.0]),
                          np.array([0.0]))
-    corrected = krige_update(mean, std, exact, length_m=0.5, tau_days=1.0, cell_m=0.1)
+    corrected = krige_update(mean, std, exact, Kriging(0.5, 1.0), cell_m=0.1)
     assert corrected[1, 5, 5] == pytest.approx(130.0, abs=1e-3)
     assert corrected[1, 25, 25] == pytest.approx(100.0, abs=1e-4)  # 2.8 m away: exp(-16)
     assert 100.0 < corrected[2, 5, 5] < corrected[1, 5, 5]       # decays over days
     assert corrected[1, 6, 5] == pytest.approx(100 + 30 * np.exp(-0.01 / 0.5), rel=1e-6)
     noisy = Measurements(exact.day, exact.row, exact.col, exact.value_mm, np.array([10.0]))
-    halfway = krige_update(mean, std, noisy, length_m=0.5, tau_days=1.0, cell_m=0.1)
+    halfway = krige_update(mean, std, noisy, Kriging(0.5, 1.0), cell_m=0.1)
     assert halfway[1, 5, 5] == pytest.approx(115.0, abs=1e-3)    # equal prior and noise
     none = Measurements(*(np.zeros(0, dtype=int) for _ in range(3)), np.zeros(0), np.zeros(0))
-    np.testing.assert_array_equal(krige_update(mean, std, none, 0.5, 1.0, 0.1), mean)
+    np.testing.assert_array_equal(krige_update(mean, std, none, Kriging(0.5, 1.0), 0.1), mean)
+    level = krige_update(mean, std, exact, Kriging(0.5, 1.0, level_share=0.25), cell_m=0.1)
+    assert level[1, 5, 5] == pytest.approx(130.0, abs=1e-3)
+    assert level[1, 25, 25] == pytest.approx(100.0 + 0.25 * 30.0, abs=1e-4)  # the level alone
 
 
 def test_simulated_measurements_read_the_footprint_mean_with_robot_noise():

@@ -23,6 +23,7 @@ from pasture.monitoring.comparison import calibration_report, season_comparison,
 from pasture.monitoring.hindsight import hindsight_days, hindsight_errors
 from pasture.monitoring.season import (
     GivenDays,
+    GrowthOutlook,
     SeasonSetup,
     SeasonTrace,
     Variant,
@@ -34,7 +35,8 @@ from pasture.monitoring.season import (
 )
 from pasture.registry import get_objective
 from pasture.planning.problem import Plan, Robots
-from pasture.forecasting.assimilation import Measurements
+from pasture.forecasting.assimilation import Kriging, Measurements
+from pasture.forecasting.crop_ensemble import FrameEnsemble
 from pasture.planning.update import simulate_measurements
 
 
@@ -147,11 +149,11 @@ def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: i
     per_day = 4
     setup = SeasonSetup(days, per_day, days // 7, Robots(np.full(per_day, 1.0),
                                                          np.ones(per_day)),
-                        1.0, 3.0, 3.0, "intermittent_submodular",
+                        1.0, Kriging(3.0, 3.0, 0.9), "intermittent_submodular",
                         {"variance_reduction": get_objective("variance_reduction")(
                             footprint_m=2.0, tau_days=3.0, reference_mm=10.0,
                             emphasis_days=None)},
-                        level_share=0.9, forecast_lead=5, **settings)
+                        forecast_lead=5, **settings)
     rng = np.random.default_rng(seed)
 
     def measure(name: str, day: int, picks: Plan) -> Measurements:
@@ -165,7 +167,7 @@ def toy_season(names: list[str], days: int = 42, seed: int = 0, frames_beyond: i
                               lambda inputs, days: persistence(inputs, days)[0], days,
                               lattice_plan((rows, cols), per_day),
                               lambda day, picks: measure("oracle", day, picks),
-                              (3.0, 3.0, 1.0, 0.9), 1.0, max_gap=7)
+                              setup.kriging, setup.cell_m, 1.0, max_gap=7)
     given = {"oracle": Variant(GivenDays, frozenset(hindsight_days(errors, setup.total_days)))}
     return play_season(truth, calendar, span, stride, persistence, names, setup, measure, 1.0,
                        seed, given), setup, errors
@@ -313,6 +315,31 @@ def test_the_management_trigger_flies_the_day_after_each_cut():
                               management_days=frozenset({5}))
     assert paced["adaptive"].flown[0, 6] == 0 and triggered["adaptive"].flown[0, 6] > 0
     assert triggered["adaptive"].summary()["deployment_days"] == 42 // 7
+
+
+def test_the_growth_trigger_flies_when_the_ensemble_says_the_field_grew_enough():
+    """The ensemble forecasts 2 mm a day from every origin: with a 5 mm bound adaptive flies
+    every third day (6 mm since its last flight) until its 6 flights are spent; paced alone
+    it flies about weekly."""
+    days = 42
+    outlook = GrowthOutlook(np.tile(2.0 * np.arange(1, 11), (days + 1, 1)))
+    assert outlook.since(-1, 2) == 6.0 and outlook.since(4, 7) == 6.0
+    assert outlook.since(0, 10) == 20.0 and outlook.since(0, 11) == np.inf  # beyond 10 leads
+    grown, _ = toy_season(["adaptive"], triggers=frozenset({"growth"}), growth=outlook,
+                          growth_trigger_mm=5.0)
+    assert np.flatnonzero(grown["adaptive"].flown[0]).tolist() == [2, 5, 8, 11, 14, 17]
+    paced, _ = toy_season(["adaptive"], growth=outlook, growth_trigger_mm=5.0)
+    assert np.diff(np.flatnonzero(paced["adaptive"].flown[0])).min() >= 6
+    with pytest.raises(ValueError, match="growth trigger reads the crop ensemble"):
+        toy_season(["adaptive"], triggers=frozenset({"growth"}))
+
+
+def test_the_growth_outlook_is_the_ensembles_change_from_each_season_day():
+    mean = np.arange(12.0)[:, None] + np.array([1.0, 3.0])[None]     # frames x 2 leads
+    ensemble = FrameEnsemble(mean, np.ones_like(mean), np.arange(12.0) - 1.0)
+    outlook = GrowthOutlook.of(ensemble, first=5, days=4)
+    assert outlook.change_mm.shape == (5, 2)                 # the survey's last day and 4 more
+    np.testing.assert_array_equal(outlook.change_mm, np.tile([2.0, 4.0], (5, 1)))
 
 
 def test_a_surprising_flight_is_followed_up_the_next_day_once():

@@ -20,7 +20,7 @@ from pasture.planning.comparison import (
 from pasture.planning.objectives import PaperObjective
 from pasture.registry import POLICIES, Registry, UnknownMethodError, get_policy
 from pasture.planning.problem import Budget, Instance, Plan, Robots
-from pasture.forecasting.assimilation import Measurements, krige_update
+from pasture.forecasting.assimilation import Kriging, Measurements, krige_update
 from pasture.forecasting.interface import Assimilated, Forecast, Inputs
 from pasture.planning.trials import (
     Trial,
@@ -45,8 +45,8 @@ class Persistence:
 
     def assimilate(self, inputs: Inputs, horizon: Forecast, measurements: Measurements,
                    leads: int, seed: int) -> Assimilated:
-        corrected = krige_update(horizon.mean_mm, horizon.std_mm, measurements, 1.0, 3.0,
-                                 inputs.cell_m)
+        corrected = krige_update(horizon.mean_mm, horizon.std_mm, measurements,
+                                 Kriging(1.0, 3.0), inputs.cell_m)
         return Assimilated(corrected, np.repeat(corrected[-1:], leads, axis=0))
 
 

@@ -33,19 +33,20 @@ class Measurements:
 
 @dataclass(frozen=True)
 class Kriging:
-    """How far a measurement's correction reaches (`krige_update`)."""
+    """How far a measurement's correction reaches (`krige_update`): `level_share` of the
+    residual's variance is one level over the whole field (its spatial correlation
+    level_share + (1 - level_share) exp(-d^2 / 2 L^2)), so a forecast that is off everywhere by
+    the same amount is corrected everywhere, not only near the picks."""
 
     length_m: float
     tau_days: float
+    level_share: float = 0.0
 
 
 def krige_update(mean_mm: np.ndarray, std_mm: np.ndarray, measurements: Measurements,
-                 length_m: float, tau_days: float, cell_m: float,
-                 level_share: float = 0.0) -> np.ndarray:
-    """The forecast mean (T, M, N) corrected by the measurements (see the module docstring).
-    `level_share` of the residual's variance is one level over the whole field (its spatial
-    correlation level_share + (1 - level_share) exp(-d^2 / 2 L^2)): a forecast that is off
-    everywhere by the same amount is corrected everywhere, not only near the picks."""
+                 kriging: Kriging, cell_m: float) -> np.ndarray:
+    """The forecast mean (T, M, N) corrected by the measurements (see the module docstring)."""
+    length_m, tau_days, level_share = kriging.length_m, kriging.tau_days, kriging.level_share
     mean = np.asarray(mean_mm, np.float64)
     if len(measurements) == 0:
         return mean.copy()
@@ -70,3 +71,4 @@ def krige_update(mean_mm: np.ndarray, std_mm: np.ndarray, measurements: Measurem
                * (s * weights)[:, None])                                 # (n, T)
     correction = (to_cells @ per_day).T.reshape(days, rows, cols) * std
     return np.maximum(mean + correction, 0.0)
+

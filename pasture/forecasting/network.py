@@ -80,7 +80,7 @@ class NetworkForecaster:
             raise ValueError("assimilating needs the network's kriging settings and a "
                              "forecast with spread")
         corrected = krige_update(horizon.mean_mm, horizon.std_mm, measurements,
-                                 self.kriging.length_m, self.kriging.tau_days, inputs.cell_m)
+                                 self.kriging, inputs.cell_m)
         alpha = self.alpha
         water = (None if inputs.soil_water is None
                  else np.asarray(inputs.soil_water)[alpha:])

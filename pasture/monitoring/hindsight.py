@@ -18,7 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pasture.forecasting.assimilation import krige_update
+from pasture.forecasting.assimilation import Kriging, krige_update
 from pasture.monitoring.nowcast import BatchForecaster, Nowcast, Stride, daily_forecast
 from pasture.planning.problem import Plan
 
@@ -29,11 +29,11 @@ MeanForecaster = Callable[[np.ndarray, np.ndarray], np.ndarray]
 def hindsight_errors(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: Stride,
                      forecaster: BatchForecaster, mean_forecaster: MeanForecaster,
                      days: int, lattice: Plan, measure: Callable[[int, Plan], object],
-                     kriging: tuple[float, float, float, float], survey_std_mm: float,
+                     kriging: Kriging, cell_m: float, survey_std_mm: float,
                      max_gap: int) -> np.ndarray:
     """`errors[b, d]`, the mean squared nowcast error on season day d when the last flight was
     on day b - 1 (b = 0: none since the survey before the season), for d - (b - 1) <= `max_gap`
-    (NaN elsewhere). `kriging` is (length_m, tau_days, cell_m, level_share); `measure(day,
+    (NaN elsewhere). `kriging` takes each flight into the map; `measure(day,
     picks)` measures the lattice `lattice` (day 0) on a season day."""
     span = stride.delta * (stride.alpha - 1) + 1
     survey = np.asarray(truth_mm[first - span:first], np.float64)
@@ -59,9 +59,7 @@ def hindsight_errors(truth_mm: np.ndarray, calendar: np.ndarray, first: int, str
         frames_mean, frames_std = forecaster(reference.inputs(stride)[None], frame_days[None])
         mean, std = daily_forecast(reference.mean_mm[-1], reference.std_mm[-1], frames_mean[0],
                                    frames_std[0], stride.delta)
-        length_m, tau_days, cell_m, level_share = kriging
-        flown = krige_update(mean[:1], std[:1], measure(day, lattice), length_m, tau_days,
-                             cell_m, level_share)[0]
+        flown = krige_update(mean[:1], std[:1], measure(day, lattice), kriging, cell_m)[0]
         reference.append(flown[None], std[:1])
         reference.keep_last(span)
         errors[day + 1, day] = np.mean((flown - truth) ** 2)

@@ -4,7 +4,7 @@ deployment schedules (`get_schedule`) are compared on what the farmer would have
 Every schedule starts from the same surveyed days before the season (the forecaster's alpha
 inputs) and then, each day: the forecaster's prior for the day comes from that schedule's own
 nowcast so far; if the schedule flies, its picks are measured (`Measure`: the true field with
-robot noise, or a simulated LiDAR flight) and krige the day's map (`update.krige_update`);
+robot noise, or a simulated LiDAR flight) and krige the day's map (`assimilation.krige_update`);
 the day's nowcast and the forecast 7 days on are scored against the true field. The forecasts
 of all schedules run as one batch per day.
 
@@ -13,7 +13,8 @@ forecaster's lead profile read from the last measured day, not from yesterday's 
 
 Schedules: `adaptive` flies a periodic backbone paced to its budget and the flights its
 triggers call (`registry.TRIGGERS`: the day after a surprising flight, the day after a
-recorded cut), each day's picks from a deployment policy on the day's spread map; `heuristic`
+recorded cut, the day the crop ensemble's forecast growth since the last flight passes a
+bound), each day's picks from a deployment policy on the day's spread map; `heuristic`
 flies the paper's heuristic at the same total budget (days evenly over the season, lattice
 cells); `every_<n>_days` flies the lattice every n days, played in each of its n phases (which
 day of the first n it starts on) and scored as their mean, since a fixed schedule's start day
@@ -46,10 +47,35 @@ from pasture.planning.policies import evenly_spaced_days, lattice
 from pasture.planning.deployment import plan_deployment
 from pasture.registry import get_schedule
 from pasture.planning.problem import Budget, Plan, Robots
-from pasture.forecasting.assimilation import Measurements, krige_update
+from pasture.forecasting.assimilation import Kriging, Measurements, krige_update
+from pasture.forecasting.crop_ensemble import FrameEnsemble
 
 Measure = Callable[[str, int, Plan], Measurements]
 """(schedule, season day index, the day's picks with day 0) -> their measurements."""
+
+
+@dataclass(frozen=True)
+class GrowthOutlook:
+    """The crop ensemble's forecast change of the field-mean height from each day of the
+    season to the days after it, what the growth trigger reads: row b + 1 from season day b
+    (row 0: from the survey's last day), column k to k + 1 days later."""
+
+    change_mm: np.ndarray          # (season days + 1, the ensemble's leads)
+
+    @classmethod
+    def of(cls, ensemble: FrameEnsemble, first: int, days: int) -> GrowthOutlook:
+        """The outlook of a season of `days` days from frame `first` of the ensemble's frames
+        (the survey's last day is frame first - 1)."""
+        rows = slice(first - 1, first + days)
+        return cls(ensemble.mean_mm[rows] - ensemble.origin_mm[rows, None])
+
+    def since(self, last_flown: int, day: int) -> float:
+        """The change the ensemble forecast, on the last flight's day, to `day` (beyond its
+        leads: infinite, so a trigger on it calls)."""
+        lead = day - last_flown
+        if lead > self.change_mm.shape[1]:
+            return np.inf
+        return float(self.change_mm[last_flown + 1, lead - 1])
 
 
 @dataclass(frozen=True)
@@ -59,16 +85,16 @@ class SeasonSetup:
     total_days: int               # deployment days of the budgeted schedules
     robots: Robots
     cell_m: float
-    length_m: float               # kriging of the measurements (plan.update)
-    tau_days: float
+    kriging: Kriging              # of the measurements into the day's map (plan.update)
     policy: str                   # adaptive's deployment policy
     objectives: Mapping[str, Objective]   # by name: the policy plans with its own
-    level_share: float            # of the residual variance: one level over the field
     forecast_lead: int = 7
     spread_factor: float = 1.0    # the aged spread's calibration for decisions (the kriging
                                   # keeps the forecaster's: `spread_factor`)
     triggers: frozenset[str] = frozenset()   # adaptive's extra flights (`registry.TRIGGERS`)
     management_days: frozenset[int] = frozenset()   # season days of a cut or a grazing
+    growth: GrowthOutlook | None = None   # the crop ensemble's outlook (the growth trigger)
+    growth_trigger_mm: float = np.inf     # the growth since the last flight that calls one
 
     @property
     def innovation_bound(self) -> float:
@@ -174,8 +200,19 @@ class Adaptive(Schedule):
 
     def triggered(self, day: int) -> bool:
         """Whether one of its triggers calls a flight today (`registry.TRIGGERS`)."""
-        return self.surprised(day) or ("management" in self.active_triggers
-                                        and day - 1 in self.setup.management_days)
+        return (self.surprised(day) or self.grown(day)
+                or ("management" in self.active_triggers
+                    and day - 1 in self.setup.management_days))
+
+    def grown(self, day: int) -> bool:
+        """The crop ensemble forecast, on the last flight's day, that the field would have
+        grown by `growth_trigger_mm` by today (a flush, or rain after a drought)."""
+        if "growth" not in self.active_triggers:
+            return False
+        if self.setup.growth is None:
+            raise ValueError("the growth trigger reads the crop ensemble's outlook: the "
+                             "season's setup has none")
+        return self.setup.growth.since(self.last_flown, day) >= self.setup.growth_trigger_mm
 
     def surprised(self, day: int) -> bool:
         """Yesterday's flight passed its innovation bound, and was no follow-up itself (one
@@ -380,8 +417,7 @@ def play_season(truth_mm: np.ndarray, calendar: np.ndarray, first: int, stride: 
             if len(picks):
                 measured = measure(name, day, picks)
                 today_mean = krige_update(today_mean[None], today_std[None], measured,
-                                          setup.length_m, setup.tau_days, setup.cell_m,
-                                          setup.level_share)[0]
+                                          setup.kriging, setup.cell_m)[0]
                 terms[key][day] = innovation_terms(measured, mean[0], today_std)
                 schedule.observed(innovation(measured, mean[0],
                                              today_std * setup.spread_factor))
