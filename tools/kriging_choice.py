@@ -6,7 +6,9 @@ perfect-horizon ceiling (`pasture.planning.comparison.captured_share`). Run it a
 
     python tools/kriging_choice.py [--split validation] [--workers 2]
 
-It writes nothing; the setting with the best share on the validation years is the default.
+It writes nothing. The default is the best setting on the validation years, where one within
+0.01 of it without a field-level share is preferred (a difference inside the trials' interval,
+and one assumption fewer); docs/planning.md has the table.
 """
 
 from __future__ import annotations
