@@ -75,6 +75,53 @@ stages:
       - metrics/headline/growth.json:
           cache: false
 
+  validate_growth:
+    cmd: python -m stages.validate_growth
+    deps:
+      - ${validate_growth.experiments}
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/fanout.py
+      - adapters/growth_validation.py
+      - adapters/params.py
+      - adapters/pcse.py
+      - adapters/pcse_experiments.py
+      - adapters/runner.py
+      - adapters/settings/__init__.py
+      - adapters/settings/growth.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/experiments.py
+      - pasture/history/growth.py
+      - pasture/history/lingra.py
+      - pasture/history/lingra_parameters.py
+      - pasture/history/weather.py
+      - pasture/registry.py
+      - stages/__init__.py
+      - stages/validate_growth.py
+    params:
+      - validate_growth
+      - growth.lingra
+    outs:
+      - metrics/validation.json:     # not a dvc metric: `dvc metrics show` keeps to a screen
+          cache: false
+    plots:
+      - data/raw/grassland-fao/derived/simulated_vs_observed.csv:
+          cache: false
+          template: scatter
+          x: observed_t_ha
+          y: defaults_t_ha
+          title: "Accumulated biomass (t/ha): LINGRA with the project's defaults against the FAO experiments' measurements"
+          x_label: observed (t/ha)
+          y_label: simulated, defaults (t/ha)
+
   height:
     cmd: python -m stages.height
     deps:

@@ -44,6 +44,12 @@ growth:
                                   # sum([Soil].Water.MM)): weights the crop ensemble's members
       site: SimulationName
 
+validate_growth:                  # the growth model against measured growth (stage validate_growth)
+  experiments: data/raw/grassland-fao/fao-lowland-grassland-59-by-site.tar.xz  # pcse experiments
+  repair: swap                    # as weather.repair: these files' TMAX and TMIN are transposed
+  limit: null                     # the first n experiments (null: all 59)
+  workers: 2                      # experiment processes (runner: dask sends them to its cluster)
+
 height:
   relation: agpasture             # agpasture (APSIM HeightfromDM) | linear (needs height.linear)
   agpasture: {h_min_mm: 25.0, h_max_mm: 600.0, mass_for_max_kg_ha: 10000.0, exponent: 2.8}

@@ -38,6 +38,10 @@ YIELDS = Path("data/interim/yield.parquet")
 GROWTH_METRICS = Path("metrics/growth.json")
 GROWTH_HEADLINE = Path("metrics/headline/growth.json")
 
+VALIDATION_METRICS = Path("metrics/validation.json")
+#: beside the measurements it is derived from, under their licence (see its PROVENANCE.md)
+VALIDATION_SERIES = Path("data/raw/grassland-fao/derived/simulated_vs_observed.csv")
+
 HEIGHT_HISTORY = Path("data/processed/height.parquet")
 HEIGHT_BY_DAY_OF_YEAR = Path("data/processed/height_doy.parquet")
 HEIGHT_METRICS = Path("metrics/height.json")

@@ -117,6 +117,13 @@ class LingraParams(Section):
         return self
 
 
+class ValidateGrowthParams(Section):
+    experiments: str = Field(description="a folder or .tar.xz of pcse experiment files")
+    repair: Literal[WEATHER_REPAIRS]
+    limit: int | None = Field(ge=1, description="the first n experiments (null: all)")
+    workers: int = Field(ge=1, description="experiment processes (1: in the stage's own)")
+
+
 class ApsimColumns(Section):
     date: str
     green_dm_kg_ha: str
@@ -733,6 +740,7 @@ class TrackingParams(Section):
 class Params(Section):
     weather: WeatherParams
     growth: GrowthParams
+    validate_growth: ValidateGrowthParams
     height: HeightParams
     crop_ensemble: CropEnsembleParams
     synthesize: SynthesizeParams

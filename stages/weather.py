@@ -23,8 +23,8 @@ def site_facts(path: Path, item: MetData) -> dict[str, object]:
         "filled_days": climate.filled_days, "estimated": list(climate.estimated),
         "absent": [name for name in UNITS if name not in item.table.columns],
         "ignored_columns": list(climate.ignored_columns),
-        "repaired_days": len(climate.repaired),
-        "repaired": [asdict(day) for day in climate.repaired],
+        "repaired_days": int(item.table["repaired"].sum()),
+        "repaired": [asdict(run) for run in climate.repaired],
     }
 
 
@@ -42,14 +42,9 @@ def main(params: Params) -> None:
             raise InputError(str(path), f"not a UTF-8 text file (byte {exc.start})") from None
         parsed.append(parse_met(text, source=str(path), site=path.stem,
                                 gap_fill=config.gap_fill, max_gap_days=config.max_gap_days,
-                                repair=config.repair))
+                                repair=config.repair,
+                                years=(config.first_year, config.last_year)))
     table = combine_sites(parsed)
-    if config.first_year is not None:
-        table = table[table["year"] >= config.first_year]
-    if config.last_year is not None:
-        table = table[table["year"] <= config.last_year]
-    if table.empty:
-        raise InputError("params.yaml", f"weather.first_year/last_year leave no days in {folder}")
     sites = {item.climate.site: site_facts(path, item) for path, item in zip(files, parsed)}
     units = {name: UNITS[name][0] for name in UNITS if name in table.columns}
     units["date"] = "day"

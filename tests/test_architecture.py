@@ -236,7 +236,7 @@ def _chosen_by_params() -> set[str]:
 
     params = load_params(REPO_ROOT / catalog.PARAMS_FILE)
     return {params.weather.input_dir, params.perceive.input_dir,
-            str(Path(params.growth.apsim.path).parent)}
+            str(Path(params.growth.apsim.path).parent), params.validate_growth.experiments}
 
 
 def catalog_mismatches(named: set[str], declared: set[str], chosen: set[str],
@@ -336,7 +336,7 @@ def test_torch_free_stages_start_without_importing_torch():
 #: One module of each domain sub-package and the stages that run it: after an edit of it,
 #: exactly these report it as a changed dep in `dvc status`.
 EDITED_MODULES: dict[str, set[str]] = {
-    "pasture/history/lingra.py": {"growth"},
+    "pasture/history/lingra.py": {"growth", "validate_growth"},
     "pasture/synthesis/gmm.py": {"synthesize"},
     "pasture/prediction/convlstm.py": {"train", "evaluate", "perceive", "plan", "gp", "season"},
     "pasture/forecasting/network.py": {"evaluate", "perceive", "plan", "gp", "season"},

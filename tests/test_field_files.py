@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from adapters import catalog
@@ -272,6 +273,9 @@ def bad_met(name: str) -> str:
         "inverted.met": lambda lines: lines[:first_row] + [
             "2020   1   29.9   4.9  26.5   0.0   7.1  10.7 400020"] + lines[first_row + 1:],
         "repeated.met": lambda lines: lines[:first_row + 1] + lines[first_row:],
+        # the column names in the other order, as the FAO grassland files have them
+        "transposed.met": lambda lines: [line.replace("maxt   mint", "mint   maxt")
+                                         for line in lines],
         "short-row.met": lambda lines: lines[:first_row] + ["2020 1 29.9"]
                                         + lines[first_row + 1:],
         "no-rain.met": lambda lines: [line.replace(" rain", " rian") for line in lines],
@@ -283,6 +287,8 @@ BAD_MET = {
     "fahrenheit.met": "column 'maxt': unit (oF) is not degC or one of its spellings",
     "inverted.met": "1 day-level defects: line 24 (2020-01-01): mint 26.5 > maxt 4.9",
     "repeated.met": "1 day-level defects: line 25 (2020-01-01): date 2020-01-01 repeats",
+    "transposed.met": "maxt is below mint on 100 of 100 days: the maxt and mint columns look "
+                      "swapped; set weather.repair: swap",
     "short-row.met": "expected 9 values (year day radn maxt mint rain evap vp code), got 3",
     "no-rain.met": "missing required columns ['rain']",
     "binary.met": "not a UTF-8 text file",
@@ -303,6 +309,24 @@ def test_bad_weather_files_end_the_stage_with_one_line(field_project, capsys, na
     assert err.count("\n") == 1 and not (field_project / catalog.WEATHER).exists()
 
 
+def test_fill_refuses_transposed_columns_rather_than_inventing_temperatures(field_project,
+                                                                              capsys):
+    folder = field_project / "transposed"
+    folder.mkdir()
+    (folder / "transposed.met").write_text(bad_met("transposed.met"))
+    set_params(field_project, weather={"input_dir": "transposed", "repair": "fill"})
+    code, err = run_stage(weather, capsys)
+    assert code == 2 and BAD_MET["transposed.met"] in err and err.count("\n") == 1, err
+    set_params(field_project, weather={"input_dir": "transposed", "repair": "swap"})
+    assert run_stage(weather, capsys)[0] == 0
+    table = pd.read_parquet(field_project / catalog.WEATHER)
+    assert (table["maxt"] > table["mint"]).all() and table["repaired"].all()
+    metrics = json.loads((field_project / catalog.WEATHER_METRICS).read_text())
+    assert metrics["per_site"]["transposed"]["repaired"] == [
+        {"action": "swapped", "days": 100, "first": "2020-01-01", "last": "2020-04-09",
+         "line": 24, "problem": "mint > maxt"}]
+
+
 def test_repair_lets_a_defective_file_through_and_lists_the_days(field_project, capsys):
     folder = field_project / "repairable"
     folder.mkdir()
@@ -312,8 +336,8 @@ def test_repair_lets_a_defective_file_through_and_lists_the_days(field_project, 
     metrics = json.loads((field_project / catalog.WEATHER_METRICS).read_text())
     assert metrics["repaired_days"] == 1
     assert metrics["per_site"]["inverted"]["repaired"] == [
-        {"action": "swapped", "date": "2020-01-01", "line": 24,
-         "problem": "mint 26.5 > maxt 4.9"}]
+        {"action": "swapped", "days": 1, "first": "2020-01-01", "last": "2020-01-01",
+         "line": 24, "problem": "mint > maxt"}]
 
 
 # --- APSIM outputs through the `growth` stage ---------------------------------------------------

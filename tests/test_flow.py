@@ -46,8 +46,9 @@ def test_stage_graph_comes_from_dvc():
     assert dependencies["weather"] == []
     assert dependencies["crop_ensemble"] == ["growth", "height", "weather"]
     assert "crop_ensemble" in dependencies["evaluate"]
-    assert execution_order(dependencies)[:5] == ["weather", "growth", "height", "crop_ensemble",
-                                                 "synthesize"]
+    assert dependencies["validate_growth"] == []          # reads only its experiment files
+    order = [name for name in execution_order(dependencies) if name != "validate_growth"]
+    assert order[:5] == ["weather", "growth", "height", "crop_ensemble", "synthesize"]
 
 
 def test_execution_order_rejects_cycles():

@@ -248,3 +248,11 @@ def test_lingra_refuses_incomplete_years(iowa_weather):
     weather = iowa_weather[(iowa_weather["year"] == 2009) & (iowa_weather["doy"] > 59)]
     with pytest.raises(ValueError, match=r"incomplete \(days present\): \{2009: 306\}"):
         simulate_site(weather.reset_index(drop=True), "iowa", 42.0, -93.0, lingra_setup())
+
+
+def test_pcse_refusals_become_one_line_reasons(iowa_weather):
+    weather = iowa_weather[iowa_weather["year"] == 2009].reset_index(drop=True)
+    weather.loc[40, "mint"] = -75.0                    # pcse's range check: TMIN in [-50, 60]
+    with pytest.raises(ValueError, match=r"site 'iowa': LINGRA refused the run: the weather of "
+                       r"2009-02-10: Value \(-75.0\) for meteo variable 'TMIN' outside"):
+        simulate_site(weather, "iowa", 42.0, -93.0, lingra_setup())

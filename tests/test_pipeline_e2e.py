@@ -48,6 +48,7 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     home.mkdir()
     params = yaml.safe_load((project / "params.yaml").read_text())
     params["weather"].update(first_year=2016, last_year=2020)
+    params["validate_growth"].update(limit=2)
     params["height"]["split"].update(validation_years=1, test_years=2)   # 2 training years
     params["synthesize"]["grid"].update(rows=24, cols=20, extent_x_m=12.0)   # square 0.5 m cells
     params["sequences"].update(alpha=3, deltas=[1, 2])
@@ -99,7 +100,7 @@ def test_repro_runs_the_whole_dag_hermetically(project):
                *(p for p in (project / "metrics/headline").glob("*.json")
                  if "-delta" not in p.name),
                *(project / "data/models").rglob("model.json")]
-    assert len(tracked) == 11 + 4 + (10 + 4) + 4
+    assert len(tracked) == 12 + 4 + (10 + 4) + 4
     for path in tracked:
         assert "second" not in path.read_text(), path
     for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet",

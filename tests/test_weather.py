@@ -28,9 +28,9 @@ def days(year: int, first: int, last: int) -> list[str]:
 
 
 def parse(text: str, source: str = "s.met", site: str = "s", *, gap_fill: str = "none",
-          max_gap_days: int = 0, repair: str = "refuse"):
+          max_gap_days: int = 0, repair: str = "refuse", years=(None, None)):
     return parse_met(text, source, site, gap_fill=gap_fill, max_gap_days=max_gap_days,
-                     repair=repair)
+                     repair=repair, years=years)
 
 
 def test_real_iowa_file(iowa_weather, iowa_met_text):
@@ -188,10 +188,64 @@ def test_repairs_are_listed_and_the_bad_day_mended(repair):
     else:                                                  # interpolated from days 1 and 3
         assert (table.loc[1, "mint"], table.loc[1, "maxt"]) == (5.0, 20.0)
     assert table.loc[2, "radn"] == pytest.approx(10.0)
-    listed = [(r.date, r.line, r.action) for r in parsed.climate.repaired]
-    assert listed == [("2001-01-02", 10, "swapped" if repair == "swap" else "interpolated"),
-                      ("2001-01-03", 11, "interpolated"),
-                      ("2001-01-03", 12, "dropped (the first row of the date is kept)")]
+    listed = [(r.first, r.last, r.days, r.line, r.problem, r.action)
+              for r in parsed.climate.repaired]
+    assert listed == [
+        ("2001-01-02", "2001-01-02", 1, 10, "mint > maxt",
+         "swapped" if repair == "swap" else "interpolated"),
+        ("2001-01-03", "2001-01-03", 1, 11, "radn < 0", "interpolated"),
+        ("2001-01-03", "2001-01-03", 1, 12, "date repeats",
+         "dropped (the first row of the date is kept)")]
+
+
+def test_consecutive_repairs_are_listed_as_runs():
+    rows = [f"2001 {d} {-1 if d in (2, 3, 4, 7) else 10} 20 5 1 8" for d in range(1, 9)]
+    parsed = parse(met(rows), repair="fill")
+    runs = [(r.first, r.last, r.days, r.line) for r in parsed.climate.repaired]
+    assert runs == [("2001-01-02", "2001-01-04", 3, 10), ("2001-01-07", "2001-01-07", 1, 15)]
+    assert parsed.table["repaired"].sum() == 4
+    assert parsed.table["radn"].tolist() == pytest.approx([10.0] * 8)
+
+
+def _transposed(first_year: int, years: int) -> list[str]:
+    dates = [date for date in np.arange(f"{first_year}-01-01", f"{first_year + years}-01-01",
+                                        dtype="datetime64[D]")]
+    return [f"{str(date)[:4]} {(date - date.astype('datetime64[Y]')).astype(int) + 1} 10 "
+            f"{3 + day % 5} {12 + day % 7} 1 8" for day, date in enumerate(dates)]
+
+
+@pytest.mark.parametrize("repair", ["refuse", "fill"])
+def test_transposed_temperature_columns_are_named_as_such(repair):
+    with pytest.raises(InputError, match=r"s.met:9: maxt is below mint on 730 of 730 days: the "
+                       r"maxt and mint columns look swapped; set weather.repair: swap"):
+        parse(met(_transposed(2001, 2)), repair=repair)
+
+
+def test_swap_repairs_a_transposed_file_as_one_run():
+    parsed = parse(met(_transposed(2001, 2)), repair="swap")
+    table = parsed.table
+    assert (table["maxt"] > table["mint"]).all() and table["repaired"].all()
+    assert table["maxt"].iloc[0] == 12.0 and table["mint"].iloc[0] == 3.0
+    assert [(r.first, r.last, r.days) for r in parsed.climate.repaired] == [
+        ("2001-01-01", "2002-12-31", 730)]
+
+
+def test_fill_refuses_a_column_with_nothing_to_interpolate_from():
+    rows = [f"2001 {d} -1 20 5 1 8" for d in range(1, 4)]
+    with pytest.raises(InputError, match=r"column 'radn': every day is defective, so "
+                       r"weather.repair: fill has nothing to interpolate from"):
+        parse(met(rows), repair="fill")
+
+
+def test_year_limits_apply_before_the_checks():
+    rows = ["2000 1 10 5 20 1 8", "2000 2 abc 20 5 1 8"] + days(2001, 1, 3)
+    table = parse(met(rows), years=(2001, None)).table
+    assert table["year"].unique().tolist() == [2001] and len(table) == 3
+    with pytest.raises(InputError, match=r"s.met: no data rows in the years 2003-2004"):
+        parse(met(rows), years=(2003, 2004))
+    header = "latitude = 1\ndate radn maxt mint rain\n() (MJ/m2) (oC) (oC) (mm)\n"
+    dated = ["2000-12-31 10 5 20 0", "2001-01-01 10 20 5 0"]
+    assert parse(header + "\n".join(dated), years=(2001, 2001)).table["doy"].tolist() == [1]
 
 
 def test_fill_interpolates_both_temperatures_of_an_inverted_day():
@@ -204,7 +258,7 @@ def test_fill_interpolates_both_temperatures_of_an_inverted_day():
 
 
 def test_many_defects_are_counted():
-    rows = [f"2001 {d} 10 5 20 0 8" for d in range(1, 9)]
+    rows = [f"2001 {d} 10 20 5 -1 8" for d in range(1, 9)]
     with pytest.raises(InputError, match=r"8 day-level defects: .* and 3 more"):
         parse(met(rows))
 

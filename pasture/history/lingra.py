@@ -66,6 +66,7 @@ class LingraSetup:
 def _weather_provider(weather: pd.DataFrame, setup: LingraSetup, latitude: float,
                       longitude: float):
     from pcse.base import WeatherDataContainer, WeatherDataProvider
+    from pcse.exceptions import PCSEError
     from pcse.util import reference_ET
 
     class TableWeather(WeatherDataProvider):
@@ -87,10 +88,14 @@ def _weather_provider(weather: pd.DataFrame, setup: LingraSetup, latitude: float
                     "IRRAD": radn * 1e6, "TMIN": mint, "TMAX": maxt, "VAP": vp,
                     "RAIN": rain / 10.0, "WIND": float(wind_m_s),
                 }
-                e0, es0, et0 = reference_ET(ANGSTA=self.angstA, ANGSTB=self.angstB,
-                                            ETMODEL="PM", **values)
-                values.update(E0=e0 / 10.0, ES0=es0 / 10.0, ET0=et0 / 10.0)
-                self._store_WeatherDataContainer(WeatherDataContainer(**values), day)
+                try:
+                    e0, es0, et0 = reference_ET(ANGSTA=self.angstA, ANGSTB=self.angstB,
+                                                ETMODEL="PM", **values)
+                    values.update(E0=e0 / 10.0, ES0=es0 / 10.0, ET0=et0 / 10.0)
+                    container = WeatherDataContainer(**values)
+                except (PCSEError, ValueError) as exc:
+                    raise PCSEError(f"the weather of {day}: {exc}") from None
+                self._store_WeatherDataContainer(container, day)
 
     return TableWeather()
 
@@ -138,6 +143,7 @@ def simulate_site(
     """Daily yield table (`YIELD_COLUMNS`) of one site from its weather (whole calendar years)."""
     from pcse import models
     from pcse.base import ParameterProvider
+    from pcse.exceptions import PCSEError
 
     days_per_year = weather.groupby("year")["date"].count()
     incomplete = {int(year): int(count) for year, count in days_per_year.items()
@@ -150,18 +156,21 @@ def simulate_site(
     full_years = [int(year) for year in days_per_year.index]
     crop, soil, site_values = setup.parameters()
     engine_class = getattr(models, MODEL_CLASSES[setup.production_level])
-    engine = engine_class(
-        ParameterProvider(cropdata=crop, soildata=soil, sitedata=site_values),
-        _weather_provider(weather, setup, latitude, longitude),
-        _agromanagement(full_years, setup),
-    )
-    for year in full_years:
-        end = dt.date(year, 12, 31)
-        while engine.day < end and not engine.flag_terminate:
-            engine.run(days=min(30, (end - engine.day).days))
-        if on_year is not None:
-            on_year(year)
-    engine.run_till_terminate()
+    try:
+        engine = engine_class(
+            ParameterProvider(cropdata=crop, soildata=soil, sitedata=site_values),
+            _weather_provider(weather, setup, latitude, longitude),
+            _agromanagement(full_years, setup),
+        )
+        for year in full_years:
+            end = dt.date(year, 12, 31)
+            while engine.day < end and not engine.flag_terminate:
+                engine.run(days=min(30, (end - engine.day).days))
+            if on_year is not None:
+                on_year(year)
+        engine.run_till_terminate()
+    except PCSEError as exc:       # pcse's own checks: a reason, not a traceback
+        raise ValueError(f"site {site!r}: LINGRA refused the run: {exc}") from None
     output = pd.DataFrame(engine.get_output())
     return _yield_table(output, site)
 

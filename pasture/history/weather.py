@@ -59,10 +59,13 @@ def saturated_vapour_pressure_hpa(temperature_c: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Repaired:
-    """One repaired day: where it was, what was wrong and what was done."""
+    """One run of consecutive rows with the same defect: where it was, what was wrong and what
+    was done. A run, not a day: a file with transposed columns has thousands of days."""
 
-    date: str
-    line: int
+    first: str                          # ISO dates of the run's first and last row
+    last: str
+    days: int
+    line: int                           # the first row's line
     problem: str
     action: str
 
@@ -172,7 +175,7 @@ def _check_columns(layout: _Layout, source: str) -> None:
 
 
 def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_days: int,
-              repair: Repair) -> MetData:
+              repair: Repair, years: tuple[int | None, int | None] = (None, None)) -> MetData:
     """Parse and validate the text of one `.met` file.
 
     Raises `InputError` naming `source`, the line and the problem for missing required columns,
@@ -180,7 +183,9 @@ def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_d
     filled), and day-level defects unless `repair` allows them. Gaps of at most `max_gap_days`
     are filled by linear interpolation when `gap_fill == "linear"` (column `filled`); repaired
     days are flagged in `repaired` and listed in the climate. An absent `vp` is estimated from
-    the daily minimum temperature (`saturated_vapour_pressure_hpa`).
+    the daily minimum temperature (`saturated_vapour_pressure_hpa`). `years` (first, last,
+    either open) limits the file before its values are checked: rows of other years (by their
+    `year` cell, or their date) are skipped, so defects there refuse nothing.
     """
     lines = text.splitlines()
     layout = _layout(lines, source)
@@ -191,6 +196,7 @@ def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_d
     used = [n for n in used if not (by_date and n in ("year", "day"))]
     positions = [columns.index(n) for n in used]
     date_position = columns.index("date") if by_date else None
+    year_position = None if by_date else columns.index("year")
     rows: list[list[float]] = []
     dates_text: list[str] = []
     row_lines: list[int] = []
@@ -209,6 +215,8 @@ def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_d
         if len(tokens) != len(columns):
             raise InputError(source, f"expected {len(columns)} values ({' '.join(columns)}), "
                              f"got {len(tokens)}", number)
+        if year_position is not None and not _in_years(tokens[year_position], years):
+            continue
         for name, at in zip(used, positions, strict=True):
             if not _is_number(tokens[at]):
                 raise InputError(source, f"column '{name}': expected a finite number, got "
@@ -218,20 +226,29 @@ def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_d
             dates_text.append(tokens[date_position])
         row_lines.append(number)
     if not rows:
-        raise InputError(source, "no data rows")
+        raise InputError(source, "no data rows" if years == (None, None) else
+                         f"no data rows in the years {_span(years)} (weather.first_year, "
+                         "last_year)")
 
     frame = pd.DataFrame(np.asarray(rows), columns=used)
     lines_array = np.asarray(row_lines)
     frame["date"] = (_dates(frame, lines_array, source) if date_position is None
                      else _parse_date_column(dates_text, lines_array, source))
     frame["line"] = lines_array
+    if by_date:
+        first, last = years
+        kept = frame["date"].dt.year.between(-math.inf if first is None else first,
+                                             math.inf if last is None else last).to_numpy()
+        if not kept.any():
+            raise InputError(source, f"no data rows in the years {_span(years)} "
+                             "(weather.first_year, last_year)")
+        frame = frame[kept].reset_index(drop=True)
     estimated = ()
     if "vp" not in frame:
         frame["vp"] = saturated_vapour_pressure_hpa(frame["mint"].to_numpy())
         estimated = ("vp",)
-    frame, repaired = _repair_days(frame, source, repair)
-    frame = _check_sequence(frame, source, gap_fill, max_gap_days)
-    table = _tidy(frame, site)
+    table, repaired = checked_days(frame, source, site, gap_fill=gap_fill,
+                                   max_gap_days=max_gap_days, repair=repair)
     climate = SiteClimate(
         site=site,
         latitude=_header_float(layout.header, "latitude", source),
@@ -245,6 +262,21 @@ def parse_met(text: str, source: str, site: str, *, gap_fill: GapFill, max_gap_d
         repaired=tuple(repaired),
     )
     return MetData(table=table, climate=climate)
+
+
+def _in_years(token: str, years: tuple[int | None, int | None]) -> bool:
+    """Whether a row's year cell lies within the limits; a cell that is not a number is kept,
+    so that the row is refused by the value checks."""
+    first, last = years
+    if first is None and last is None or not _is_number(token):
+        return True
+    year = float(token)
+    return (first is None or year >= first) and (last is None or year <= last)
+
+
+def _span(years: tuple[int | None, int | None]) -> str:
+    first, last = years
+    return f"{first if first is not None else '...'}-{last if last is not None else '...'}"
 
 
 def _header_float(header: dict[str, str], name: str, source: str,
@@ -294,52 +326,99 @@ def _parse_date_column(texts: list[str], lines: np.ndarray, source: str) -> pd.S
                      f"{', '.join(DATE_FORMATS)}", int(lines[at]))
 
 
-def _repair_days(frame: pd.DataFrame, source: str,
-                 repair: Repair) -> tuple[pd.DataFrame, list[Repaired]]:
-    """Find day-level defects; refuse them, or repair them as `repair` says."""
-    defects: list[tuple[int, str, str]] = []            # (row, problem, action)
-    frame = frame.copy()
-    inverted = np.flatnonzero((frame["mint"] > frame["maxt"]).to_numpy())
-    for at in inverted:
-        problem = f"mint {frame['mint'].iloc[at]} > maxt {frame['maxt'].iloc[at]}"
-        defects.append((int(at), problem, "swapped" if repair == "swap" else "interpolated"))
-    for name in NON_NEGATIVE:
-        if name in frame:
-            for at in np.flatnonzero((frame[name] < 0).to_numpy()):
-                defects.append((int(at), f"{name} {frame[name].iloc[at]} is negative",
-                                "interpolated"))
-    steps = frame["date"].diff().dt.days.to_numpy()
-    for at in np.flatnonzero(steps == 0):
-        defects.append((int(at), f"date {frame['date'].iloc[at].date()} repeats",
-                        "dropped (the first row of the date is kept)"))
-    if not defects:
+SWAPPED_SHARE = 0.5
+"""More than this share of days with mint > maxt: the two columns are transposed, not noisy."""
+
+
+def _defects(frame: pd.DataFrame, repair: Repair) -> list[tuple[str, str, np.ndarray]]:
+    """Each kind of day-level defect: (problem, action, boolean mask over the rows)."""
+    kinds = [("mint > maxt", "swapped" if repair == "swap" else "interpolated",
+              (frame["mint"] > frame["maxt"]).to_numpy())]
+    kinds += [(f"{name} < 0", "interpolated", (frame[name] < 0).to_numpy())
+              for name in NON_NEGATIVE if name in frame]
+    kinds.append(("date repeats", "dropped (the first row of the date is kept)",
+                  (frame["date"].diff().dt.days == 0).to_numpy()))
+    return [(problem, action, mask) for problem, action, mask in kinds if mask.any()]
+
+
+def _runs(frame: pd.DataFrame, problem: str, action: str, mask: np.ndarray) -> list[Repaired]:
+    rows = np.flatnonzero(mask)
+    breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+    dates, lines = frame["date"].dt.date, frame["line"]
+    return [Repaired(str(dates.iloc[run[0]]), str(dates.iloc[run[-1]]), int(run.size),
+                     int(lines.iloc[run[0]]), problem, action)
+            for run in np.split(rows, breaks)]
+
+
+def _describe(frame: pd.DataFrame, row: int, problem: str) -> str:
+    """One defective day as a refusal lists it, with its values."""
+    name = problem.split()[0]
+    if name == "mint":
+        detail = f"mint {frame['mint'].iloc[row]} > maxt {frame['maxt'].iloc[row]}"
+    elif name == "date":
+        detail = f"date {frame['date'].iloc[row].date()} repeats"
+    else:
+        detail = f"{name} {frame[name].iloc[row]} is negative"
+    return f"line {int(frame['line'].iloc[row])} ({frame['date'].iloc[row].date()}): {detail}"
+
+
+def checked_days(frame: pd.DataFrame, source: str, site: str, *, gap_fill: GapFill,
+                 max_gap_days: int, repair: Repair, setting: str = "weather.repair",
+                 ) -> tuple[pd.DataFrame, list[Repaired]]:
+    """The day-level checks and repairs of any reader's daily weather (columns `date`, `line`,
+    the file's line of each row, and `UNITS` names), then the daily sequence: the weather
+    table of one site and its repaired runs. `setting` is what a refusal tells the user to set
+    (each reader has its own params section)."""
+    frame, repaired = _repair_days(frame, source, repair, setting)
+    frame = _check_sequence(frame, source, gap_fill, max_gap_days)
+    return _tidy(frame, site), repaired
+
+
+def _repair_days(frame: pd.DataFrame, source: str, repair: Repair,
+                 setting: str) -> tuple[pd.DataFrame, list[Repaired]]:
+    """Find day-level defects; refuse them, or repair them as `repair` says (vectorised: a
+    whole file of transposed temperatures is one swap)."""
+    kinds = _defects(frame, repair)
+    if not kinds:
         return frame.assign(repaired=False), []
-    defects.sort()
+    inverted = next((mask for problem, _, mask in kinds if problem == "mint > maxt"), None)
+    if inverted is not None and inverted.mean() > SWAPPED_SHARE and repair != "swap":
+        raise InputError(source, f"maxt is below mint on {int(inverted.sum())} of {len(frame)} "
+                         f"days: the maxt and mint columns look swapped; set {setting}: swap "
+                         "to swap them (the swapped days are listed in the outputs)",
+                         int(frame["line"].iloc[int(np.argmax(inverted))]))
     if repair == "refuse":
-        first = defects[0][0]
-        listed = "; ".join(f"line {int(frame['line'].iloc[r])} ({frame['date'].iloc[r].date()}): "
-                           f"{problem}" for r, problem, _ in defects[:5])
-        more = f" and {len(defects) - 5} more" if len(defects) > 5 else ""
-        raise InputError(source, f"{len(defects)} day-level defects: {listed}{more}; set "
-                         "weather.repair (fill or swap) to repair them, each listed in the "
-                         "outputs", int(frame["line"].iloc[first]))
+        rows = sorted((int(row), problem) for problem, _, mask in kinds
+                      for row in np.flatnonzero(mask))
+        listed = "; ".join(_describe(frame, row, problem) for row, problem in rows[:5])
+        more = f" and {len(rows) - 5} more" if len(rows) > 5 else ""
+        raise InputError(source, f"{len(rows)} day-level defects: {listed}{more}; set "
+                         f"{setting} (fill or swap) to repair them, each listed in the "
+                         "outputs", int(frame["line"].iloc[rows[0][0]]))
+    frame = frame.copy()
     repaired = np.zeros(len(frame), dtype=bool)
     drop = np.zeros(len(frame), dtype=bool)
-    for at, problem, action in defects:
-        repaired[at] = True
-        if action.startswith("dropped"):
-            drop[at] = True
-        elif action == "swapped" and problem.startswith("mint"):
-            low, high = frame.loc[at, "maxt"], frame.loc[at, "mint"]
-            frame.loc[at, ["mint", "maxt"]] = [low, high]
-        elif problem.startswith("mint"):
-            frame.loc[at, ["mint", "maxt"]] = np.nan
+    for problem, action, mask in kinds:
+        repaired |= mask
+        name = problem.split()[0]
+        if name == "date":
+            drop |= mask
+        elif action == "swapped":
+            low, high = frame["maxt"].to_numpy().copy(), frame["mint"].to_numpy().copy()
+            frame.loc[mask, "mint"], frame.loc[mask, "maxt"] = low[mask], high[mask]
+        elif name == "mint":
+            frame.loc[mask, ["mint", "maxt"]] = np.nan
         else:
-            frame.loc[at, problem.split()[0]] = np.nan
-    records = [Repaired(str(frame["date"].iloc[r].date()), int(frame["line"].iloc[r]), problem,
-                        action) for r, problem, action in defects]
+            frame.loc[mask, name] = np.nan
+    records = sorted((run for problem, action, mask in kinds
+                      for run in _runs(frame, problem, action, mask)),
+                     key=lambda run: (run.line, run.problem))
     frame = frame.assign(repaired=repaired)[~drop].reset_index(drop=True)
     measured = [n for n in frame.columns if n in UNITS]
+    empty = [name for name in measured if frame[name].isna().all()]
+    if empty:
+        raise InputError(source, f"column '{empty[0]}': every day is defective, so "
+                         f"{setting}: fill has nothing to interpolate from; correct the file")
     indexed = frame.set_index("date")
     frame[measured] = (indexed[measured].interpolate(method="time", limit_direction="both")
                        .to_numpy())
