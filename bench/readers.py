@@ -19,15 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from adapters.pointclouds import BoundedReader, read_cloud, write_cloud
-
-
-def best_of(repeats: int, work) -> float:
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - started)
-    return min(times)
+from timing import best_of
 
 
 def main() -> None:

@@ -12,21 +12,12 @@ from __future__ import annotations
 
 import argparse
 import re
-import time
 from pathlib import Path
 
 from pasture.history.weather import parse_met
+from timing import best_of
 
 WEATHER_FILE = Path("data/raw/weather/central-iowa.met")
-
-
-def best_of(repeats: int, work) -> float:
-    times = []
-    for _ in range(repeats):
-        started = time.perf_counter()
-        work()
-        times.append(time.perf_counter() - started)
-    return min(times)
 
 
 def main() -> None:
