@@ -43,14 +43,17 @@ stages:
     deps:
       - data/interim/weather.parquet
       - data/raw/apsim
+      - data/raw/management
       - adapters/__init__.py
       - adapters/apsim.py
       - adapters/catalog.py
       - adapters/environment.py
+      - adapters/management.py
       - adapters/params.py
       - adapters/pcse.py
       - adapters/settings/__init__.py
       - adapters/settings/growth.py
+      - adapters/settings/height.py
       - adapters/stage.py
       - adapters/tables.py
       - adapters/tracking.py
@@ -60,13 +63,16 @@ stages:
       - pasture/grid.py
       - pasture/history/__init__.py
       - pasture/history/growth.py
+      - pasture/history/height.py
       - pasture/history/lingra.py
       - pasture/history/lingra_parameters.py
+      - pasture/history/management.py
       - pasture/registry.py
       - stages/__init__.py
       - stages/growth.py
     params:
       - growth
+      - height
     outs:
       - metrics/growth.json:
           cache: false
@@ -98,11 +104,14 @@ stages:
       - pasture/gp/__init__.py
       - pasture/grid.py
       - pasture/history/__init__.py
+      - pasture/history/calibration.py
       - pasture/history/experiments.py
       - pasture/history/growth.py
       - pasture/history/lingra.py
       - pasture/history/lingra_parameters.py
+      - pasture/history/management.py
       - pasture/history/weather.py
+      - pasture/intervals.py
       - pasture/registry.py
       - stages/__init__.py
       - stages/validate_growth.py
@@ -143,6 +152,7 @@ stages:
       - pasture/history/__init__.py
       - pasture/history/height.py
       - pasture/history/lingra_parameters.py
+      - pasture/history/sward.py
       - pasture/registry.py
       - stages/__init__.py
       - stages/height.py
@@ -586,6 +596,7 @@ stages:
       - pasture/history/__init__.py
       - pasture/history/crop_prior.py
       - pasture/history/lingra_parameters.py
+      - pasture/intervals.py
       - pasture/planning/__init__.py
       - pasture/planning/comparison.py
       - pasture/planning/greedy.py
@@ -669,6 +680,7 @@ stages:
       - pasture/history/__init__.py
       - pasture/history/crop_prior.py
       - pasture/history/lingra_parameters.py
+      - pasture/intervals.py
       - pasture/planning/__init__.py
       - pasture/planning/comparison.py
       - pasture/planning/greedy.py
@@ -759,6 +771,7 @@ stages:
       - pasture/history/__init__.py
       - pasture/history/crop_prior.py
       - pasture/history/lingra_parameters.py
+      - pasture/intervals.py
       - pasture/monitoring/__init__.py
       - pasture/monitoring/comparison.py
       - pasture/monitoring/hindsight.py

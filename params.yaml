@@ -14,6 +14,9 @@ weather:
 
 growth:
   backend: lingra                 # lingra (pcse's LINGRA on the weather) | apsim (your APSIM output)
+  management: null                # a farm's dated events, data/raw/management/<farm>.csv
+                                  # (docs/your-data.md): drive LINGRA for the years the table
+                                  # covers; set beside an APSIM report's harvests
   lingra:
     production_level: water_limited   # potential | water_limited | nitrogen_limited
     wind_m_s: 2.0                 # used where a weather file has no wind column
@@ -21,12 +24,16 @@ growth:
     angstrom_a: 0.18
     angstrom_b: 0.55
     co2_ppm: 360.0
-    crop: {}                      # overrides of pasture/history/lingra.py DEFAULT_CROP
+    crop:                         # overrides of pasture/history/lingra_parameters.py DEFAULT_CROP:
+      TempBase: 3.0               # calibrated on the FAO grassland experiments (validate_growth,
+      LUEmax: 3.6                 # site-held-out; docs/growth-validation.md)
+      LUEreductionSoilTempTB: [-20.0, 0.0, 3.0, 0.0, 8.0, 1.0, 40.0, 1.0]
     soil: {}                      # overrides of DEFAULT_SOIL (fine-loamy Iowa Mollisol)
     site: {}                      # overrides of DEFAULT_SITE
     mowing:                       # cut green leaf to the residual on these days (MM-DD) each year
       dates: ["05-15", "06-15", "07-15", "08-15", "09-30"]
-      residual_kg_ha: 1700.0      # about 84 mm with the agpasture relation: grazing stops at 75-100
+      residual_kg_ha: 650.0       # calibrated as the crop values (about 36 mm with agpasture; LINGRA's
+                                  # generic 1700 is LAI 4.25, above LAIcrit: regrowth suppressed)
     nitrogen:                     # apply_n events (nitrogen_limited only): 84 kg N/ha as the paper
       dates: ["01-01", "08-15"]
       amount_kg_ha: 84.0
@@ -49,6 +56,12 @@ validate_growth:                  # the growth model against measured growth (st
   repair: swap                    # as weather.repair: these files' TMAX and TMIN are transposed
   limit: null                     # the first n experiments (null: all 59)
   workers: 2                      # experiment processes (runner: dask sends them to its cluster)
+  calibration:                    # the grid the site-held-out calibration chooses among (every
+    residual_kg_ha: [500.0, 650.0, 800.0]   # combination; TempBase moves the soil-temperature
+    crop: {TempBase: [3.0], LUEmax: [3.2, 3.6]}  # reduction with it, 3 -> 8 degC; 4-6 lost)
+  forecast:                       # accumulated biomass from each weekly observation
+    members: 6                    # crop ensemble: the nearest other years of the site's weather
+    leads_days: [7, 14, 28]
 
 height:
   relation: agpasture             # agpasture (APSIM HeightfromDM) | linear (needs height.linear)

@@ -20,7 +20,7 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from adapters.catalog import PARAMS_FILE
+from adapters.catalog import MANAGEMENT_DIR, PARAMS_FILE
 from pasture.gp import MIN_POINTS
 from pasture.history import lingra_parameters
 from pasture.registry import (
@@ -97,7 +97,6 @@ class LingraParams(Section):
     site: dict[str, float | list[float]]
     mowing: MowingParams
     nitrogen: NitrogenParams
-
     @model_validator(mode="after")
     def _known_model_parameters(self) -> LingraParams:
         # pcse silently ignores parameters it does not know: a typo would change nothing.
@@ -117,11 +116,36 @@ class LingraParams(Section):
         return self
 
 
+class GrowthCalibrationParams(Section):
+    """The candidates the site-held-out calibration chooses among: every combination."""
+
+    residual_kg_ha: list[Annotated[float, Field(gt=0, le=10000)]] = Field(min_length=1)
+    crop: dict[str, list[float]] = Field(description="LINGRA crop parameter -> its values")
+
+    @field_validator("crop")
+    @classmethod
+    def _known_crop_parameters(cls, value: dict[str, list[float]]) -> dict[str, list[float]]:
+        unknown = sorted(set(value) - set(lingra_parameters.DEFAULT_CROP))
+        if unknown:
+            raise ValueError(f"{unknown} are not LINGRA crop parameters "
+                             "(pasture/history/lingra_parameters.py DEFAULT_CROP)")
+        if any(not values for values in value.values()):
+            raise ValueError("every crop parameter gives at least one value")
+        return value
+
+
+class ValidationForecastParams(Section):
+    members: int = Field(ge=1, le=20, description="years of the site's weather, nearest first")
+    leads_days: list[Annotated[int, Field(ge=1, le=120)]] = Field(min_length=1)
+
+
 class ValidateGrowthParams(Section):
     experiments: str = Field(description="a folder or .tar.xz of pcse experiment files")
     repair: Literal[WEATHER_REPAIRS]
     limit: int | None = Field(ge=1, description="the first n experiments (null: all)")
     workers: int = Field(ge=1, description="experiment processes (1: in the stage's own)")
+    calibration: GrowthCalibrationParams
+    forecast: ValidationForecastParams
 
 
 class ApsimColumns(Section):
@@ -144,6 +168,18 @@ class GrowthParams(Section):
     backend: Literal["lingra", "apsim"]
     lingra: LingraParams
     apsim: ApsimParams
+    management: str | None = Field(description="a farm's management table, a CSV under "
+                                   f"{MANAGEMENT_DIR}/ (adapters/management.py); null: the "
+                                   "lingra's mowing and nitrogen calendar every year")
+
+    @field_validator("management")
+    @classmethod
+    def _tracked_table(cls, value: str | None) -> str | None:
+        # dvc.yaml's growth stage depends on the folder: a table elsewhere would not rerun it
+        if value is not None and Path(value).parent != MANAGEMENT_DIR:
+            raise ValueError(f"{value!r}: keep the management table in {MANAGEMENT_DIR}/, the "
+                             "folder the growth stage depends on")
+        return value
 
 
 # --- height -------------------------------------------------------------------------------------

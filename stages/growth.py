@@ -11,26 +11,46 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
 
 from adapters import catalog
 from adapters.apsim import read_apsim
-from adapters.params import LingraParams, Params
+from adapters.management import read_management
+from adapters.params import GrowthParams, HeightParams, LingraParams, Params
 from adapters.pcse import load_pcse
 from adapters.stage import Progress, run
 from adapters.tables import parquet_metadata, staged_outputs, write_json, write_parquet
 from adapters.settings.growth import build_lingra_setup
+from adapters.settings.height import build_height_relation
 from pasture.errors import InputError
 from pasture.history.growth import YIELD_UNITS
+from pasture.history.height import mass_for_height
 from pasture.history.lingra import simulate_site
+from pasture.history.management import ManagementTable, beside_harvests
 
 
-def simulate_lingra(config: LingraParams) -> pd.DataFrame:
+def farm_management(config: GrowthParams, height: HeightParams,
+                    years: set[int]) -> ManagementTable | None:
+    """The farm's management table, if one is named; its years must be the run's."""
+    if config.management is None:
+        return None
+    table = catalog.MANAGEMENT_DIR / Path(config.management).name      # the params check it
+    farm = read_management(table, partial(mass_for_height, build_height_relation(height)))
+    outside = sorted(farm.years() - years)
+    if outside:
+        raise InputError(str(table), f"years {outside} are not in the growth run "
+                         f"({min(years)}-{max(years)}): their events would change nothing")
+    return farm
+
+
+def simulate_lingra(config: LingraParams, farm: ManagementTable | None) -> pd.DataFrame:
     weather = pd.read_parquet(catalog.WEATHER)
     sites = parquet_metadata(catalog.WEATHER)["sites"]
-    setup = build_lingra_setup(config)
+    setup = replace(build_lingra_setup(config), farm=farm)
     load_pcse(Path(os.environ["PASTURE_PCSE_HOME"]))
     tables = []
     for site, frame in weather.groupby("site", sort=True):
@@ -55,17 +75,23 @@ def main(params: Params) -> None:
     started = time.perf_counter()
     source: dict[str, object] = {}
     if config.backend == "lingra":
-        yields = simulate_lingra(config.lingra)
+        years = set(pd.read_parquet(catalog.WEATHER, columns=["year"])["year"].tolist())
+        farm = farm_management(config, params.height, years)
+        yields = simulate_lingra(config.lingra, farm)
     else:
         output = read_apsim(config.apsim)
         yields = output.yields
+        farm = farm_management(config, params.height, set(yields["year"].tolist()))
         source = {"apsim": {"checkpoint": output.checkpoint,
-                            "absent_columns": output.absent_columns}}
+                            "absent_columns": output.absent_columns}
+                  | ({"management_beside_harvests": beside_harvests(yields, farm)}
+                     if farm is not None else {})}
     print(f"growth: {config.backend} in {time.perf_counter() - started:.1f} s", file=sys.stderr)
     annual = yields.groupby(["site", "year"])["harvested_kg_ha"].sum()
     monthly = yields.groupby(yields["date"].dt.month)["green_dm_kg_ha"].mean()
     metrics = {
         "backend": config.backend,
+        "management_table": config.management,        # null: LINGRA's calendar (APSIM: its own)
         "sites": sorted(yields["site"].unique().tolist()),
         "n_days": int(len(yields)),
         "annual_harvest_kg_ha": {"mean": round(float(annual.mean()), 1),

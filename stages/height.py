@@ -17,6 +17,7 @@ from pasture.history.height import (
     season_summary,
     split_years,
 )
+from pasture.history.sward import sward_summary
 
 
 def main(params: Params) -> None:
@@ -41,6 +42,8 @@ def main(params: Params) -> None:
         "relation": config.relation,
         "split": years_of,
         **{key: round(value, 3) for key, value in summary.items()},
+        **{key: round(value, 1) for key, value in
+           sward_summary(yields, relation, config.growing_season_months).items()},
     }
     units = {"green_dm_kg_ha": "kg/ha", "height_mm": "mm"}
     with staged_outputs() as out:

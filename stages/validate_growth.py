@@ -1,7 +1,9 @@
 """Stage `validate_growth`: the project's LINGRA path against measured grassland growth (the FAO
-lowland-grassland experiments, `data/raw/grassland-fao/`), each experiment with its own weather
-and cuts, under each of `pasture.history.experiments.VARIANTS`, beside the anchor (pcse's own
-run of the file). Scores per experiment and pooled by experiment type."""
+lowland-grassland experiments, `data/raw/grassland-fao/`), each experiment with its own weather,
+cuts and soil, under each of `pasture.history.experiments.VARIANTS` beside the anchor (pcse's own
+run of the file); the calibration of the defaults, judged on held-out sites
+(`pasture.history.calibration`); and the crop ensemble's forecasts of the real sequences against
+the site's climatology. Scores per experiment and pooled by experiment type."""
 
 from __future__ import annotations
 
@@ -20,7 +22,23 @@ from adapters.runner import open_executor
 from adapters.settings.growth import build_lingra_setup
 from adapters.stage import Progress, run
 from adapters.tables import staged_outputs, write_csv, write_json
-from pasture.history.experiments import pooled, score
+from pasture.history.calibration import best_candidate, candidate_grid, held_out
+from pasture.history.experiments import (
+    candidate_setup,
+    experiment_setup,
+    forecast_skill,
+    pooled,
+    real_sequence_forecasts,
+    score,
+)
+
+HELD_OUT = "held_out"
+SCORE_KEYS = ("rmse_t_ha", "bias_t_ha", "season_total_error_pct", "growth_rate_rmse_kg_ha_day")
+
+
+def by_type(table: pd.DataFrame) -> dict[str, dict[str, float]]:
+    return ({kind: pooled(group) for kind, group in table.groupby("experiment_type")}
+            | {"all": pooled(table)})
 
 
 def main(params: Params) -> None:
@@ -29,40 +47,55 @@ def main(params: Params) -> None:
     experiments = read_experiments(source, repair=config.repair,
                                    setting="validate_growth.repair", limit=config.limit)
     chosen = experiments.experiments
-    jobs = experiment_jobs(experiments, build_lingra_setup(params.growth.lingra))
+    candidates = candidate_grid({"residual_kg_ha": config.calibration.residual_kg_ha,
+                                 **config.calibration.crop})
+    defaults = build_lingra_setup(params.growth.lingra)
+    jobs = experiment_jobs(experiments, defaults, candidates, config.forecast.members)
     load_pcse(Path(os.environ["PASTURE_PCSE_HOME"]))    # before a pool forks: workers inherit it
     tracker = Progress(len(jobs), "validate_growth (experiments)")
     with open_executor(params.runner, config.workers) as executor:
-        simulations = map_items(simulate_experiment, jobs, executor=executor,
-                                done=tracker.advance)
-    scores, series = [], []
-    for experiment, simulated in zip(chosen, simulations, strict=True):
+        runs = map_items(simulate_experiment, jobs, executor=executor, done=tracker.advance)
+    scores, grid, series, forecasts = [], [], [], []
+    for experiment, simulated in zip(chosen, runs, strict=True):
         facts = {"experiment": experiment.name, "site": experiment.site,
                  "year": experiment.year, "experiment_type": experiment.experiment_type}
         scores += [facts | {"variant": name} | score(values, experiment)
-                   for name, values in simulated.items()]
+                   for name, values in simulated.variants.items()]
+        grid += [facts | {"candidate": index} | score(values, experiment)
+                 for index, values in enumerate(simulated.candidates)]
+        # the farm's record: the site's other years of the same treatment (the same year's
+        # other treatment saw the same weather)
+        others = [other for other in chosen if other.site == experiment.site
+                  and other.year != experiment.year
+                  and other.experiment_type == experiment.experiment_type]
+        references = {f"{name}_real_weather": simulated.variants[name]
+                      for name in ("defaults", ANCHOR)}
+        forecasts.append(real_sequence_forecasts(
+            experiment, simulated.members, others, tuple(config.forecast.leads_days), references
+        ).assign(experiment=experiment.name, site=experiment.site))
         days = pd.DatetimeIndex(experiment.observed["date"])
         series.append(pd.DataFrame({
             "experiment": experiment.name, "site": experiment.site,
             "date": days.strftime("%Y-%m-%d"),
             "observed_t_ha": experiment.observed["accumulated_kg_ha"].to_numpy() / 1000.0,
             **{f"{name}_t_ha": values.reindex(days).to_numpy() / 1000.0
-               for name, values in simulated.items()}}))
-    table = pd.DataFrame(scores)
-    summary = {
-        name: {kind: pooled(group) for kind, group in by_variant.groupby("experiment_type")}
-        | {"all": pooled(by_variant)}
-        for name, by_variant in table.groupby("variant", sort=False)
-    }
+               for name, values in simulated.variants.items()}}))
+    grid_table = pd.DataFrame(grid)
+    held = held_out(grid_table)
+    table = pd.concat([pd.DataFrame(scores),
+                       held.drop(columns="candidate").assign(variant=HELD_OUT)],
+                      ignore_index=True)
+    summary = {name: by_type(rows) for name, rows in table.groupby("variant", sort=False)}
     per_experiment = {
-        name: {row.variant: {key: getattr(row, key) for key in
-                             ("rmse_t_ha", "bias_t_ha", "season_total_error_pct",
-                              "growth_rate_rmse_kg_ha_day")}
+        name: {row.variant: {key: getattr(row, key) for key in SCORE_KEYS}
                for row in group.itertuples()}
         for name, group in table.groupby("experiment", sort=True)
     }
     own = table[table["variant"] == "own_parameters"].set_index("experiment")["rmse_t_ha"]
     anchor = table[table["variant"] == ANCHOR].set_index("experiment")["rmse_t_ha"]
+    fitted = candidates[best_candidate(grid_table)]
+    calibrated = candidate_setup(experiment_setup(chosen[0], defaults, "generic"), fitted)
+    forecast_rows = pd.concat(forecasts, ignore_index=True)
     metrics = {
         "source": str(source), "experiments": len(chosen), "repair": config.repair,
         "repaired_days": {key: sum(run.days for run in runs)
@@ -71,6 +104,22 @@ def main(params: Params) -> None:
         "weather_left_out": list(LEFT_OUT),
         "pooled": summary,
         "own_parameters_minus_anchor_rmse_t_ha_max": float((own - anchor).abs().max()),
+        "calibration": {
+            "candidates": len(candidates),
+            "all_sites_choice": fitted,
+            "held_out_choices": {site: candidates[index] for site, index in
+                                 held.groupby("site")["candidate"].first().items()},
+            "defaults_are_the_all_sites_choice": bool(
+                calibrated.management.residual_kg_ha == defaults.management.residual_kg_ha
+                and all(defaults.crop.get(key) == value
+                        for key, value in calibrated.crop.items())),
+        },
+        "forecast": {
+            "members": config.forecast.members,
+            "pooled": forecast_skill(forecast_rows),
+            "per_site": {site: forecast_skill(rows)
+                         for site, rows in forecast_rows.groupby("site", sort=True)},
+        },
         "per_experiment": per_experiment,
     }
     with staged_outputs() as out:

@@ -170,7 +170,7 @@ def test_the_weather_stage_loads_at_most_eight_domain_modules():
 
 # --- the domain: no import circles, sub-packages in a declared graph ----------------------------
 #: Which domain sub-packages each may import; the top-level modules (registry, days, grid,
-#: errors) every one may, and they import none. docs/architecture.md draws this graph.
+#: errors, intervals) every one may, and they import none. docs/architecture.md draws this graph.
 DOMAIN_GRAPH: dict[str, set[str]] = {
     "history": set(), "synthesis": set(), "gp": set(), "perception": set(),
     "prediction": {"history"},

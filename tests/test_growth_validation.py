@@ -35,6 +35,8 @@ from tests.field_project import field_project, run_stage, set_params  # noqa: F4
 ARCHIVE = REPO_ROOT / "data/raw/grassland-fao/fao-lowland-grassland-59-by-site.tar.xz"
 FIRST = ("LINGRA_FAO_experiment_000_UK2_1982.yaml",     # irrigated
          "LINGRA_FAO_experiment_001_UK2_1982.yaml")     # rainfed, the same site-year
+ANOTHER_SITE = "LINGRA_FAO_experiment_003_IE2_1982.yaml"
+ANOTHER_YEAR = "LINGRA_FAO_experiment_074_UK2_1983.yaml"     # irrigated
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +47,18 @@ def two_files(tmp_path_factory) -> Path:
         members = [m for m in archive.getmembers()
                    if Path(m.name).name in FIRST or m.name == "weather/UK2.csv"]
         archive.extractall(folder, members=members, filter="data")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def two_sites(tmp_path_factory) -> Path:
+    """The first two experiment files, one of another site and one of another year, with their
+    weather tables: the least a site-held-out calibration and a climatology run on."""
+    folder = tmp_path_factory.mktemp("fao-sites")
+    wanted = {*FIRST, ANOTHER_SITE, ANOTHER_YEAR, "UK2.csv", "IE2.csv"}
+    with tarfile.open(ARCHIVE) as archive:
+        archive.extractall(folder, members=[m for m in archive.getmembers()
+                                            if Path(m.name).name in wanted], filter="data")
     return folder
 
 
@@ -139,11 +153,14 @@ def test_own_parameters_reproduce_pcse_within_50_kg_ha(two):
         difference = (ours.reindex(anchor.index) - anchor).dropna()
         assert len(difference) > 300
         assert np.sqrt(np.mean(difference ** 2)) < 50.0, experiment.name
-        # the defaults grow far less than was measured (their 1700 kg/ha residual)
-        default = score(accumulated_biomass(simulate_site(
+        # LINGRA's generic parameters with the former 1700 kg/ha residual grow far less than
+        # was measured; the calibrated defaults grow about as much
+        generic, calibrated = (score(accumulated_biomass(simulate_site(
             year, experiment.site, experiment.latitude, experiment.longitude,
-            experiment_setup(experiment, defaults, "defaults"))), experiment)
-        assert default["bias_t_ha"] < score(anchor, experiment)["bias_t_ha"] - 1.0
+            experiment_setup(experiment, defaults, variant))), experiment)
+            for variant in ("generic", "defaults"))
+        assert generic["bias_t_ha"] < score(anchor, experiment)["bias_t_ha"] - 1.0
+        assert abs(calibrated["bias_t_ha"]) < abs(generic["bias_t_ha"]) - 1.0
 
 
 def test_scores_known_values(two):
@@ -169,17 +186,83 @@ def test_scores_known_values(two):
             summary["experiments"]) == (2.0, 10.0, 3)
 
 
-def test_the_stage_scores_every_variant_beside_the_anchor(field_project, capsys, two_files):
-    set_params(field_project, validate_growth={"experiments": str(two_files), "limit": None})
+def test_held_out_calibration_never_sees_the_site_it_scores():
+    from pasture.history.calibration import best_candidate, candidate_grid, held_out
+
+    grid = candidate_grid({"residual_kg_ha": [300.0, 600.0], "LUEmax": [2.8, 3.2, 3.6]})
+    assert grid[:2] == [{"residual_kg_ha": 300.0, "LUEmax": 2.8},
+                        {"residual_kg_ha": 300.0, "LUEmax": 3.2}] and len(grid) == 6
+    # site A is fitted best by candidate 0, B and C by candidate 1
+    scores = pd.DataFrame([
+        {"experiment": f"{site}{n}", "site": site, "candidate": candidate, "rmse_t_ha": value}
+        for site, values in {"A": (1.0, 3.0), "B": (2.0, 1.0), "C": (2.5, 1.0)}.items()
+        for n in range(2) for candidate, value in enumerate(values)])
+    assert best_candidate(scores) == 1
+    chosen = held_out(scores).groupby("site")["candidate"].first().to_dict()
+    # A is scored by what B and C prefer; B by what A and C prefer (a tie: 1.75 each, the
+    # lower candidate); C by what A and B prefer (0 at 1.5 against 1 at 2.0)
+    assert chosen == {"A": 1, "B": 0, "C": 0}
+    with pytest.raises(ValueError, match="needs two sites or more"):
+        held_out(scores[scores["site"] == "A"])
+
+
+def test_forecasts_of_real_sequences_add_member_and_climate_growth(two):
+    from pasture.history.experiments import forecast_skill, member_years, real_sequence_forecasts
+
+    assert member_years(list(range(1980, 2001)), 1982, 4) == [1980, 1981, 1983, 1984]
+    assert member_years([1980, 1981, 1983], 1981, 1) == [1980]          # a tie: the earlier
+    experiment, other = two.experiments
+    days = pd.DatetimeIndex(experiment.observed["date"])
+    observed = experiment.observed.set_index("date")["accumulated_kg_ha"]
+    # a member growing 10 kg/ha a day, the whole year
+    year = pd.date_range("1990-01-01", "1990-12-31")
+    member = pd.Series(10.0 * np.arange(len(year)), index=year)
+    rows = real_sequence_forecasts(experiment, {1990: member}, [other], (7, 14))
+    first = rows[rows["lead_days"] == 14].iloc[0]
+    assert first["origin"] == days[0]
+    assert first["crop_ensemble"] == pytest.approx(observed.iloc[0] + 140.0)
+    other_curve = other.observed.set_index("date")["accumulated_kg_ha"]
+    rise = np.interp(days[2].day_of_year, pd.DatetimeIndex(other_curve.index).day_of_year,
+                     other_curve.to_numpy()) - np.interp(
+        days[0].day_of_year, pd.DatetimeIndex(other_curve.index).day_of_year, other_curve.to_numpy())
+    assert first["climatology"] == pytest.approx(observed.iloc[0] + rise)
+    assert first["observed_kg_ha"] == observed.loc[days[2]]
+    skill = forecast_skill(rows.assign(experiment=experiment.name))
+    assert set(skill) == {"7", "14"} and skill["7"]["paired_by_experiment"]["experiments"] == 1
+    perfect = rows.assign(crop_ensemble=rows["observed_kg_ha"], experiment="x")
+    assert forecast_skill(perfect)["14"]["skill"] == 1.0
+    # a reference simulation of the experiment's own year is scored beside them: the
+    # measurements themselves forecast without error
+    known = real_sequence_forecasts(experiment, {1990: member}, [other], (7,),
+                                    {"measured": observed})
+    assert forecast_skill(known.assign(experiment="x"))["7"]["measured_rmse_kg_ha"] == 0.0
+
+
+def test_the_stage_scores_every_variant_beside_the_anchor(field_project, capsys, two_sites):
+    set_params(field_project, validate_growth={
+        "experiments": str(two_sites), "limit": None,
+        "calibration": {"residual_kg_ha": [320.0, 650.0], "crop": {"LUEmax": [3.6]}},
+        "forecast": {"members": 2, "leads_days": [7, 14]}})
     code, err = run_stage(validate_growth, capsys)
     assert code == 0, err
     metrics = json.loads((field_project / catalog.VALIDATION_METRICS).read_text())
-    assert set(metrics["pooled"]) == {"anchor", "own_parameters", "defaults",
-                                      "defaults_own_residual"}
-    assert metrics["pooled"]["anchor"]["all"]["experiments"] == 2
+    assert set(metrics["pooled"]) == {"anchor", "own_parameters", "generic", "defaults",
+                                      "held_out"}
+    assert metrics["pooled"]["anchor"]["all"]["experiments"] == 4
+    assert metrics["pooled"]["held_out"]["all"]["experiments"] == 4
     assert metrics["own_parameters_minus_anchor_rmse_t_ha_max"] < 0.05
+    calibration = metrics["calibration"]
+    assert calibration["candidates"] == 2 and set(calibration["held_out_choices"]) == {"UK2",
+                                                                                      "IE2"}
+    assert calibration["all_sites_choice"]["residual_kg_ha"] in (320.0, 650.0)
+    # climatology is the site's other years of the same treatment: only UK2's two irrigated
+    # years have one
+    forecast = metrics["forecast"]
+    assert set(forecast["per_site"]) == {"UK2"}
+    assert forecast["pooled"]["7"]["paired_by_experiment"]["experiments"] == 2
     series = pd.read_csv(field_project / catalog.VALIDATION_SERIES)
-    assert len(series) == 80 and {"observed_t_ha", "defaults_t_ha"} <= set(series.columns)
+    assert series["experiment"].nunique() == 4
+    assert {"observed_t_ha", "defaults_t_ha", "anchor_t_ha"} <= set(series.columns)
     set_params(field_project, validate_growth={"repair": "refuse"})
     code, err = run_stage(validate_growth, capsys)
     assert code == 2 and "look swapped; set validate_growth.repair: swap" in err

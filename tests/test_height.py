@@ -65,3 +65,21 @@ def test_real_history_is_in_the_iowa_sanity_ranges(iowa_yields):
     assert monthly.loc[[6, 7, 8]].min() > 100 and monthly.loc[[1, 2]].max() < 40
     assert history["split"].value_counts().to_dict() == {"train": 28 * 365 + 7, "validation": 730,
                                                           "test": 366}
+
+
+def test_sward_summary_reads_cuts_and_growth_off_the_yield_table():
+    from pasture.history.height import LinearHeight
+    from pasture.history.sward import net_growth, sward_summary
+
+    days = pd.date_range("2019-05-30", periods=6)
+    green = [1000.0, 1100.0, 500.0, 560.0, 620.0, 700.0]     # a cut on 1 June to 500 kg/ha
+    harvested = [0.0, 0.0, 650.0, 0.0, 0.0, 0.0]
+    yields = pd.DataFrame({"site": "a", "date": days, "green_dm_kg_ha": green,
+                           "harvested_kg_ha": harvested})
+    growth = net_growth(yields)
+    assert np.isnan(growth.iloc[0])
+    np.testing.assert_allclose(growth.iloc[1:], [100.0, 50.0, 60.0, 60.0, 80.0])
+    summary = sward_summary(yields, LinearHeight(10.0, 0.0), growing_months=[6])
+    # 500 kg/ha at 10 kg/ha per mm; June's days only: 50, 60, 60, 80
+    assert summary == {"after_cut_height_mm_median": 50.0,
+                       "growing_season_net_growth_kg_ha_day_median": 60.0}

@@ -42,6 +42,26 @@ class LinearHeight:
 
 
 HeightRelation = Callable[[np.ndarray], np.ndarray]
+MOST_MASS_KG_HA = 30000.0
+"""The heaviest sward `mass_for_height` looks at."""
+
+
+def mass_for_height(relation: HeightRelation, height_mm: float) -> float:
+    """The dry matter (kg/ha) whose height the relation gives as `height_mm`: a residual a farm
+    states as a height becomes the mass the growth model cuts to. Bisection, as the relations
+    are non-decreasing in mass but have no closed inverse."""
+    low, high = 0.0, MOST_MASS_KG_HA
+    shortest, tallest = (float(relation(np.array([mass]))[0]) for mass in (low, high))
+    if not shortest <= height_mm <= tallest:
+        raise ValueError(f"a height of {height_mm:g} mm is outside what the height relation "
+                         f"gives ({shortest:.0f} to {tallest:.0f} mm)")
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        if float(relation(np.array([middle]))[0]) < height_mm:
+            low = middle
+        else:
+            high = middle
+    return high
 
 
 def split_years(

@@ -16,11 +16,13 @@ import calendar
 import datetime as dt
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from itertools import groupby
 
 import numpy as np
 import pandas as pd
 
 from pasture.history.growth import YIELD_COLUMNS
+from pasture.history.management import ManagementTable
 from pasture.history.lingra_parameters import (
     DEFAULT_CROP,
     DEFAULT_CROP_NITROGEN,
@@ -54,10 +56,17 @@ class LingraSetup:
     angstrom_a: float
     angstrom_b: float
     co2_ppm: float
+    farm: ManagementTable | None = None      # dated events; the calendar for the years it lacks
 
-    def parameters(self) -> tuple[dict, dict, dict]:
-        """Crop, soil and site dicts: defaults for the level, overridden by the user's values."""
-        nitrogen = self.production_level == "nitrogen_limited"
+    def level(self, year: int) -> ProductionLevel:
+        """The year's production level: the farm table's where it gives one."""
+        levels = self.farm.production_levels if self.farm is not None else {}
+        return levels.get(year, self.production_level)
+
+    def parameters(self, level: ProductionLevel | None = None) -> tuple[dict, dict, dict]:
+        """Crop, soil and site dicts: defaults for the level (the setup's unless given),
+        overridden by the user's values."""
+        nitrogen = (level or self.production_level) == "nitrogen_limited"
         crop = {**DEFAULT_CROP, **(DEFAULT_CROP_NITROGEN if nitrogen else {}), "CO2A": self.co2_ppm}
         site = {**DEFAULT_SITE, **(DEFAULT_SITE_NITROGEN if nitrogen else {})}
         return {**crop, **self.crop}, {**DEFAULT_SOIL, **self.soil}, {**site, **self.site}
@@ -100,23 +109,35 @@ def _weather_provider(weather: pd.DataFrame, setup: LingraSetup, latitude: float
     return TableWeather()
 
 
-def _agromanagement(years: Iterable[int], setup: LingraSetup) -> list[dict]:
-    nitrogen = setup.production_level == "nitrogen_limited"
+def _year_events(year: int, setup: LingraSetup) -> tuple[list, list]:
+    """(day, residual kg/ha) cuts and (day, kg N/ha) applications of one year: the farm
+    table's where it covers the year, the calendar's otherwise."""
+    farm = setup.farm
+    if farm is not None and year in farm.years():
+        return ([(day, residual) for day, _, residual in farm.defoliations if day.year == year],
+                [(day, amount) for day, amount in farm.nitrogen if day.year == year])
     plan = setup.management
+    nitrogen = plan.nitrogen_kg_ha > 0
+    return ([(dt.date(year, m, d), plan.residual_kg_ha) for m, d in plan.mowing_dates],
+            [(dt.date(year, m, d), plan.nitrogen_kg_ha) for m, d in plan.nitrogen_dates
+             if nitrogen])
+
+
+def _agromanagement(years: Iterable[int], setup: LingraSetup) -> list[dict]:
     campaigns = []
     for year in years:
+        cuts, applications = _year_events(year, setup)
         events = [{
             "event_signal": "mowing", "name": "mowing", "comment": "kg/ha green leaf left",
-            "events_table": [{dt.date(year, m, d): {"biomass_remaining": plan.residual_kg_ha}}
-                             for m, d in plan.mowing_dates],
+            "events_table": [{day: {"biomass_remaining": residual}} for day, residual in cuts],
         }]
-        if nitrogen and plan.nitrogen_dates and plan.nitrogen_kg_ha > 0:
+        if setup.level(year) == "nitrogen_limited" and applications:
             events.append({
                 "event_signal": "apply_n", "name": "nitrogen", "comment": "kg N/ha",
                 "events_table": [
-                    {dt.date(year, m, d): {"N_amount": plan.nitrogen_kg_ha,
-                                           "N_recovery": plan.nitrogen_recovery}}
-                    for m, d in plan.nitrogen_dates
+                    {day: {"N_amount": amount,
+                           "N_recovery": setup.management.nitrogen_recovery}}
+                    for day, amount in applications
                 ],
             })
         campaigns.append({dt.date(year, 1, 1): {
@@ -141,8 +162,6 @@ def simulate_site(
     on_year: Callable[[int], None] | None = None,
 ) -> pd.DataFrame:
     """Daily yield table (`YIELD_COLUMNS`) of one site from its weather (whole calendar years)."""
-    from pcse import models
-    from pcse.base import ParameterProvider
     from pcse.exceptions import PCSEError
 
     days_per_year = weather.groupby("year")["date"].count()
@@ -154,25 +173,40 @@ def simulate_site(
             f"(days present): {incomplete}; limit the years with weather.first_year/last_year"
         )
     full_years = [int(year) for year in days_per_year.index]
-    crop, soil, site_values = setup.parameters()
-    engine_class = getattr(models, MODEL_CLASSES[setup.production_level])
+    outputs = []
     try:
-        engine = engine_class(
-            ParameterProvider(cropdata=crop, soildata=soil, sitedata=site_values),
-            _weather_provider(weather, setup, latitude, longitude),
-            _agromanagement(full_years, setup),
-        )
-        for year in full_years:
-            end = dt.date(year, 12, 31)
-            while engine.day < end and not engine.flag_terminate:
-                engine.run(days=min(30, (end - engine.day).days))
-            if on_year is not None:
-                on_year(year)
-        engine.run_till_terminate()
+        # a year whose production level differs needs another engine (soil water restarts)
+        for level, run_years in groupby(full_years, key=setup.level):
+            years = list(run_years)
+            outputs += _run_engine(weather[weather["year"].isin(years)], years, level, setup,
+                                   latitude, longitude, on_year)
     except PCSEError as exc:       # pcse's own checks: a reason, not a traceback
         raise ValueError(f"site {site!r}: LINGRA refused the run: {exc}") from None
-    output = pd.DataFrame(engine.get_output())
+    output = pd.DataFrame(outputs)
     return _yield_table(output, site)
+
+
+def _run_engine(weather: pd.DataFrame, years: list[int], level: ProductionLevel,
+                setup: LingraSetup, latitude: float, longitude: float,
+                on_year: Callable[[int], None] | None) -> list[dict]:
+    """pcse's daily output of consecutive years run at one production level in one engine."""
+    from pcse import models
+    from pcse.base import ParameterProvider
+
+    crop, soil, site_values = setup.parameters(level)
+    engine = getattr(models, MODEL_CLASSES[level])(
+        ParameterProvider(cropdata=crop, soildata=soil, sitedata=site_values),
+        _weather_provider(weather, setup, latitude, longitude),
+        _agromanagement(years, setup),
+    )
+    for year in years:
+        end = dt.date(year, 12, 31)
+        while engine.day < end and not engine.flag_terminate:
+            engine.run(days=min(30, (end - engine.day).days))
+        if on_year is not None:
+            on_year(year)
+    engine.run_till_terminate()
+    return engine.get_output()
 
 
 def _yield_table(output: pd.DataFrame, site: str) -> pd.DataFrame:

@@ -16,8 +16,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from pasture.intervals import student_interval, units_for_half_width
 from pasture.monitoring.season import SeasonTrace
-from pasture.planning.comparison import HALF_WIDTH_MM, student_interval, units_for_half_width
+from pasture.planning.comparison import HALF_WIDTH_MM
 
 FIGURES = ("nowcast_rmse_mm", "forecast7_rmse_mm", "deployment_days", "measurements")
 REFERENCE = "every_7_days"

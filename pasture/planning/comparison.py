@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy.stats import t, wilcoxon
+from scipy.stats import wilcoxon
 
+from pasture.intervals import student_interval, units_for_half_width
 from pasture.planning.trials import NO_DEPLOYMENT, PERFECT_HORIZON
 
 INTERMITTENT = ("intermittent", "intermittent_submodular")
@@ -31,27 +32,6 @@ def policy_summary(table: pd.DataFrame) -> dict[str, dict[str, float]]:
                        "days_used_mean": float(rows["days_used"].mean())}
         summary[str(policy)] = values
     return summary
-
-
-def student_interval(differences: np.ndarray) -> tuple[float, list[float]]:
-    """The mean of paired differences and its 95% Student t interval (unbounded for one)."""
-    values = np.asarray(differences, np.float64)
-    n, mean = len(values), float(np.mean(values))
-    half = (float(t.ppf(0.975, n - 1) * values.std(ddof=1) / np.sqrt(n)) if n > 1
-            else float("inf"))
-    return mean, [mean - half, mean + half]
-
-
-def units_for_half_width(differences: np.ndarray, half_width: float) -> int | None:
-    """How many paired units (trials, seasons) a 95% Student t interval of `half_width` needs
-    at the differences' spread (None: fewer than two differences to measure it by)."""
-    values = np.asarray(differences, np.float64)
-    if len(values) < 2:
-        return None
-    spread, n = float(values.std(ddof=1)), 2
-    while t.ppf(0.975, n - 1) * spread / np.sqrt(n) > half_width:
-        n += 1
-    return n
 
 
 def paired_difference(ours: pd.Series, other: pd.Series) -> dict[str, object]:
