@@ -25,7 +25,7 @@ def test_dvc_hashes_equal_what_dvc_recorded_for_the_raw_inputs():
     lock = yaml.safe_load((REPO_ROOT / "dvc.lock").read_text())["stages"]
     recorded = {dep["path"]: dep["md5"] for stage in ("weather", "growth")
                 for dep in lock[stage]["deps"] if dep["path"].startswith("data/raw")}
-    assert set(recorded) == {"data/raw/weather", "data/raw/apsim"}
+    assert set(recorded) == {"data/raw/weather", "data/raw/apsim", "data/raw/management"}
     for path, md5 in recorded.items():
         assert dvc_md5(REPO_ROOT / path) == md5 and md5.endswith(".dir")
     met = next((REPO_ROOT / "data/raw/weather").glob("*.met"))
