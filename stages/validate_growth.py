@@ -22,6 +22,7 @@ from adapters.runner import open_executor
 from adapters.settings.growth import build_lingra_setup
 from adapters.stage import Progress, run
 from adapters.tables import staged_outputs, write_csv, write_json
+from pasture.errors import InputError
 from pasture.history.calibration import best_candidate, candidate_grid, held_out
 from pasture.history.experiments import (
     candidate_setup,
@@ -47,6 +48,11 @@ def main(params: Params) -> None:
     experiments = read_experiments(source, repair=config.repair,
                                    setting="validate_growth.repair", limit=config.limit)
     chosen = experiments.experiments
+    sites = sorted({experiment.site for experiment in chosen})
+    if len(sites) < 2:
+        raise InputError(str(source), f"the experiments chosen (validate_growth.limit: "
+                         f"{config.limit}) are of one site, {sites[0]}: the calibration holds "
+                         "each site out, so it needs two sites or more")
     candidates = candidate_grid({"residual_kg_ha": config.calibration.residual_kg_ha,
                                  **config.calibration.crop})
     defaults = build_lingra_setup(params.growth.lingra)

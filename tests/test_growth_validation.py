@@ -263,7 +263,10 @@ def test_the_stage_scores_every_variant_beside_the_anchor(field_project, capsys,
     series = pd.read_csv(field_project / catalog.VALIDATION_SERIES)
     assert series["experiment"].nunique() == 4
     assert {"observed_t_ha", "defaults_t_ha", "anchor_t_ha"} <= set(series.columns)
-    set_params(field_project, validate_growth={"repair": "refuse"})
+    set_params(field_project, validate_growth={"limit": 2})
+    code, err = run_stage(validate_growth, capsys)
+    assert code == 2 and "are of one site, UK2: the calibration holds each site out" in err
+    set_params(field_project, validate_growth={"limit": None, "repair": "refuse"})
     code, err = run_stage(validate_growth, capsys)
     assert code == 2 and "look swapped; set validate_growth.repair: swap" in err
     assert err.count("\n") == 1

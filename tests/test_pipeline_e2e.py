@@ -48,7 +48,7 @@ def project(tmp_path_factory) -> tuple[Path, dict[str, str], Path]:
     home.mkdir()
     params = yaml.safe_load((project / "params.yaml").read_text())
     params["weather"].update(first_year=2016, last_year=2020)
-    params["validate_growth"].update(limit=2)
+    params["validate_growth"].update(limit=3, forecast={"members": 2, "leads_days": [7]})  # 2 sites
     params["height"]["split"].update(validation_years=1, test_years=2)   # 2 training years
     params["synthesize"]["grid"].update(rows=24, cols=20, extent_x_m=12.0)   # square 0.5 m cells
     params["sequences"].update(alpha=3, deltas=[1, 2])
@@ -251,8 +251,9 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
             assert set(tested["p_value"]) == {tested["best_baseline"], "crop_ensemble"}
             assert tested["skill_ci"][0] <= tested["skill"] <= tested["skill_ci"][1]
             rmse_best = delta_scores[tested["best_baseline"]]["rmse"]
+            # of 6-digit RMSEs: each within 5e-6 relative, so a skill near 0 within about 1e-5
             assert tested["skill"] == pytest.approx(1 - delta_scores[name]["rmse"] / rmse_best,
-                                                   rel=1e-4)   # of 6-digit RMSEs
+                                                   rel=1e-4, abs=2e-5)
         champion = delta_scores[summary["model"]]["against_baselines"]
         assert (champion["skill"], champion["p_value"]) == (summary["skill"], summary["p_value"])
     headline = json.loads((project / "metrics/headline/evaluate.json").read_text())
