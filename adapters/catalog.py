@@ -35,7 +35,7 @@ WEATHER_METRICS = Path("metrics/weather.json")
 WEATHER_HEADLINE = Path("metrics/headline/weather.json")
 
 MANAGEMENT_DIR = Path("data/raw/management")
-"""Where a farm's management table lives (growth.lingra.management names the file): the growth
+"""Where a farm's management table lives (growth.management names the file): the growth
 stage depends on the folder."""
 YIELDS = Path("data/interim/yield.parquet")
 GROWTH_METRICS = Path("metrics/growth.json")

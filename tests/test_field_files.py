@@ -381,3 +381,31 @@ def test_flights_of_one_run_share_one_crs(field_project, capsys):
         "origin_m": list(UTM_ORIGIN), "rotation_deg": 0.0, "outline": None, "crs": None}})
     code, err = run_stage(perceive, capsys)
     assert code == 2 and "day1.laz: its CRS differs from the first flight's" in err
+
+
+def test_a_farm_table_is_set_beside_an_apsim_report_s_harvests(field_project, capsys):
+    from tests.test_growth import write_apsim_db
+
+    write_apsim_db(field_project / "farm.db")          # a harvest on 2009-04-06 in each run
+    folder = field_project / catalog.MANAGEMENT_DIR
+    folder.mkdir(parents=True)
+    (folder / "farm.csv").write_text("date,event,residual_kg_ha\n2009-04-05,mow,1000\n"
+                                     "2009-04-09,graze,1100\n")
+    columns = {"date": "Clock.Today", "green_dm_kg_ha": "AGPTallFescue.AboveGroundLiveWt",
+               "harvested_kg_ha": "AGPTallFescue.HarvestedWt", "lai": None,
+               "soil_water": None, "site": "SimulationName"}
+    set_params(field_project, growth={
+        "backend": "apsim", "management": "data/raw/management/farm.csv",
+        "apsim": {"path": "farm.db", "table": "Report", "checkpoint": "Current",
+                  "columns": columns}})
+    code, err = run_stage(growth, capsys)
+    assert code == 0, err
+    metrics = json.loads((field_project / catalog.GROWTH_METRICS).read_text())
+    assert metrics["management_table"] == "data/raw/management/farm.csv"
+    assert metrics["apsim"]["management_beside_harvests"] == {
+        "years": [2009], "events_with_a_harvest": 1, "events_without": ["2009-04-09"],
+        "harvests_without_an_event": []}
+    (folder / "farm.csv").write_text("date,event,residual_kg_ha\n2010-05-01,mow,1000\n")
+    code, err = run_stage(growth, capsys)
+    assert code == 2 and "farm.csv: years [2010] are not in the growth run (2009-2009)" in err
+    assert err.count("\n") == 1
