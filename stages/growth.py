@@ -47,8 +47,8 @@ def farm_management(config: GrowthParams, height: HeightParams,
     return farm
 
 
-def simulate_lingra(config: LingraParams, farm: ManagementTable | None) -> pd.DataFrame:
-    weather = pd.read_parquet(catalog.WEATHER)
+def simulate_lingra(config: LingraParams, weather: pd.DataFrame,
+                    farm: ManagementTable | None) -> pd.DataFrame:
     sites = parquet_metadata(catalog.WEATHER)["sites"]
     setup = replace(build_lingra_setup(config), farm=farm)
     load_pcse(Path(os.environ["PASTURE_PCSE_HOME"]))
@@ -75,9 +75,9 @@ def main(params: Params) -> None:
     started = time.perf_counter()
     source: dict[str, object] = {}
     if config.backend == "lingra":
-        years = set(pd.read_parquet(catalog.WEATHER, columns=["year"])["year"].tolist())
-        farm = farm_management(config, params.height, years)
-        yields = simulate_lingra(config.lingra, farm)
+        weather = pd.read_parquet(catalog.WEATHER)
+        farm = farm_management(config, params.height, set(weather["year"].tolist()))
+        yields = simulate_lingra(config.lingra, weather, farm)
     else:
         output = read_apsim(config.apsim)
         yields = output.yields

@@ -25,8 +25,9 @@ from adapters.tables import staged_outputs, write_csv, write_json
 from pasture.errors import InputError
 from pasture.history.calibration import best_candidate, candidate_grid, held_out
 from pasture.history.experiments import (
-    candidate_setup,
-    experiment_setup,
+    SCORES,
+    climatology_record,
+    follows_candidate,
     forecast_skill,
     pooled,
     real_sequence_forecasts,
@@ -34,7 +35,6 @@ from pasture.history.experiments import (
 )
 
 HELD_OUT = "held_out"
-SCORE_KEYS = ("rmse_t_ha", "bias_t_ha", "season_total_error_pct", "growth_rate_rmse_kg_ha_day")
 
 
 def by_type(table: pd.DataFrame) -> dict[str, dict[str, float]]:
@@ -69,11 +69,7 @@ def main(params: Params) -> None:
                    for name, values in simulated.variants.items()]
         grid += [facts | {"candidate": index} | score(values, experiment)
                  for index, values in enumerate(simulated.candidates)]
-        # the farm's record: the site's other years of the same treatment (the same year's
-        # other treatment saw the same weather)
-        others = [other for other in chosen if other.site == experiment.site
-                  and other.year != experiment.year
-                  and other.experiment_type == experiment.experiment_type]
+        others = climatology_record(experiment, list(chosen))
         references = {f"{name}_real_weather": simulated.variants[name]
                       for name in ("defaults", ANCHOR)}
         forecasts.append(real_sequence_forecasts(
@@ -93,14 +89,13 @@ def main(params: Params) -> None:
                       ignore_index=True)
     summary = {name: by_type(rows) for name, rows in table.groupby("variant", sort=False)}
     per_experiment = {
-        name: {row.variant: {key: getattr(row, key) for key in SCORE_KEYS}
+        name: {row.variant: {key: getattr(row, key) for key in SCORES}
                for row in group.itertuples()}
         for name, group in table.groupby("experiment", sort=True)
     }
     own = table[table["variant"] == "own_parameters"].set_index("experiment")["rmse_t_ha"]
     anchor = table[table["variant"] == ANCHOR].set_index("experiment")["rmse_t_ha"]
     fitted = candidates[best_candidate(grid_table)]
-    calibrated = candidate_setup(experiment_setup(chosen[0], defaults, "generic"), fitted)
     forecast_rows = pd.concat(forecasts, ignore_index=True)
     metrics = {
         "source": str(source), "experiments": len(chosen), "repair": config.repair,
@@ -115,10 +110,7 @@ def main(params: Params) -> None:
             "all_sites_choice": fitted,
             "held_out_choices": {site: candidates[index] for site, index in
                                  held.groupby("site")["candidate"].first().items()},
-            "defaults_are_the_all_sites_choice": bool(
-                calibrated.management.residual_kg_ha == defaults.management.residual_kg_ha
-                and all(defaults.crop.get(key) == value
-                        for key, value in calibrated.crop.items())),
+            "defaults_are_the_all_sites_choice": follows_candidate(defaults, fitted),
         },
         "forecast": {
             "members": config.forecast.members,

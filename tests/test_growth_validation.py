@@ -270,3 +270,17 @@ def test_the_stage_scores_every_variant_beside_the_anchor(field_project, capsys,
     code, err = run_stage(validate_growth, capsys)
     assert code == 2 and "look swapped; set validate_growth.repair: swap" in err
     assert err.count("\n") == 1
+
+
+def test_defaults_are_checked_against_the_candidate_and_climatology_skips_the_same_year(two):
+    from pasture.history.experiments import climatology_record, follows_candidate
+
+    defaults = build_lingra_setup(default_params().growth.lingra)
+    chosen = {"residual_kg_ha": 650.0, "TempBase": 3.0, "LUEmax": 3.6}
+    assert follows_candidate(defaults, chosen)
+    assert not follows_candidate(defaults, chosen | {"residual_kg_ha": 500.0})
+    assert not follows_candidate(defaults, chosen | {"TempBase": 4.0})
+    irrigated, rainfed = two.experiments            # one site-year, two treatments
+    assert climatology_record(irrigated, [irrigated, rainfed]) == []
+    later = replace(irrigated, name="later", year=1983)
+    assert climatology_record(irrigated, [irrigated, rainfed, later]) == [later]

@@ -117,11 +117,33 @@ def candidate_setup(setup: LingraSetup, candidate: dict[str, float]) -> LingraSe
                    management=replace(setup.management, residual_kg_ha=float(residual)))
 
 
+def follows_candidate(setup: LingraSetup, candidate: dict[str, float]) -> bool:
+    """Whether `setup`'s crop overrides and mowing residual are what `candidate_setup` makes of
+    the candidate on LINGRA's generic parameters: a pipeline's defaults checked against the
+    calibration's choice."""
+    fitted = candidate_setup(replace(setup, crop={}), candidate)
+    return (fitted.management.residual_kg_ha == setup.management.residual_kg_ha
+            and all(setup.crop.get(name) == value for name, value in fitted.crop.items()))
+
+
+def climatology_record(experiment: GrowthExperiment,
+                       experiments: list[GrowthExperiment]) -> list[GrowthExperiment]:
+    """The farm's own record climatology averages for `experiment`: the site's other years of
+    the same treatment (the same year's other treatment saw the same weather)."""
+    return [other for other in experiments if other.site == experiment.site
+            and other.year != experiment.year
+            and other.experiment_type == experiment.experiment_type]
+
+
 def accumulated_biomass(yields: pd.DataFrame) -> pd.Series:
     """Standing green leaf plus everything harvested since 1 January, by date (kg/ha)."""
     harvested = yields.groupby(yields["date"].dt.year)["harvested_kg_ha"].cumsum()
     return pd.Series((yields["green_dm_kg_ha"] + harvested).to_numpy(),
                      index=pd.DatetimeIndex(yields["date"]), name="accumulated_kg_ha")
+
+
+SCORES = ("rmse_t_ha", "bias_t_ha", "season_total_error_pct", "growth_rate_rmse_kg_ha_day")
+"""What `score` measures of a simulation (beside the count of observations)."""
 
 
 def score(simulated: pd.Series, experiment: GrowthExperiment) -> dict[str, float]:
