@@ -213,18 +213,41 @@ perceive:                         # every LAS/LAZ/PLY in input_dir; your own fli
   max_points: 50000000            # refuse larger clouds (thin or tile them)
   read_timeout_s: 300.0           # a file that takes longer to read is refused (a worker
                                   # process reads each file, so a crash in it is an error too)
-  quality:                        # per-flight gates, reported in metrics/perception.json
-    max_tilt_deg: 10.0            # ground plane tilt
+  grid: null                      # the paddock's grid: null is the synthesised field's; or
+                                  # {cell_m: 0.25, extent_m: [40.0, 25.0]} (x along map rows;
+                                  # extent_m null takes the sides of plot.outline)
+  quality:                        # per-flight gates, reported in metrics/perception.json; a
+                                  # flight failing one is refused, or kept and marked (flag)
+    max_tilt_deg: 10.0            # ground tilt
+    min_perimeter_points: 100     # points in the margin around the plot (the ground noise and
+                                  # the plane fits read them)
     min_perimeter_spread: 0.5     # perimeter's smallest principal spread / the plot's
-    min_kept_share: 0.02          # plot points kept after the ground cut (0.12 to 0.65 on
-                                  # the default flights: the cut grows with the overhang)
-    min_occupied_share: 0.3       # map cells with points before filling
-    max_ground_residual_mm: 25.0  # robust std (MAD) of perimeter heights about the ground
-  on_bad_flight: refuse           # refuse (exit 2 naming the flight) | flag (keep, marked)
-  statistics: [max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights; the best is kept
-  fit: least_squares              # least_squares (paper) | orthogonal | ransac | cloth (CSF)
-  crop_margin_m: 1.0              # perimeter band outside the plot used for the ground plane
-  ground_sigmas: 4.0              # drop plot points this many perimeter sigmas near the ground
+    min_kept_share: 0.02          # plot points kept after the ground cut
+    max_bare_share: 0.5           # map cells read as bare ground
+    min_occupied_share: 0.3       # map cells with returns before filling
+    max_gap_m: 1.0                # widest patch without returns that is filled
+    max_ground_residual_mm: 50.0  # robust std (MAD) of perimeter heights about the ground
+                                  # (a VLP-16's 3 cm range noise gives about 31)
+  on_bad_flight: refuse           # refuse (exit 2 naming the flight) | flag (keep it, marked;
+                                  # a cloud that gives no map at all is skipped and listed)
+  statistics: [max_denoised, max, 99.5, 99.0, 95.0]   # per-cell statistic of point heights:
+                                  # the first for flights of unknown truth, else the best
+  fit: cloth                      # cloth (CSF, any terrain) | least_squares (paper; flat plots)
+                                  # | orthogonal | ransac (planes on the perimeter)
+  cloth:                          # the cloth simulation filter's settings
+    resolution_m: 0.2             # cloth particle spacing (0.1 sags into a canopy of 500
+                                  # points per m^2 between its ground returns)
+    rigidness: 2                  # 1 steep, 2 rolling, 3 flat terrain
+    class_threshold_m: 0.03       # points this close to the cloth are ground
+    iterations: 500
+    node_m: 0.25                  # spacing of the fitted ground surface's nodes
+    thinning_m: 0.05              # the cloth rests on the lowest point of each square
+  crop_margin_m: 1.0              # perimeter band outside the plot cropped with it
+  ground_sigmas: 2.0              # drop plot points within this many ground-noise sigmas
+                                  # (robust std of the perimeter) of the ground
+  bare_sigmas: 1.0                # a cell is bare when its highest return is less than this
+                                  # many ground-noise sigmas above the highest the noise alone
+                                  # reaches over its returns
   max_las_scale_m: 0.001          # refuse LAS files quantised coarser than this
   percentiles: [50.0, 75.0, 90.0, 95.0, 99.0, 99.5, 99.9]
   growth_deltas: [4, 8]           # growth between flights this many days apart

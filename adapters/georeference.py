@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from adapters.params import PlotParams
+from adapters.params import PerceiveParams, PlotParams
 from pasture.errors import InputError
 from pasture.grid import FieldGrid
 from pasture.perception.placement import PlacementError, PlotFrame, raster_view
@@ -58,11 +58,22 @@ def _crs(text: str, source: str):
             from None
 
 
+MAX_SCALE_DISTORTION = 0.001
+"""A CRS whose scale at the plot is further than this from 1 shrinks or stretches the plot."""
+
+
 def check_metric_crs(crs_wkt: str, source: str) -> None:
-    """Heights and cells are metres: refuse geographic CRSs and axes in other units (feet),
-    which would scale every height silently."""
+    """Heights and cells are metres on the ground: only projected CRSs in metres. Geographic
+    CRSs (degrees), geocentric ones (X, Y, Z through the Earth's centre: no up) and axes in
+    other units (feet) would scale or tilt every height silently."""
     crs = _crs(crs_wkt, source)
-    if crs.is_geographic:
+    horizontal = next((sub for sub in crs.sub_crs_list if not sub.is_vertical), crs) \
+        if crs.is_compound else crs
+    if horizontal.is_geocentric:
+        raise InputError(source, f"the cloud's CRS {crs.name!r} is geocentric (X, Y, Z from the "
+                         "Earth's centre, no vertical axis); reproject the cloud to a projected "
+                         "CRS in metres (e.g. UTM)")
+    if horizontal.is_geographic:
         raise InputError(source, f"the cloud's CRS {crs.name!r} is geographic (degrees); "
                          "reproject the cloud to a projected CRS in metres (e.g. UTM)")
     units = {axis.unit_name for sub in (crs.sub_crs_list or [crs]) for axis in sub.axis_info}
@@ -72,9 +83,45 @@ def check_metric_crs(crs_wkt: str, source: str) -> None:
                          "heights and the grid are metres: reproject the cloud to metres")
 
 
+def cloud_centre(points: np.ndarray) -> tuple[float, float]:
+    """The middle of a cloud's x, y extent: where its CRS's scale is checked."""
+    low, high = points[:, :2].min(axis=0), points[:, :2].max(axis=0)
+    return float((low[0] + high[0]) / 2), float((low[1] + high[1]) / 2)
+
+
+def check_scale_at(crs_wkt: str, xy: tuple[float, float], source: str) -> None:
+    """Refuse a projected CRS whose scale at the plot (`xy` in it) distorts distances by more
+    than `MAX_SCALE_DISTORTION`: Web Mercator shrinks a 10 m plot by cos(latitude) there."""
+    import pyproj
+
+    crs = _crs(crs_wkt, source)
+    horizontal = next((sub for sub in crs.sub_crs_list if not sub.is_vertical), crs) \
+        if crs.is_compound else crs
+    if horizontal.is_geographic or horizontal.is_geocentric:
+        return
+    try:
+        lon, lat = pyproj.Transformer.from_crs(horizontal, horizontal.geodetic_crs,
+                                               always_xy=True).transform(*xy)
+        factors = pyproj.Proj(horizontal).get_factors(lon, lat)
+    except (pyproj.exceptions.ProjError, pyproj.exceptions.CRSError):
+        return                              # an engineering (local) CRS: metres as they are
+    scales = factors.meridional_scale, factors.parallel_scale
+    if not all(np.isfinite(scales)):
+        raise InputError(source, f"the cloud's CRS {crs.name!r} has no finite scale at the "
+                         f"plot (x {xy[0]:.1f}, y {xy[1]:.1f}): is the plot where the cloud is?")
+    worst = max(abs(k - 1) for k in scales)
+    if worst > MAX_SCALE_DISTORTION:
+        raise InputError(source, f"the cloud's CRS {crs.name!r} scales distances by "
+                         f"{max(scales, key=lambda k: abs(k - 1)):.4f} at the plot (lon "
+                         f"{lon:.4f}, lat {lat:.4f}), more than {100 * MAX_SCALE_DISTORTION:g}% "
+                         "from true metres; reproject the cloud to a conformal CRS for the "
+                         "place (its UTM zone)")
+
+
 def resolve(plot: PlotParams, grid: FieldGrid, cloud_crs: str | None,
-            source: str) -> Georeference:
-    """The plot's placement for a cloud with CRS `cloud_crs` (None: the file carries none)."""
+            source: str, cloud_xy: tuple[float, float] | None = None) -> Georeference:
+    """The plot's placement for a cloud with CRS `cloud_crs` (None: the file carries none),
+    whose CRS scale is checked where the cloud lies (`cloud_xy`, its centre)."""
     crs_wkt = cloud_crs
     if plot.crs is not None:
         stated = _crs(plot.crs, "params.yaml perceive.plot.crs")
@@ -86,13 +133,39 @@ def resolve(plot: PlotParams, grid: FieldGrid, cloud_crs: str | None,
     if crs_wkt is not None:
         check_metric_crs(crs_wkt, source)
     if plot.outline is None:
-        return Georeference(PlotFrame(plot.origin_m[0], plot.origin_m[1], plot.rotation_deg),
-                            crs_wkt)
-    corners = read_outline(Path(plot.outline), crs_wkt)
-    try:
-        return Georeference(PlotFrame.from_outline(corners, grid), crs_wkt)
-    except PlacementError as exc:
-        raise InputError(plot.outline, str(exc)) from None
+        placed = Georeference(PlotFrame(plot.origin_m[0], plot.origin_m[1], plot.rotation_deg),
+                              crs_wkt)
+    else:
+        corners = read_outline(Path(plot.outline), crs_wkt)
+        try:
+            placed = Georeference(PlotFrame.from_outline(corners, grid), crs_wkt)
+        except PlacementError as exc:
+            raise InputError(plot.outline, str(exc)) from None
+    if crs_wkt is not None and cloud_xy is not None:
+        check_scale_at(crs_wkt, cloud_xy, source)
+    return placed
+
+
+def paddock_grid(settings: PerceiveParams, field: FieldGrid, crs_wkt: str | None,
+                 source: str) -> FieldGrid:
+    """The grid flights are perceived on: `perceive.grid` (its extent, or the sides of the plot
+    outline in the clouds' CRS `crs_wkt`), else the synthesised `field`'s."""
+    chosen = settings.grid
+    if chosen is None:
+        return field
+    if chosen.extent_m is not None:
+        extent = chosen.extent_m
+    else:       # a measured outline: the whole cells nearest its sides
+        corners = read_outline(Path(settings.plot.outline), crs_wkt)
+        corners = corners[:-1] if np.allclose(corners[0], corners[-1]) else corners
+        extent = [chosen.cell_m * max(1, round(float(np.hypot(*side)) / chosen.cell_m))
+                  for side in (corners[1] - corners[0], corners[3] - corners[0])]
+    cells = [e / chosen.cell_m for e in extent]
+    if any(abs(n - round(n)) > 1e-6 * max(n, 1) or round(n) < 1 for n in cells):
+        raise InputError("params.yaml perceive.grid", f"the paddock's sides {extent[0]:g} m x "
+                         f"{extent[1]:g} m ({source}) are not whole numbers of "
+                         f"{chosen.cell_m:g} m cells; choose cell_m to divide both")
+    return FieldGrid(round(cells[0]), round(cells[1]), float(extent[0]), float(extent[1]))
 
 
 def _read_geojson(path: Path, what: str) -> tuple[list[dict], str | None]:

@@ -11,7 +11,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from adapters import catalog
-from adapters.georeference import Georeference, resolve
+from adapters.georeference import Georeference, cloud_centre, resolve
 from adapters.monitor_store import FlightRecord, MonitorStore, file_sha256
 from adapters.params import PerceiveParams, PlotParams
 from adapters.pointclouds import SUFFIXES, BoundedReader
@@ -63,7 +63,7 @@ def read_flight(reader: BoundedReader, path: Path, sha: str, day: datetime.date 
                       "history is append-only, so late flights are refused")
     try:
         cloud = reader.read(path, settings.max_las_scale_m, settings.max_points)
-        placed = resolve(plot, grid, cloud.crs_wkt, str(path))
+        placed = resolve(plot, grid, cloud.crs_wkt, str(path), cloud_centre(cloud.points))
     except InputError as exc:
         return refuse(exc.problem)
     pasture_place = store.get_meta("georeference")

@@ -480,19 +480,48 @@ class PlotParams(Section):
 
 class QualityParams(Section):
     max_tilt_deg: float = Field(gt=0, le=90)
+    min_perimeter_points: int = Field(ge=0)
     min_perimeter_spread: float = Field(ge=0)
     min_kept_share: float = Field(ge=0, le=1)
+    max_bare_share: float = Field(ge=0, le=1)
     min_occupied_share: float = Field(ge=0, le=1)
+    max_gap_m: float = Field(ge=0)
     max_ground_residual_mm: float = Field(gt=0)
+
+
+class ClothParams(Section):
+    resolution_m: float = Field(gt=0, description="cloth particle spacing")
+    rigidness: Literal[1, 2, 3] = Field(description="1 steep, 2 rolling, 3 flat terrain")
+    class_threshold_m: float = Field(gt=0, description="points this close to the cloth are ground")
+    iterations: int = Field(ge=1)
+    node_m: float = Field(gt=0, description="spacing of the ground surface's nodes")
+    thinning_m: float = Field(gt=0, description="the cloth rests on the lowest point per square")
+
+
+class PaddockGridParams(Section):
+    cell_m: float = Field(gt=0)
+    extent_m: list[float] | None = Field(min_length=2, max_length=2, description=(
+        "x (map rows) and y sides; null: the sides of perceive.plot.outline"))
+
+    @field_validator("extent_m")
+    @classmethod
+    def _positive_extent(cls, extent: list[float] | None) -> list[float] | None:
+        if extent is not None and min(extent) <= 0:
+            raise ValueError("extent_m sides must be positive")
+        return extent
 
 
 class PerceiveParams(Section):
     input_dir: str
     plot: PlotParams
-    statistics: list[Literal["max"] | float]
+    grid: PaddockGridParams | None = Field(description="null: the synthesised field's grid")
+    statistics: list[Literal["max", "max_denoised"] | float] = Field(min_length=1)
     fit: GroundFitName
+    cloth: ClothParams
     crop_margin_m: float = Field(gt=0)
     ground_sigmas: float | None = Field(ge=0)
+    bare_sigmas: float = Field(ge=0, description="a cell whose highest return is less than "
+                               "this many noise sigmas above the noise's own maximum is bare")
     max_las_scale_m: float = Field(gt=0)
     max_points: int = Field(ge=1)
     read_timeout_s: float = Field(gt=0)

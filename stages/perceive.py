@@ -1,6 +1,7 @@
 """Stage `perceive`: every point cloud in `perceive.input_dir` (LAS/LAZ/PLY, simulated or a real
-flight) to a heightmap on the field's grid, scored against the true field where the flight is
-known (the `lidar` stage's flights table).
+flight) to a heightmap on the paddock's grid (`perceive.grid`, by default the synthesised
+field's), scored against the true field where the flight is known (the `lidar` stage's flights
+table) and the grid is the field's.
 
 Where the flights hold the alpha input days of a forecast at a trained stride, the trained models
 forecast from the flights' heightmaps and from the synthesised maps of the same days, both
@@ -8,10 +9,11 @@ scored on the synthesised maps that follow (the paper's "Point Cloud Data" colum
 
 Clouds in map coordinates are placed by `perceive.plot` (origin and rotation, or a GeoJSON
 outline) in their CRS (read from the LAS file, or `perceive.plot.crs`); each flight passes the
-quality gates of `perceive.quality` or is refused (`on_bad_flight: flag` keeps it, marked).
+quality gates of `perceive.quality` or is refused (`on_bad_flight: flag` keeps it, marked, and
+skips, listed, a cloud that gives no map at all, so one flight never stops a run of many).
 
-Writes data/perception/ (heightmaps.npy in mm for the best statistic, index.parquet, a GeoTIFF
-per flight on the plot's spot, georeference.json), metrics/perception.json (heightmap errors per
+Writes data/perception/ (heightmaps.npy in mm for the best statistic, bare.npy and filled.npy
+masks, index.parquet with the grid, a GeoTIFF per flight on the plot's spot, georeference.json), metrics/perception.json (heightmap errors per
 statistic, the quality figures per flight, point-height percentiles per day, growth between
 days against the truth, flight figures, forecasts) and plots/perception/.
 """
@@ -29,13 +31,27 @@ import pandas as pd
 
 from adapters import catalog
 from adapters.figures import percentile_tables_figure, perception_figures
-from adapters.georeference import GEOREFERENCE_FILE, Georeference, resolve, write_geotiff
+from adapters.georeference import (
+    GEOREFERENCE_FILE,
+    Georeference,
+    cloud_centre,
+    paddock_grid,
+    resolve,
+    write_geotiff,
+)
 from adapters.networks import load_network
 from adapters.params import Params
 from adapters.pointclouds import SUFFIXES, BoundedReader
 from adapters.quiet import native_stdout_silenced
 from adapters.stage import Progress, run
-from adapters.tables import create_npy, open_heightmaps, staged_outputs, write_json, write_parquet
+from adapters.tables import (
+    create_npy,
+    grid_metadata,
+    open_heightmaps,
+    staged_outputs,
+    write_json,
+    write_parquet,
+)
 from adapters.tracking import StageRun, flat_metrics
 from adapters.settings.perception import build_perception, build_statistics
 from pasture.errors import InputError
@@ -59,21 +75,25 @@ def main(params: Params, tracked: StageRun) -> None:
     flights = (pd.read_parquet(flights_path).set_index("file") if flights_path.exists()
                else pd.DataFrame())
     maps = open_heightmaps(catalog.HEIGHTMAPS)
-    grid = maps.grid
     statistics = build_statistics(settings)
     names = list(statistics)
     method = build_perception(settings)
     processed: dict[str, list[np.ndarray]] = {name: [] for name in names}
-    middle = len(files) // 2
-    truths, rows, percentile_rows, tilts = [], [], [], []
+    masks: dict[str, list[np.ndarray]] = {"bare": [], "filled": []}
+    truths, rows, percentile_rows, tilts, kept_files = [], [], [], [], []
     quality: dict[str, dict[str, object]] = {}
+    refused: dict[str, str] = {}
     placed: Georeference | None = None
+    grid = None
+    figure_cloud = None
     progress = Progress(len(files), "perceive (clouds)")
     with BoundedReader(settings.read_timeout_s) as reader:
         began = time.perf_counter()
         clouds = reader.read_ahead(files, settings.max_las_scale_m, settings.max_points)
-        for position, (path, cloud) in enumerate(clouds):
-            georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path))
+        for path, cloud in clouds:
+            grid = grid or paddock_grid(settings, maps.grid, cloud.crs_wkt, str(path))
+            georeference = resolve(settings.plot, grid, cloud.crs_wkt, str(path),
+                                  cloud_centre(cloud.points))
             if placed is not None and not georeference.same_place(placed):
                 raise InputError(str(path), "its CRS differs from the first flight's; every flight "
                                  "of a run must share one CRS")
@@ -85,26 +105,33 @@ def main(params: Params, tracked: StageRun) -> None:
                 raise InputError(str(path), f"flight refused by the quality gates: "
                                  f"{flight.reason} (perceive.quality; "
                                  "perceive.on_bad_flight: flag keeps it)")
+            if isinstance(flight, Refusal) and settings.on_bad_flight == "refuse":
+                raise InputError(str(path), f"{flight.reason} (perceive.on_bad_flight: flag "
+                                 "skips such a cloud and goes on)")
+            progress.advance()
             if isinstance(flight, Refusal):
-                raise InputError(str(path), flight.reason)
+                refused[path.name] = flight.reason
+                continue
+            kept_files.append(path)
             quality[path.name] = asdict(flight.quality) | {"passed": not flight.failures,
                                                            "failed": flight.failures}
             tilts.append(flight.quality.tilt_deg)
             for name, result in flight.maps.items():
                 processed[name].append(result.processed_m * 1000)
+            masks["bare"].append(flight.maps[names[0]].bare)
+            masks["filled"].append(flight.maps[names[0]].filled)
             heights_mm = flight.plot.heights_m * 1000
             percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
-                                    for p in settings.percentiles})
-            if position == middle:
-                figure_cloud = (flight.points, heights_mm,
+                                    if len(heights_mm) else 0.0 for p in settings.percentiles})
+            if len(kept_files) == (len(files) + 1) // 2 or figure_cloud is None:
+                figure_cloud = (path, flight.points, heights_mm,
                                 {n: r.raw_m * 1000 for n, r in flight.maps.items()})
-            known = path.name in flights.index
+            known = path.name in flights.index and grid == maps.grid
             frame = int(flights.loc[path.name, "frame"]) if known else -1
             truths.append(np.asarray(maps.truth[frame], np.float64) if known else None)
             rows.append({"file": path.name, "frame": frame,
                          "date": flights.loc[path.name, "date"] if known else pd.NaT,
                          "points": len(flight.points), "quality_passed": not flight.failures})
-            progress.advance()
         seconds_per_cloud = (time.perf_counter() - began) / len(files)   # reading overlapped
 
     scored = [i for i, truth in enumerate(truths) if truth is not None]
@@ -115,10 +142,17 @@ def main(params: Params, tracked: StageRun) -> None:
         else names[0]
     percentile_table = pd.DataFrame(percentile_rows, index=[
         r["file"] if pd.isna(r["date"]) else str(pd.Timestamp(r["date"]).date()) for r in rows])
+    if not kept_files:
+        raise InputError(str(folder), "every cloud was skipped: " + "; ".join(
+            f"{name}: {reason}" for name, reason in refused.items()))
     metrics: dict[str, object] = {
         "clouds": len(files), "statistic": best, "quality": quality,
         "flagged": sorted(name for name, q in quality.items() if not q["passed"]),
-        "crs": placed.crs_name,
+        "refused": refused, "crs": placed.crs_name,
+        "grid": {"rows": grid.rows, "cols": grid.cols, "extent_m": [grid.extent_x_m,
+                                                                     grid.extent_y_m]},
+        "bare_share": float(np.mean(masks["bare"])),
+        "filled_share": float(np.mean(masks["filled"])),
         "heightmap": by_statistic.get(best, {}), "by_statistic": by_statistic,
         "percentiles": percentile_table.to_dict(orient="index"),
         "ground_tilt_deg": float(np.mean(tilts)),
@@ -147,14 +181,17 @@ def main(params: Params, tracked: StageRun) -> None:
     with staged_outputs() as outputs:
         out = outputs.path(catalog.PERCEPTION)
         out.mkdir()
-        stack = create_npy(out / "heightmaps.npy", (len(files), grid.rows, grid.cols))
+        stack = create_npy(out / "heightmaps.npy", (len(kept_files), grid.rows, grid.cols))
         stack[:] = np.stack(processed[best])
         stack.flush()
         del stack
-        write_parquet(pd.DataFrame(rows).assign(statistic=best), out / "index.parquet")
+        for mask, stacked in masks.items():
+            np.save(out / f"{mask}.npy", np.stack(stacked))
+        write_parquet(pd.DataFrame(rows).assign(statistic=best), out / "index.parquet",
+                      metadata={"grid": grid_metadata(grid)})
         write_json(placed.to_json(), out / GEOREFERENCE_FILE)
         (out / "geotiff").mkdir()
-        for path, heights in zip(files, processed[best], strict=True):
+        for path, heights in zip(kept_files, processed[best], strict=True):
             write_geotiff(out / "geotiff" / f"{path.stem}.tif", heights[None], grid, placed,
                           [f"{path.name}: {best} height above ground"])
         write_json(metrics, outputs.path(catalog.PERCEPTION_METRICS))
@@ -162,10 +199,11 @@ def main(params: Params, tracked: StageRun) -> None:
                    outputs.path(catalog.PERCEPTION_HEADLINE))
         plots = outputs.path(catalog.PERCEPTION_FIGURES)
         plots.mkdir()
-        points, heights_mm, raw_mm = figure_cloud
-        perception_figures(points=points, raw_mm=raw_mm[best], processed_mm=processed[best][middle],
-                           truth_mm=truths[middle], point_heights_mm=heights_mm,
-                           title=f"{files[middle].name} ({best})", folder=plots)
+        figure_path, points, heights_mm, raw_mm = figure_cloud
+        shown = kept_files.index(figure_path)
+        perception_figures(points=points, raw_mm=raw_mm[best], processed_mm=processed[best][shown],
+                           truth_mm=truths[shown], point_heights_mm=heights_mm,
+                           title=f"{figure_path.name} ({best})", folder=plots)
         if scored:
             percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
                                      plots / "percentile_tables.png")

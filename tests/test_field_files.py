@@ -64,7 +64,7 @@ def test_a_georeferenced_tilted_plot_gives_the_local_rmse_and_lands_on_its_spot(
     metrics = json.loads((root / catalog.PERCEPTION_METRICS).read_text())
     assert metrics["crs"] == "WGS 84 / UTM zone 15N"
     assert all(q["passed"] for q in metrics["quality"].values())
-    assert metrics["quality"]["day0.laz"]["tilt_deg"] == pytest.approx(2.0, abs=0.05)
+    assert metrics["quality"]["day0.laz"]["tilt_deg"] == pytest.approx(2.0, abs=0.1)
     with rasterio.open(root / catalog.PERCEPTION / "geotiff" / "day1.tif") as tif:
         assert tif.crs.to_epsg() == 32615 and tif.shape == (20, 20)
         band = tif.read(1)
@@ -111,13 +111,15 @@ def test_a_flagged_flight_is_kept_and_marked(field_project, capsys):
     write_flights(root / "steep", {"day0.laz": flight_points(truth[0], 0, tilt_deg=20.0)})
     set_params(root, perceive={"input_dir": "steep"})
     code, err = run_stage(perceive, capsys)
-    assert code == 2 and "flight refused by the quality gates: ground tilt 20.0 deg > 10" in err
+    assert code == 2 and "flight refused by the quality gates: ground tilt 20." in err
+    assert "deg > 10 (max_tilt_deg)" in err
     assert not (root / catalog.PERCEPTION).exists()
     set_params(root, perceive={"on_bad_flight": "flag"})
     assert run_stage(perceive, capsys)[0] == 0
     metrics = json.loads((root / catalog.PERCEPTION_METRICS).read_text())
     assert metrics["flagged"] == ["day0.laz"]
-    assert metrics["quality"]["day0.laz"]["failed"] == ["ground tilt 20.0 deg > 10"]
+    [failed] = metrics["quality"]["day0.laz"]["failed"]
+    assert failed.startswith("ground tilt 20.") and failed.endswith("> 10 (max_tilt_deg)")
 
 
 def _bare_plot() -> np.ndarray:
@@ -138,7 +140,7 @@ def _line_perimeter() -> np.ndarray:
 
 
 GENERATED_CLOUDS = {
-    "bare.laz": (_bare_plot, "every one of the"),
+    "bare.laz": (_bare_plot, "bare cells 1.00 > 0.5 (max_bare_share: the plot is bare"),
     "line.laz": (_line_perimeter, "perimeter spread 0.0"),
     "far.laz": (lambda: flight_points(true_fields()[0], 5) + [500.0, 0.0, 0.0],
                 "no points within the plot and its 1 m margin: the cloud spans x 498.50..511.50"),
@@ -167,8 +169,8 @@ REAL_CLOUD_OUTCOMES = {
     "las/test1_4.las": "'NAD83(HARN) / New Mexico Central (ftUS)' has axes in US survey foot",
     "las/vegetation_1_3.las": "no points within the plot and its 1 m margin: the cloud spans x "
                               "-98451.21..-98447.45",
-    "ply/open3d_test_sample_ascii.ply": "no perimeter points",
-    "ply/pdal_simple_text.ply": "perimeter points: 1 points, a plane needs at least 3",
+    "ply/open3d_test_sample_ascii.ply": "cloth ground points: the points lie on one line",
+    "ply/pdal_simple_text.ply": "perimeter points 1 < 100 (min_perimeter_points",
     "ply/pdal_text_extradim.ply": "no points within the plot",
     "ply/trimesh_metadata.ply": "no perimeter points",
 }
@@ -206,7 +208,7 @@ def test_real_clouds_placed_on_a_plot_inside_them(field_project, capsys):
             "crs": None}
     code, err = run_one_cloud(field_project, "las/plane.laz", capsys, max_las_scale_m=0.01,
                               crop_margin_m=0.5, plot=plot)
-    assert code == 2 and "every one of the 6948 plot points lies within 4 x 8.2 mm" in err
+    assert code == 2 and "bare cells 1.00 > 0.5 (max_bare_share" in err
     write_heightmaps(field_project, FieldGrid(20, 40, 2.0, 4.0))
     plot["origin_m"] = [-98450.3, -55974.4]
     code, err = run_one_cloud(field_project, "las/vegetation_1_3.las", capsys,

@@ -459,8 +459,13 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
     assert metrics["clouds"] == 4
     assert sorted(metrics["percentiles"]) == ["2019-06-06", "2019-06-08", "2019-06-09",
                                               "2019-06-10"]
-    assert set(metrics["by_statistic"]) == {"max", "p99.5", "p99", "p95"}
+    assert set(metrics["by_statistic"]) == {"max_denoised", "max", "p99.5", "p99", "p95"}
     assert metrics["heightmap"] == metrics["by_statistic"][metrics["statistic"]]
+    assert metrics["refused"] == {} and 0 <= metrics["bare_share"] < 0.05
+    assert metrics["grid"] == {"rows": 24, "cols": 20, "extent_m": [metrics["grid"]["extent_m"][0],
+                                                                    metrics["grid"]["extent_m"][1]]}
+    for quality in metrics["quality"].values():
+        assert quality["ground_noise_mm"] > 0 and quality["largest_gap_m"] >= 0
     assert 0 < metrics["heightmap"]["rmse_mm"] < 80
     assert 0 < metrics["gap_fraction"] < 1 and metrics["points_per_flight"] > 1000
     assert set(metrics["growth_error_pct_by_delta"]["p99"]) == {"delta_1", "delta_4"}
@@ -480,13 +485,10 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
     assert (project / "plots/perception/percentile_tables.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def line_perimeter_cloud() -> np.ndarray:
-    """Plot points plus perimeter points that all lie on one line: no ground plane."""
-    rng = np.random.default_rng(0)
-    plot = np.column_stack([rng.uniform(1, 9, (500, 2)), np.full(500, 0.1)])
-    t = np.linspace(0.0, 10.0, 200)
-    line = np.column_stack([t, np.full_like(t, -0.5), np.zeros_like(t)])
-    return np.vstack([plot, line])
+def line_cloud() -> np.ndarray:
+    """Points that all lie on one line across the plot: no ground under them."""
+    t = np.linspace(0.5, 9.5, 700)
+    return np.column_stack([t, 0.8 * t, np.zeros_like(t)])
 
 
 def _write_bad(kind: str, folder: Path) -> str:
@@ -495,8 +497,8 @@ def _write_bad(kind: str, folder: Path) -> str:
     if kind == "empty":
         write_cloud(np.empty((0, 3)), folder / "empty.las")
         return "empty.las: point cloud is empty"
-    write_cloud(line_perimeter_cloud(), folder / "line.laz")
-    return "line.laz: perimeter points: the points lie on one line"
+    write_cloud(line_cloud(), folder / "line.laz")
+    return "line.laz: cloth ground points: the points lie on one line"
 
 
 # one refusal by the reader and one by the ground fit: each kind's message is a unit test

@@ -15,6 +15,7 @@ import numpy as np
 from pasture.grid import FieldGrid
 from pasture.perception.placement import PlotFrame, miss_message
 from pasture.perception.processing import (
+    ClothSettings,
     Heightmap,
     PlotHeights,
     PointCloudError,
@@ -27,12 +28,15 @@ from pasture.perception.quality import FlightQuality, QualityGates, flight_quali
 
 @dataclass(frozen=True)
 class PerceptionMethod:
-    """How a cloud becomes heightmaps: the ground fit, the margin around the plot the ground
-    is fitted on, the ground returns' cut (None: none dropped) and the quality gates."""
+    """How a cloud becomes heightmaps: the ground fit and its cloth settings, the margin around
+    the plot cropped with it, the ground returns' cut (None: none dropped), how far above the
+    noise a cell's highest return must reach not to be bare, and the quality gates."""
 
     fit: str
+    cloth: ClothSettings
     crop_margin_m: float
     ground_sigmas: float | None
+    bare_sigmas: float
     gates: QualityGates
 
 
@@ -54,17 +58,18 @@ class Refusal:
 
 
 def statistic_name(statistic: str | float) -> str:
-    """A per-cell statistic's name in maps, tables and metrics: `max`, or `p99.5`."""
-    return "max" if statistic == "max" else f"p{float(statistic):g}"
+    """A per-cell statistic's name in maps, tables and metrics: `max`, `max_denoised`, or
+    `p99.5`."""
+    return statistic if isinstance(statistic, str) else f"p{float(statistic):g}"
 
 
 def perceive_flight(points: np.ndarray, frame: PlotFrame, grid: FieldGrid,
                     statistics: Mapping[str, str | float], method: PerceptionMethod, *,
                     refuse_failed: bool) -> Flight | Refusal:
     """The flight's map per statistic (by name) and its quality figures. Refused where the
-    cloud cannot give a map (it misses the plot, the ground cannot be fitted, every plot
-    point is ground) and, with `refuse_failed`, where it fails a quality gate; otherwise a
-    failed gate only marks the flight (`Flight.failures`)."""
+    cloud cannot give a map at all (it misses the plot, has no point inside it, or a plane fit
+    has fewer than 3 perimeter points) and, with `refuse_failed`, where it fails a quality
+    gate; otherwise a failed gate only marks the flight (`Flight.failures`)."""
     try:
         points = check_points(points)
         missed = miss_message(points, frame, grid, method.crop_margin_m)
@@ -72,7 +77,8 @@ def perceive_flight(points: np.ndarray, frame: PlotFrame, grid: FieldGrid,
             return Refusal(missed)
         local = frame.to_plot(points)
         plot = plot_heights(local, grid, fit=method.fit, crop_margin_m=method.crop_margin_m,
-                            ground_sigmas=method.ground_sigmas)
+                            ground_sigmas=method.ground_sigmas, bare_sigmas=method.bare_sigmas,
+                            cloth=method.cloth)
         quality = flight_quality(plot, grid)
         maps = {name: heightmap(plot, grid, statistic) for name, statistic in statistics.items()}
     except PointCloudError as exc:

@@ -1,6 +1,8 @@
-"""From a point cloud to a heightmap: crop, fit the ground plane on the mowed perimeter, take
-each point's height above it, rasterise per cell (max or a percentile), fill empty cells and
-filter (3 x 3 median, then 3 x 3 mean, as the paper).
+"""From a point cloud to a heightmap: crop, find the ground (a surface under the whole cloud by
+default, or a plane fitted on the mowed perimeter for flat plots), take each point's height
+above it, rasterise per cell (max, max less the sensor's noise, or a percentile), read cells
+whose returns are all ground as bare (0), fill cells with no returns at all from their
+neighbours and filter (3 x 3 median, then 3 x 3 mean, as the paper).
 
 Points are (n, 3) float arrays of x, y, z in metres; heights come out in metres too. Problems with
 the cloud raise `PointCloudError`, which the stage turns into an error naming the file.
@@ -16,6 +18,7 @@ from typing import Protocol
 import numpy as np
 import pandas as pd
 from scipy import ndimage
+from scipy.special import log_ndtr
 
 from pasture.grid import FieldGrid
 from pasture.registry import get_ground_fit
@@ -70,8 +73,8 @@ def _require_spread(points: np.ndarray, what: str) -> None:
     centred = points[:, :2] - points[:, :2].mean(axis=0)
     singular = np.linalg.svd(centred, compute_uv=False)
     if singular[-1] <= 1e-9 * max(singular[0], 1e-12) or singular[-1] < 1e-9:
-        raise PointCloudError(f"{what}: the points lie on one line, the ground plane is "
-                              "undetermined")
+        raise PointCloudError(f"{what}: the points lie on one line, the ground under them "
+                              "is undetermined")
 
 
 def fit_least_squares(points: np.ndarray) -> Plane:
@@ -173,14 +176,31 @@ def _lowest_per_cell(points: np.ndarray, cell_m: float) -> np.ndarray:
     """The lowest point of each `cell_m` square: what the cloth can rest on under a canopy."""
     cell = np.floor((points[:, :2] - points[:, :2].min(axis=0)) / cell_m).astype(np.int64)
     flat = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
-    order = np.lexsort((points[:, 2], flat))
-    first = np.concatenate([[True], np.diff(flat[order]) != 0])
-    return points[order[first]]
+    lowest = np.full(int(flat.max()) + 1, np.inf)
+    np.minimum.at(lowest, flat, points[:, 2])
+    at = np.flatnonzero(points[:, 2] == lowest[flat])
+    _, first = np.unique(flat[at], return_index=True)      # ties: the first point
+    return points[at[first]]
 
 
-def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
-                 class_threshold_m: float = 0.03, node_m: float = 0.25, rigidness: int = 2,
-                 thinning_m: float = 0.05) -> GroundSurface:
+RECENTRING_PASSES = 3
+"""Medians of the points near the surface, each pass centred on the last: the cloth rests on
+minima, about two noise sigmas low, which a 3 cm VLP-16 noise puts outside one window."""
+
+
+@dataclass(frozen=True)
+class ClothSettings:
+    """The cloth simulation filter's settings (`perceive.cloth`)."""
+
+    resolution_m: float         # cloth particle spacing
+    rigidness: int              # 1 steep, 2 rolling, 3 flat terrain
+    class_threshold_m: float    # points this close to the cloth are ground
+    iterations: int             # cloth settling steps
+    node_m: float               # spacing of the fitted ground surface's nodes
+    thinning_m: float           # the cloth rests on the lowest point of each such square
+
+
+def cloth_ground(points: np.ndarray, settings: ClothSettings) -> GroundSurface:
     """The cloth simulation filter (Zhang et al. 2016, PyPI `cloth-simulation-filter`): a cloth
     dropped on the inverted cloud settles on the ground. CSF collides each cloth particle with
     its nearest point, so under a dense canopy it is given only the lowest point per
@@ -191,37 +211,50 @@ def cloth_ground(points: np.ndarray, cloth_resolution_m: float = 0.1,
     import CSF
 
     points = check_points(points, "ground points")
-    lowest = _lowest_per_cell(points, thinning_m)
+    lowest = _lowest_per_cell(points, settings.thinning_m)
     csf = CSF.CSF()
     csf.params.bSloopSmooth = False
-    csf.params.cloth_resolution = cloth_resolution_m
-    csf.params.class_threshold = class_threshold_m
-    csf.params.rigidness = rigidness
+    csf.params.cloth_resolution = settings.resolution_m
+    csf.params.class_threshold = settings.class_threshold_m
+    csf.params.rigidness = settings.rigidness
+    csf.params.interations = settings.iterations    # sic: CSF's spelling
     csf.setPointCloud(lowest)
     ground, other = CSF.VecInt(), CSF.VecInt()
     csf.do_filtering(ground, other, exportCloth=False)
     found = lowest[np.asarray(ground, dtype=np.int64)]
     if len(found) < 3:
         raise PointCloudError("cloth ground filter: fewer than 3 ground points found")
-    _require_spread(found, "ground points")
+    _require_spread(found, "cloth ground points")
+    node_m = settings.node_m
     origin = points[:, :2].min(axis=0)
     shape = tuple(int(n) for n in np.ceil((points[:, :2].max(axis=0) - origin) / node_m) + 1)
     level = Plane((0.0, 0.0, 1.0), 0.0)
     first = GroundSurface((float(origin[0]), float(origin[1])), node_m,
                           fill_empty(_node_medians(found, origin, node_m, shape)), level)
-    near = points[np.abs(first.height(points)) <= class_threshold_m]
-    nodes_z = fill_empty(_node_medians(near, origin, node_m, shape))
+    surface = first
+    for _ in range(RECENTRING_PASSES):
+        near = points[np.abs(surface.height(points)) <= settings.class_threshold_m]
+        surface = GroundSurface(first.origin_xy, node_m,
+                                fill_empty(_node_medians(near, origin, node_m, shape)), level)
+    nodes_z = surface.nodes_z
     ij = np.stack(np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij"), -1)
     nodes = np.column_stack([origin + ij.reshape(-1, 2) * node_m, nodes_z.ravel()])
     return GroundSurface(first.origin_xy, node_m, nodes_z, fit_orthogonal(nodes))
 
 
-GroundFit = Callable[[np.ndarray, np.ndarray], Ground]
-"""(points of the plot and its perimeter, perimeter points) -> the ground heights are taken from."""
+GroundFit = Callable[[np.ndarray, np.ndarray, ClothSettings], Ground]
+"""(points of the plot and its perimeter, perimeter points, the cloth's settings) -> the ground
+heights are taken from."""
 
 
 def _on_perimeter(fit: Callable[[np.ndarray], Plane]) -> GroundFit:
-    return lambda cropped, perimeter: fit(perimeter)
+    def on_perimeter(cropped: np.ndarray, perimeter: np.ndarray, cloth: ClothSettings) -> Plane:
+        if len(perimeter) < 3:
+            raise PointCloudError(f"{len(perimeter)} perimeter points: a plane fit needs at "
+                                  "least 3 in the margin around the plot (perceive.crop_margin_m)"
+                                  "; perceive.fit: cloth needs none")
+        return fit(perimeter)
+    return on_perimeter
 
 
 least_squares_ground: GroundFit = _on_perimeter(fit_least_squares)
@@ -229,9 +262,10 @@ orthogonal_ground: GroundFit = _on_perimeter(fit_orthogonal)
 ransac_ground: GroundFit = _on_perimeter(fit_ransac)
 
 
-def cloth_ground_fit(cropped: np.ndarray, perimeter: np.ndarray) -> GroundSurface:
+def cloth_ground_fit(cropped: np.ndarray, perimeter: np.ndarray,
+                     cloth: ClothSettings) -> GroundSurface:
     """The cloth simulation on every point of the plot (the perimeter is not used)."""
-    return cloth_ground(cropped)
+    return cloth_ground(cropped, cloth)
 
 
 def rasterise(cells: np.ndarray, values: np.ndarray, grid: FieldGrid,
@@ -278,10 +312,44 @@ def fill_empty(raster: np.ndarray) -> np.ndarray:
     return raster[rows, cols]
 
 
-def smooth(raster: np.ndarray) -> np.ndarray:
-    """The paper's filter: 3 x 3 median, then 3 x 3 mean (edges replicated)."""
-    return ndimage.uniform_filter(ndimage.median_filter(raster, size=3, mode="nearest"),
-                                  size=3, mode="nearest")
+def smooth(raster: np.ndarray, bare: np.ndarray | None = None) -> np.ndarray:
+    """The paper's filter: 3 x 3 median, then 3 x 3 mean (edges replicated). Bare cells (0 in
+    `raster`) take part in the median, which keeps a straight edge where it is, but not in the
+    mean, which would blur the grass beside a bare patch; they stay 0."""
+    median = ndimage.median_filter(raster, size=3, mode="nearest")
+    if bare is None or not bare.any():
+        return ndimage.uniform_filter(median, size=3, mode="nearest")
+    weight = (~bare).astype(np.float64)
+    total = ndimage.uniform_filter(median * weight, size=3, mode="nearest")
+    share = ndimage.uniform_filter(weight, size=3, mode="nearest")
+    return np.where(bare, 0.0, total / np.maximum(share, 1e-12))
+
+
+def majority(mask: np.ndarray) -> np.ndarray:
+    """Cells where most of the 3 x 3 neighbourhood is in `mask`: drops a lone cell and fills
+    a lone gap, and leaves a straight edge where it is."""
+    return ndimage.median_filter(mask.astype(np.uint8), size=3, mode="nearest").astype(bool)
+
+
+def ground_noise(perimeter_heights_m: np.ndarray, plot_heights_m: np.ndarray) -> float:
+    """The spread of ground returns about the ground, what the sensor's noise looks like: the
+    robust std of the perimeter's heights, or where the plot has no perimeter of 30 points,
+    the root mean square of the plot heights below the ground (nothing grows below it, so
+    those are ground returns pushed down by noise: a half-normal sample)."""
+    if len(perimeter_heights_m) >= 30:
+        return robust_std(perimeter_heights_m)
+    below = plot_heights_m[plot_heights_m < 0]
+    return float(np.sqrt(np.mean(below**2))) if len(below) else 0.0
+
+
+def robust_std(values: np.ndarray) -> float:
+    """1.4826 x the median absolute deviation: the std of the bulk of the values (exact for a
+    normal sample), blind to the canopy that overhangs the perimeter as the grass grows (which
+    inflates the plain std several-fold) but not to a ground the fit misses."""
+    values = np.asarray(values, np.float64)
+    if len(values) == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
 
 
 @dataclass(frozen=True)
@@ -289,16 +357,14 @@ class PlotHeights:
     """A flight's plot points as heights above the fitted ground, ready to rasterise."""
 
     ground: Ground
-    cells: np.ndarray               # flat map cell of each kept point
-    heights_m: np.ndarray           # heights above the ground of the plot's kept points
-    perimeter_xy: np.ndarray        # (n, 2) the perimeter points the ground was fitted on
+    cells: np.ndarray               # flat map cell of each canopy point (above the ground cut)
+    heights_m: np.ndarray           # their heights above the ground
+    returns: np.ndarray             # (rows, cols) returns per cell, ground ones included
+    bare: np.ndarray                # (rows, cols) cells whose returns are all ground
+    perimeter_xy: np.ndarray        # (n, 2) the points around the plot
     perimeter_heights_m: np.ndarray  # their heights above the ground
+    ground_noise_m: float           # spread of ground returns about the ground (`ground_noise`)
     plot_points: int                # points in the plot before the ground cut
-
-    @property
-    def ground_noise_m(self) -> float:
-        """Std of the perimeter heights about the ground (what the ground cut scales by)."""
-        return float(np.std(self.perimeter_heights_m))
 
     @cached_property
     def cell_order(self) -> np.ndarray:
@@ -308,20 +374,22 @@ class PlotHeights:
 
 @dataclass(frozen=True)
 class Heightmap:
-    ground: Ground
-    point_heights_m: np.ndarray     # heights above the ground of the plot's kept points
-    raw_m: np.ndarray               # per-cell statistic, NaN where empty
-    processed_m: np.ndarray         # filled, median then mean filtered
-    ground_noise_m: float           # std of perimeter heights about the ground
+    raw_m: np.ndarray               # per-cell statistic, 0 where bare, NaN where no returns
+    processed_m: np.ndarray         # filled, median then mean filtered, 0 where bare
+    bare: np.ndarray                # (rows, cols) cells read as bare ground
+    filled: np.ndarray              # (rows, cols) cells with no returns, filled from neighbours
 
 
 def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m: float,
-                 ground_sigmas: float | None) -> PlotHeights:
-    """Crop the cloud to the plot plus `crop_margin_m`, fit the ground plane on the points in
-    that margin (the mowed perimeter), or with `fit="cloth"` find the ground surface under the
-    whole cropped cloud, and take the plot points' heights above it; plot points lower than
-    `ground_sigmas` x the perimeter's spread are ground returns and dropped (None keeps
-    them)."""
+                 ground_sigmas: float | None, bare_sigmas: float,
+                 cloth: ClothSettings) -> PlotHeights:
+    """Crop the cloud to the plot plus `crop_margin_m`, find the ground (`fit`: a plane on the
+    points in that margin, the mowed perimeter, or with `cloth` a surface under the whole
+    cropped cloud) and take the plot points' heights above it. Plot points less than
+    `ground_sigmas` x the ground noise above the ground are ground returns and dropped (None
+    keeps them). A cell is bare when its highest return is less than `bare_sigmas` noise
+    sigmas above the highest that the ground noise alone reaches over its returns (the
+    maximum of a few hundred noise draws varies by about 0.4 sigma)."""
     points = check_points(points)
     lo_x, lo_y = grid.origin_x_m - crop_margin_m, grid.origin_y_m - crop_margin_m
     hi_x = grid.origin_x_m + grid.extent_x_m + crop_margin_m
@@ -332,45 +400,62 @@ def plot_heights(points: np.ndarray, grid: FieldGrid, *, fit: str, crop_margin_m
     if len(cropped) == 0:
         raise PointCloudError("no points within the plot and its perimeter")
     in_plot = grid.inside(cropped)
-    perimeter = cropped[~in_plot]
-    if len(perimeter) == 0:
-        raise PointCloudError(f"no perimeter points: nothing within {crop_margin_m} m outside "
-                              "the plot to fit the ground plane on")
-    ground = get_ground_fit(fit)(cropped, perimeter)
-    perimeter_heights = ground.height(perimeter)
-    ground_noise = float(np.std(perimeter_heights))
-    plot_points = cropped[in_plot]
-    heights = ground.height(plot_points)
+    perimeter, plot_points = cropped[~in_plot], cropped[in_plot]
     if len(plot_points) == 0:
         raise PointCloudError("no points inside the plot, only on its perimeter")
-    total = len(plot_points)
-    if ground_sigmas is not None:
-        keep = heights >= ground_sigmas * ground_noise
-        if not keep.any():
-            raise PointCloudError(
-                f"every one of the {total} plot points lies within {ground_sigmas:g} x "
-                f"{1000 * ground_noise:.1f} mm of the ground and was removed as ground: the "
-                "plot is bare, or perceive.ground_sigmas is too high")
-        plot_points, heights = plot_points[keep], heights[keep]
-    return PlotHeights(ground, grid.cells(plot_points), heights, perimeter[:, :2].copy(),
-                       perimeter_heights, total)
+    ground = get_ground_fit(fit)(cropped, perimeter, cloth)
+    perimeter_heights = ground.height(perimeter)
+    heights = ground.height(plot_points)
+    noise = ground_noise(perimeter_heights, heights)
+    cells = grid.cells(plot_points)
+    returns = np.bincount(cells, minlength=grid.rows * grid.cols).reshape(grid.shape)
+    excess = rasterise(cells, heights, grid, "max") - noise * expected_normal_maximum(returns)
+    low = (returns > 0) & (excess < bare_sigmas * noise + 1e-9)      # 1e-9: rounding
+    faint = (returns > 0) & (excess < 2 * bare_sigmas * noise + 1e-9)
+    bare = majority(low) & (low | faint)
+    keep = (heights >= ground_sigmas * noise if ground_sigmas is not None
+            else np.ones(len(heights), bool))
+    return PlotHeights(ground, cells[keep], heights[keep], returns, bare,
+                       perimeter[:, :2].copy(), perimeter_heights, noise, len(plot_points))
+
+
+def expected_normal_maximum(n: np.ndarray) -> np.ndarray:
+    """E[max of n standard normal draws], by quadrature of x n phi(x) Phi(x)^(n-1) once per
+    distinct n; 0 for n < 2 (the maximum of one draw is the draw)."""
+    n = np.asarray(n, np.int64)
+    distinct, where = np.unique(n, return_inverse=True)
+    x = np.linspace(-9.0, 9.0, 3601)
+    log_cdf, log_pdf = log_ndtr(x), -0.5 * x**2 - 0.5 * np.log(2 * np.pi)
+    means = np.array([0.0 if k < 2 else float(np.trapezoid(
+        x * np.exp(np.log(k) + log_pdf + (k - 1) * log_cdf), x)) for k in distinct])
+    return means[where].reshape(n.shape)
 
 
 def heightmap(plot: PlotHeights, grid: FieldGrid, statistic: str | float) -> Heightmap:
-    """Rasterise with one statistic, fill and filter."""
-    raw = rasterise(plot.cells, plot.heights_m, grid, statistic,
-                    None if statistic == "max" else plot.cell_order)
-    return Heightmap(plot.ground, plot.heights_m, raw, smooth(fill_empty(raw)),
-                     plot.ground_noise_m)
+    """Rasterise with one statistic, read bare cells as 0, fill cells without returns and
+    filter. `max_denoised` is the per-cell maximum less the maximum that the ground noise alone
+    would reach over the cell's returns: the sensor's range noise lifts the maximum of a few
+    hundred returns by about three noise sigmas."""
+    if statistic == "max_denoised":
+        raw = (rasterise(plot.cells, plot.heights_m, grid, "max")
+               - plot.ground_noise_m * expected_normal_maximum(plot.returns))
+    else:
+        raw = rasterise(plot.cells, plot.heights_m, grid, statistic,
+                        None if statistic == "max" else plot.cell_order)
+    raw[plot.bare] = 0.0
+    empty = plot.returns == 0
+    raw[empty] = np.nan
+    processed = smooth(fill_empty(raw), plot.bare)
+    return Heightmap(raw, processed, plot.bare.copy(), empty)
 
 
 def heightmap_from_cloud(points: np.ndarray, grid: FieldGrid, statistic: str | float, *,
                          fit: str, crop_margin_m: float, ground_sigmas: float | None,
-                         ) -> Heightmap:
+                         bare_sigmas: float, cloth: ClothSettings) -> Heightmap:
     """The whole processing of one flight's cloud over the plot `grid` (see `plot_heights`)."""
     return heightmap(plot_heights(points, grid, fit=fit, crop_margin_m=crop_margin_m,
-                                  ground_sigmas=ground_sigmas), grid,
-                     statistic)
+                                  ground_sigmas=ground_sigmas, bare_sigmas=bare_sigmas,
+                                  cloth=cloth), grid, statistic)
 
 
 def heightmap_errors(measured_mm: list[np.ndarray], truth_mm: list[np.ndarray],
