@@ -462,8 +462,7 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
     assert set(metrics["by_statistic"]) == {"max_denoised", "max", "p99.5", "p99", "p95"}
     assert metrics["heightmap"] == metrics["by_statistic"][metrics["statistic"]]
     assert metrics["refused"] == {} and 0 <= metrics["bare_share"] < 0.05
-    assert metrics["grid"] == {"rows": 24, "cols": 20, "extent_m": [metrics["grid"]["extent_m"][0],
-                                                                    metrics["grid"]["extent_m"][1]]}
+    assert (metrics["grid"]["rows"], metrics["grid"]["cols"]) == (24, 20)
     for quality in metrics["quality"].values():
         assert quality["ground_noise_mm"] > 0 and quality["largest_gap_m"] >= 0
     assert 0 < metrics["heightmap"]["rmse_mm"] < 80
@@ -486,7 +485,7 @@ def test_flights_become_heightmaps_scored_against_the_true_field(project):
 
 
 def line_cloud() -> np.ndarray:
-    """Points that all lie on one line across the plot: no ground under them."""
+    """Points along one line across the plot: no perimeter, no ground around them."""
     t = np.linspace(0.5, 9.5, 700)
     return np.column_stack([t, 0.8 * t, np.zeros_like(t)])
 
@@ -498,10 +497,10 @@ def _write_bad(kind: str, folder: Path) -> str:
         write_cloud(np.empty((0, 3)), folder / "empty.las")
         return "empty.las: point cloud is empty"
     write_cloud(line_cloud(), folder / "line.laz")
-    return "line.laz: cloth ground points: the points lie on one line"
+    return "line.laz: flight refused by the quality gates: perimeter points 0 < 100"
 
 
-# one refusal by the reader and one by the ground fit: each kind's message is a unit test
+# one refusal by the reader and one by the quality gates: each kind's message is a unit test
 # (test_perception_processing, test_pointclouds); here the stage's exit and untouched outputs
 @pytest.mark.parametrize("kind", ["empty", "line"])
 def test_a_bad_cloud_stops_perceive_naming_the_file_and_writes_nothing(project, kind):

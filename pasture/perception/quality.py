@@ -70,13 +70,12 @@ class QualityGates:
 
 
 def largest_gap_m(empty: np.ndarray, cell_m: float) -> float:
-    """The width of the widest patch of empty cells: twice the largest distance from an empty
-    cell to the nearest cell with returns (0 without empty cells)."""
+    """The width of the widest patch of empty cells (exact for an odd number of cells across):
+    a patch w cells across has its centre (w + 1) / 2 cells from the nearest cell with
+    returns. 0 without empty cells."""
     if not empty.any():
         return 0.0
-    if empty.all():
-        return float(np.inf)
-    return float(2 * ndimage.distance_transform_edt(empty).max() * cell_m)
+    return float((2 * ndimage.distance_transform_edt(empty).max() - 1) * cell_m)
 
 
 def flight_quality(plot: PlotHeights, grid: FieldGrid) -> FlightQuality:
