@@ -821,6 +821,8 @@ stages:
       - perceive.fit
       - perceive.crop_margin_m
       - perceive.ground_sigmas
+      - perceive.bare_sigmas
+      - perceive.cloth
       - tracking
     outs:
       - data/season

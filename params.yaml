@@ -188,7 +188,7 @@ lidar:                            # simulated flights over test-year days
   sensor:                         # mode paper: the authors' sensor; mode vlp16: a VLP-16 mounted
     mode: paper                   # pushbroom on a lawnmower path (channels, rotation_hz,
     horizontal_beams: 256         # azimuth_step_deg, speed_m_s, height_m, lane_spacing_m,
-    vertical_beams: 8             # overshoot_m, noise_m 0.015, ranges); the paper's 512
+    vertical_beams: 8             # overshoot_m, noise_m 0.03, ranges); the paper's 512
                                   # beams across (paper profile) double the points, not the
                                   # heightmap's accuracy (~1,100 returns a 0.2 m cell at 512)
     half_fov_deg: 15.0
@@ -198,6 +198,11 @@ lidar:                            # simulated flights over test-year days
     min_range_m: 0.9
     max_range_m: 100.0
     drop_probability: 0.0
+    trajectory_sigma_m: 0.0       # what a field flight adds (all 0: the paper's ideal sensor;
+    attitude_sigma_deg: 0.0       # mode vlp16 defaults to a field flight: 3 cm range noise,
+    drift_length_m: 60.0          # 2 cm and 0.1 deg of GNSS/INS error decorrelating over 60 m
+    wind_sway_m: 0.0              # of path, 2 cm of wind sway, second returns from 30% of
+    second_return_share: 0.0      # canopy hits)
   format: laz                     # laz | las | ply
   workers: 2                      # flights simulated at once (a plain process pool; each
                                   # builds and casts its own mesh on one core)

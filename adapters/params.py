@@ -398,7 +398,18 @@ class EvaluateParams(Section):
 
 
 # --- perception ---------------------------------------------------------------------------------
-class RangeParams(Section):
+class ErrorSourceParams(Section):
+    """What a field flight adds to range noise (all 0: the ideal sensor)."""
+
+    trajectory_sigma_m: float = Field(ge=0, description="GNSS/INS position error, a few cm")
+    attitude_sigma_deg: float = Field(ge=0, description="roll and pitch error, about 0.1 deg")
+    drift_length_m: float = Field(gt=0, description="flight path over which both decorrelate")
+    wind_sway_m: float = Field(ge=0, description="sideways shift of canopy returns (sigma)")
+    second_return_share: float = Field(ge=0, le=1, description="canopy hits that also return "
+                                       "from further along the beam")
+
+
+class RangeParams(ErrorSourceParams):
     min_range_m: float = Field(ge=0)
     max_range_m: float = Field(gt=0)
     drop_probability: float = Field(ge=0, lt=1, description="returns lost at random")
@@ -429,10 +440,16 @@ class Vlp16SensorParams(RangeParams):
     height_m: float = Field(default=2.0, gt=0)
     lane_spacing_m: float = Field(default=1.0, gt=0)
     overshoot_m: float = Field(default=1.0, ge=0)
-    noise_m: float = Field(default=0.015, ge=0, description="VLP-16: +-3 cm accuracy")
+    noise_m: float = Field(default=0.03, ge=0, description="VLP-16: +-3 cm accuracy")
     min_range_m: float = Field(default=0.9, ge=0)
     max_range_m: float = Field(default=100.0, gt=0)
     drop_probability: float = Field(default=0.0, ge=0, lt=1, description="returns lost at random")
+    # a field flight's error sources (a post-processed GNSS/INS, a light wind)
+    trajectory_sigma_m: float = Field(default=0.02, ge=0)
+    attitude_sigma_deg: float = Field(default=0.1, ge=0)
+    drift_length_m: float = Field(default=60.0, gt=0)
+    wind_sway_m: float = Field(default=0.02, ge=0)
+    second_return_share: float = Field(default=0.3, ge=0, le=1)
 
     @model_validator(mode="after")
     def _channels_span(self) -> Vlp16SensorParams:

@@ -232,13 +232,26 @@ def _read_las(path: Path, max_scale_m: float, max_points: int) -> Cloud:
     except BaseException as exc:  # laspy, lazrs (Rust panics are BaseExceptions) and pyproj
         detail = " ".join(str(exc).split()) or type(exc).__name__
         raise InputError(str(path), f"not a readable LAS/LAZ file ({detail})") from None
+    unit, metres_per_unit = _axis_unit(crs)
     scale = float(np.max(data.header.scales))
-    if scale > max_scale_m:
-        raise InputError(str(path), f"LAS scale {scale:g} m is coarser than the "
-                         f"{max_scale_m:g} m allowed (perceive.max_las_scale_m): it would "
+    if scale * metres_per_unit > max_scale_m:
+        in_metres = "" if unit == "m" else f" ({scale * metres_per_unit:.4g} m)"
+        raise InputError(str(path), f"LAS scale {scale:g} {unit}{in_metres} is coarser than "
+                         f"the {max_scale_m:g} m allowed (perceive.max_las_scale_m): it would "
                          "quantise heights more than the range noise")
     points = np.column_stack([np.asarray(data.x), np.asarray(data.y), np.asarray(data.z)])
     return Cloud(points.astype(np.float64), crs.to_wkt() if crs is not None else None)
+
+
+def _axis_unit(crs) -> tuple[str, float]:
+    """The unit a LAS file's coordinates (and so its scale) are in: its CRS's first axis
+    unit, with metres per unit; metres where the file names no CRS."""
+    if crs is None:
+        return "m", 1.0
+    axes = [axis for sub in (crs.sub_crs_list or [crs]) for axis in sub.axis_info]
+    if not axes or axes[0].unit_name in ("metre", "meter"):
+        return "m", 1.0
+    return axes[0].unit_name, float(axes[0].unit_conversion_factor)
 
 
 PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",

@@ -26,11 +26,15 @@ from pasture.perception.lidar import (
     path_length,
 )
 from adapters.params import Vlp16SensorParams, load_params
+from adapters.settings.perception import build_perception
 from pasture.grid import FieldGrid
 from pasture.perception.pasture import Mesh, build_pasture, plant_layout
+from adapters.quiet import native_stdout_silenced
 from pasture.perception.processing import heightmap_from_cloud
 
-PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0}  # the paper's
+SETTINGS = build_perception(load_params().perceive)
+PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0,  # the paper's
+              "bare_sigmas": SETTINGS.bare_sigmas, "cloth": SETTINGS.cloth}
 
 
 def main() -> None:
@@ -73,7 +77,8 @@ def main() -> None:
         error = (result.processed_m - field) * 1000
         print(f"paper {statistic!s:>5}: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
               f"{error.mean():6.2f} mm, processing {time.perf_counter() - started:.2f} s")
-    cloth = heightmap_from_cloud(cloud, grid, "max", **(PROCESSING | {"fit": "cloth"}))
+    with native_stdout_silenced():
+        cloth = heightmap_from_cloud(cloud, grid, "max", **(PROCESSING | {"fit": "cloth"}))
     error = (cloth.processed_m - field) * 1000
     print(f"paper   max, cloth ground: RMSE {np.sqrt(np.mean(error**2)):6.2f} mm, bias "
           f"{error.mean():6.2f} mm")

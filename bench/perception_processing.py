@@ -14,10 +14,15 @@ import time
 
 import numpy as np
 
+from adapters.params import load_params
+from adapters.settings.perception import build_perception
 from pasture.grid import FieldGrid
-from pasture.perception.processing import heightmap_from_cloud
+from adapters.quiet import native_stdout_silenced
+from pasture.perception.processing import heightmap, heightmap_from_cloud, plot_heights
 
-PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0}  # the paper's
+SETTINGS = build_perception(load_params().perceive)
+PROCESSING = {"fit": "least_squares", "crop_margin_m": 1.0, "ground_sigmas": 4.0,  # the paper's
+              "bare_sigmas": SETTINGS.bare_sigmas, "cloth": SETTINGS.cloth}
 
 
 def synthetic_cloud(n: int, rng: np.random.Generator) -> np.ndarray:
@@ -36,7 +41,8 @@ def main() -> None:
     cloud = synthetic_cloud(arguments.points, np.random.default_rng(0))
     grid = FieldGrid(100, 100, 10.0, 10.0)
     started = time.perf_counter()
-    result = heightmap_from_cloud(cloud, grid, 99.0, **PROCESSING)
+    plot = plot_heights(cloud, grid, **PROCESSING)
+    result = heightmap(plot, grid, 99.0)
     processing = time.perf_counter() - started
     started = time.perf_counter()
     np.sort(cloud[:, 2])
@@ -45,11 +51,12 @@ def main() -> None:
           f"(99th percentile, filled, median + mean)")
     print(f"processing: {processing:6.2f} s   np.sort baseline: {baseline:6.2f} s   "
           f"ratio {processing / baseline:5.1f}")
-    print(f"plane tilt {result.ground.tilt_deg:.4f} deg, ground noise "
-          f"{result.ground_noise_m * 1000:.2f} mm, mean map height "
+    print(f"plane tilt {plot.ground.tilt_deg:.4f} deg, ground noise "
+          f"{plot.ground_noise_m * 1000:.2f} mm, mean map height "
           f"{result.processed_m.mean() * 1000:.1f} mm")
     started = time.perf_counter()
-    cloth = heightmap_from_cloud(cloud, grid, 99.0, **(PROCESSING | {"fit": "cloth"}))
+    with native_stdout_silenced():
+        cloth = heightmap_from_cloud(cloud, grid, 99.0, **(PROCESSING | {"fit": "cloth"}))
     seconds = time.perf_counter() - started
     difference = np.abs(cloth.processed_m - result.processed_m).max() * 1000
     print(f"cloth ground: {seconds:6.2f} s (ratio {seconds / processing:4.1f} to the plane), "

@@ -160,7 +160,7 @@ def test_generated_bad_flights_are_refused(field_project, capsys, name):
 # every real cloud of the corpus through `perceive` on the default 10 m plot at (0, 0)
 REAL_CLOUD_OUTCOMES = {
     "las/1_4_w_evlr.laz": "has axes in US survey foot; heights and the grid are metres",
-    "las/autzen.las": "LAS scale 0.01 m is coarser than the 0.001 m allowed",
+    "las/autzen.las": "LAS scale 0.01 foot (0.003048 m) is coarser than the 0.001 m allowed",
     "las/file_with_both_wkt_and_geotiff_vlrs.las": "'NAD83_2011_Nebraska_ft' has axes in US",
     "las/simple1_3.las": "no points within the plot and its 1 m margin: the cloud spans x "
                          "-235434.52..-234935.84, y 5800843.14..5800946.25; the plot spans x "
@@ -172,7 +172,7 @@ REAL_CLOUD_OUTCOMES = {
     "ply/open3d_test_sample_ascii.ply": "cloth ground points: the points lie on one line",
     "ply/pdal_simple_text.ply": "perimeter points 1 < 100 (min_perimeter_points",
     "ply/pdal_text_extradim.ply": "no points within the plot",
-    "ply/trimesh_metadata.ply": "no perimeter points",
+    "ply/trimesh_metadata.ply": "cloth ground filter: fewer than 3 ground points found",
 }
 SCALE_REFUSED = ["extrabytes.las", "plane.laz", "simple.copc.laz", "simple.las", "simple.laz",
                  "simple1_1.las", "unregistered_extra_bytes.las"]

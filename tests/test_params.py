@@ -98,7 +98,8 @@ def test_a_vlp16_sensor_takes_its_own_defaults(defaults):
                           "params.yaml")
     assert params.lidar.sensor.mode == "vlp16"
     assert params.lidar.sensor.speed_m_s == 2.0 and params.lidar.sensor.channels == 16
-    assert params.lidar.sensor.noise_m == 0.015
+    assert params.lidar.sensor.noise_m == 0.03                  # a real VLP-16's
+    assert params.lidar.sensor.trajectory_sigma_m == 0.02 and params.lidar.sensor.wind_sway_m
 
 
 def test_unknown_section_lists_allowed_sections(defaults):

@@ -41,10 +41,45 @@ def paper_sensor(**changes) -> PaperSensor:
     return replace(PaperSensor(**values), **changes)
 
 
+IDEAL = {"trajectory_sigma_m": 0.0, "attitude_sigma_deg": 0.0, "wind_sway_m": 0.0,
+         "second_return_share": 0.0}
+
+
 def vlp16_sensor(**changes) -> Vlp16Sensor:
-    """The VLP-16 with the schema's `vlp16` defaults, with `changes`."""
+    """The VLP-16 with the schema's `vlp16` defaults (a field flight's error sources turned
+    off), with `changes`."""
     values = Vlp16SensorParams(mode="vlp16").model_dump(exclude={"mode"})
-    return replace(Vlp16Sensor(**values), **changes)
+    return replace(Vlp16Sensor(**values), **(IDEAL | changes))
+
+
+def test_a_field_flights_error_sources_move_the_returns_as_set():
+    """Over the box scene: the ideal flight's returns lie on the ground or the box top; the
+    trajectory's drift spreads the ground returns by about its sigma, the wind moves only the
+    box's returns sideways, and second returns add ground points under the box."""
+    caster = RayCaster(box_scene())
+    ideal = paper_sensor(horizontal_beams=32, vertical_beams=4, grid_spacing_m=0.25,
+                         noise_m=0.0)
+    clean = fly(caster, ideal, 3.0, 3.0, np.random.default_rng(0))
+    assert_on_ground_or_box(clean)
+    drifting = replace(ideal, trajectory_sigma_m=0.02, drift_length_m=60.0)
+    ground = fly(caster, drifting, 3.0, 3.0, np.random.default_rng(0))
+    low = ground[ground[:, 2] < 0.15, 2]
+    assert 0.005 < np.std(low) < 0.04 and len(ground) == len(clean)
+    tilting = replace(ideal, attitude_sigma_deg=0.5)
+    tilted = fly(caster, tilting, 3.0, 3.0, np.random.default_rng(0))
+    assert 0 < np.std(tilted[tilted[:, 2] < 0.15, 2]) < 0.05
+    windy = fly(caster, replace(ideal, wind_sway_m=0.05), 3.0, 3.0, np.random.default_rng(0))
+    np.testing.assert_allclose(windy[:, 2], clean[:, 2])
+    on_top = np.abs(clean[:, 2] - 0.3) < 1e-5
+    assert np.std(windy[on_top, 0] - clean[on_top, 0]) == pytest.approx(0.05, rel=0.1)
+    np.testing.assert_array_equal(windy[~on_top], clean[~on_top])
+    doubled = fly(caster, replace(ideal, second_return_share=0.5), 3.0, 3.0,
+                  np.random.default_rng(0))
+    extra = doubled[len(clean):]
+    assert len(extra) == pytest.approx(0.5 * on_top.sum(), rel=0.1)
+    assert np.abs(extra[:, 2]).max() < 1e-4             # the ground under the box top
+    slant = 0.3 * np.tan(np.radians(ideal.half_fov_deg)) * np.sqrt(2)   # oblique beams
+    assert ((extra[:, :2] >= 1 - slant) & (extra[:, :2] <= 2 + slant)).all()
 
 
 def test_each_plants_top_after_bending_is_the_field_at_its_position():

@@ -8,7 +8,10 @@ Two sensors, chosen by name with `get_sensor` (`pasture.registry`):
   along the flight direction, so each turn sweeps a plane across the track) and flown at
   constant speed and height along a lawnmower path.
 Returns get Gaussian noise along the beam, ranges outside [min, max] are lost and a share of
-returns is dropped at random.
+returns is dropped at random. What real flights add besides is each sensor's `ErrorSources`
+(all 0: the ideal sensor): a GNSS/INS trajectory whose position and attitude drift slowly along
+the flight path (a point is placed from the pose the sensor believed it had), a canopy moved
+sideways by the wind, and second returns from below a share of canopy hits.
 """
 
 from __future__ import annotations
@@ -28,6 +31,11 @@ class Sensor(Protocol):
     min_range_m: float
     max_range_m: float
     drop_probability: float
+    trajectory_sigma_m: float
+    attitude_sigma_deg: float
+    drift_length_m: float
+    wind_sway_m: float
+    second_return_share: float
 
     def rays(self, extent_x_m: float, extent_y_m: float,
              chunk: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -35,7 +43,18 @@ class Sensor(Protocol):
 
 
 @dataclass(frozen=True)
-class PaperSensor:
+class ErrorSources:
+    """What a field flight adds to range noise; 0 turns each off."""
+
+    trajectory_sigma_m: float       # GNSS/INS position error (x, y, z), a few cm post-processed
+    attitude_sigma_deg: float       # roll and pitch error, about 0.1 deg
+    drift_length_m: float           # path length over which both errors decorrelate
+    wind_sway_m: float              # sideways shift of canopy returns (sigma)
+    second_return_share: float      # canopy hits that also return from further along the beam
+
+
+@dataclass(frozen=True)
+class PaperSensor(ErrorSources):
     horizontal_beams: int
     vertical_beams: int
     half_fov_deg: float
@@ -78,7 +97,7 @@ def grid_poses(sensor: PaperSensor, extent_x_m: float, extent_y_m: float,
 
 
 @dataclass(frozen=True)
-class Vlp16Sensor:
+class Vlp16Sensor(ErrorSources):
     channels: int
     lowest_deg: float
     highest_deg: float
@@ -187,23 +206,107 @@ class RayCaster:
         return t_hit, ground & np.isfinite(t_hit)
 
 
+class Drift:
+    """A stationary Ornstein-Uhlenbeck process over distance flown (std `sigma`, correlation
+    length `length_m`), drawn on 0.5 m knots as the flight goes and read at any distances not
+    before the last ones read."""
+
+    STEP_M = 0.5
+
+    def __init__(self, sigma: float, length_m: float, dims: int,
+                 rng: np.random.Generator) -> None:
+        self.sigma, self.length_m, self.rng = sigma, length_m, rng
+        self.knots_m = np.array([0.0])
+        self.values = rng.normal(0.0, sigma, (1, dims))
+
+    def at(self, distance_m: np.ndarray) -> np.ndarray:
+        needed = int(np.ceil((distance_m.max() - self.knots_m[-1]) / self.STEP_M))
+        if needed > 0:
+            decay = np.exp(-self.STEP_M / self.length_m)
+            shocks = self.rng.normal(0.0, self.sigma * np.sqrt(1 - decay**2),
+                                     (needed, self.values.shape[1]))
+            fresh = np.empty_like(shocks)
+            last = self.values[-1]
+            for k in range(needed):
+                last = decay * last + shocks[k]
+                fresh[k] = last
+            self.knots_m = np.concatenate([self.knots_m[-1:], self.knots_m[-1]
+                                           + self.STEP_M * np.arange(1, needed + 1)])
+            self.values = np.vstack([self.values[-1:], fresh])
+        return np.column_stack([np.interp(distance_m, self.knots_m, self.values[:, d])
+                                for d in range(self.values.shape[1])])
+
+
+class FlightPath:
+    """The distance flown at each ray (from the chain of ray origins, in flight order) and the
+    trajectory's drifts there."""
+
+    def __init__(self, sensor: Sensor, rng: np.random.Generator) -> None:
+        self.flown_m, self.last_origin = 0.0, None
+        self.position = Drift(sensor.trajectory_sigma_m, sensor.drift_length_m, 3, rng)
+        self.attitude = Drift(np.radians(sensor.attitude_sigma_deg), sensor.drift_length_m, 2,
+                              rng)
+
+    def distances(self, origins: np.ndarray) -> np.ndarray:
+        previous = origins[:1] if self.last_origin is None else self.last_origin[None]
+        steps = np.linalg.norm(np.diff(np.vstack([previous, origins]), axis=0), axis=1)
+        flown = self.flown_m + np.cumsum(steps)
+        self.flown_m, self.last_origin = float(flown[-1]), origins[-1]
+        return flown
+
+
+def _tilted(directions: np.ndarray, roll_pitch: np.ndarray) -> np.ndarray:
+    """Directions rotated by small roll (about x) and pitch (about y) angles."""
+    rotation = np.column_stack([roll_pitch, np.zeros(len(roll_pitch))])
+    return directions + np.cross(rotation, directions)
+
+
 def measure(caster: RayCaster, origins: np.ndarray, directions: np.ndarray, sensor: Sensor,
-            rng: np.random.Generator) -> np.ndarray:
+            rng: np.random.Generator, path: FlightPath | None = None) -> np.ndarray:
     """The returns (n, 3) of the given rays: range noise along the beam, out-of-range and
-    randomly dropped returns removed."""
-    t_hit, _ = caster.distances(origins, directions)
+    randomly dropped returns removed; with a `path`, the sensor's error sources too."""
+    t_hit, ground = caster.distances(origins, directions)
     measured = t_hit + rng.normal(0.0, sensor.noise_m, len(t_hit)) if sensor.noise_m else t_hit
     keep = (np.isfinite(t_hit) & (measured >= sensor.min_range_m)
             & (measured <= sensor.max_range_m))
     if sensor.drop_probability:
         keep &= rng.random(len(t_hit)) >= sensor.drop_probability
-    return origins[keep] + directions[keep] * measured[keep, None]
+    if path is None:
+        return origins[keep] + directions[keep] * measured[keep, None]
+    return _with_errors(caster, origins, directions, measured, keep, ~ground, sensor, rng,
+                        path)
+
+
+def _with_errors(caster: RayCaster, origins: np.ndarray, directions: np.ndarray,
+                 measured: np.ndarray, keep: np.ndarray, canopy: np.ndarray, sensor: Sensor,
+                 rng: np.random.Generator, path: FlightPath) -> np.ndarray:
+    """Returns placed from the believed poses, the wind's sway, and second returns."""
+    flown = path.distances(origins)
+    believed = origins + path.position.at(flown)
+    pointing = _tilted(directions, path.attitude.at(flown))
+    points = believed[keep] + pointing[keep] * measured[keep, None]
+    swayed = canopy[keep]
+    if sensor.wind_sway_m:
+        points[swayed, :2] += rng.normal(0.0, sensor.wind_sway_m, (int(swayed.sum()), 2))
+    if not sensor.second_return_share:
+        return points
+    again = np.flatnonzero(keep & canopy & (rng.random(len(keep)) < sensor.second_return_share))
+    start = origins[again] + directions[again] * (measured[again, None] + 0.02)
+    further, _ = caster.distances(start, directions[again])
+    hit = np.isfinite(further)
+    again, further = again[hit], further[hit] + 0.02 + measured[again[hit]]
+    further = further + rng.normal(0.0, sensor.noise_m, len(further)) if sensor.noise_m \
+        else further
+    return np.vstack([points, believed[again] + pointing[again] * further[:, None]])
 
 
 def fly(caster: RayCaster, sensor: Sensor, extent_x_m: float, extent_y_m: float,
         rng: np.random.Generator) -> np.ndarray:
     """The cloud (n, 3) of one flight over the plot."""
-    clouds = [measure(caster, origins, directions, sensor, rng)
+    errors = (sensor.trajectory_sigma_m, sensor.attitude_sigma_deg, sensor.wind_sway_m,
+              sensor.second_return_share)
+    path = FlightPath(sensor, rng) if any(errors) else None
+    clouds = [measure(caster, origins, directions, sensor, rng, path)
               for origins, directions in sensor.rays(extent_x_m, extent_y_m, 1_000_000)]
     return np.concatenate(clouds) if clouds else np.empty((0, 3))
 
