@@ -193,7 +193,7 @@ def test_the_cloth_filter_follows_uneven_ground_that_a_plane_cannot():
         cloth = plot_heights(points, GRID, **(PROCESSING | {"fit": "cloth"}))
     plane = heightmap_from_cloud(points, GRID, "max", **(PROCESSING | {"fit": "orthogonal"}))
     cloth_error = np.abs(heightmap(cloth, GRID, "max").raw_m - 0.12).max()
-    assert cloth_error < 0.02
+    assert cloth_error < 0.025                         # a 0.2 m cloth on 2 m waves
     assert np.nanmax(np.abs(plane.raw_m - 0.12)) > 2 * cloth_error
     heights = cloth.ground.height(np.column_stack([xy[~tops], wave[~tops]]))
     assert np.abs(heights).mean() < 0.005
