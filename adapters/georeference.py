@@ -83,8 +83,11 @@ def check_metric_crs(crs_wkt: str, source: str) -> None:
                          "heights and the grid are metres: reproject the cloud to metres")
 
 
-def cloud_centre(points: np.ndarray) -> tuple[float, float]:
-    """The middle of a cloud's x, y extent: where its CRS's scale is checked."""
+def cloud_centre(points: np.ndarray) -> tuple[float, float] | None:
+    """The middle of a cloud's x, y extent: where its CRS's scale is checked (None for an empty
+    cloud, which perception refuses)."""
+    if len(points) == 0:
+        return None
     low, high = points[:, :2].min(axis=0), points[:, :2].max(axis=0)
     return float((low[0] + high[0]) / 2), float((low[1] + high[1]) / 2)
 

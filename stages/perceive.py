@@ -118,8 +118,8 @@ def main(params: Params, tracked: StageRun) -> None:
             tilts.append(flight.quality.tilt_deg)
             for name, result in flight.maps.items():
                 processed[name].append(result.processed_m * 1000)
-            masks["bare"].append(flight.maps[names[0]].bare)
-            masks["filled"].append(flight.maps[names[0]].filled)
+            masks["bare"].append(flight.plot.bare)
+            masks["filled"].append(flight.plot.returns == 0)
             heights_mm = flight.plot.heights_m * 1000
             percentile_rows.append({f"p{p:g}": float(np.percentile(heights_mm, p))
                                     if len(heights_mm) else 0.0 for p in settings.percentiles})

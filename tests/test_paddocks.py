@@ -162,3 +162,11 @@ def test_a_utm_cloud_passes_the_scale_rule(field_project, capsys):
         crs_wkt=pyproj.CRS.from_epsg(32615).to_wkt(),
         plot={"origin_m": list(UTM_ORIGIN), "rotation_deg": 20.0, "outline": None, "crs": None})
     assert code == 0, err
+
+
+def test_an_empty_cloud_with_a_crs_is_refused_as_empty(field_project, capsys):
+    import pyproj
+
+    code, err = perceive_paddocks(field_project, capsys, {"empty.las": np.empty((0, 3))},
+                                  PADDOCK, crs_wkt=pyproj.CRS.from_epsg(32615).to_wkt())
+    assert code == 2 and "empty.las: point cloud is empty" in err, err
