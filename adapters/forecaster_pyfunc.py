@@ -55,6 +55,11 @@ def crop_ensemble(prior: dict, origin_mm: np.ndarray, origin_day: np.ndarray,
 
 
 class PastureForecaster(PythonModel):
+    # `predict` is untyped on purpose: the signature given at logging describes the dict of
+    # arrays. MLflow's own switch for such classes (set by its ChatModel) spares the log its
+    # "add type hints" warning, which a warnings filter cannot silence (MLflow resets them)
+    _skip_type_hint_validation = True
+
     def load_context(self, context: Any) -> None:
         """The config now, each program on its first use: loading one costs seconds (the
         ConvLSTM's unrolled graph), and most callers need only one of the two."""

@@ -35,7 +35,8 @@ def run(main: Callable[..., None], tracked: str | None = None) -> None:
 
 class Progress:
     """A progress bar on a terminal; elsewhere (DVC under Prefect, CI logs) a line per ~10%,
-    which the Prefect flow forwards to its run logger."""
+    which the Prefect flow forwards to its run logger. Each line gives the steps done, what the
+    last one was (`note`), the time elapsed and about how long is left at the pace so far."""
 
     def __init__(self, total: int, label: str) -> None:
         self.total, self.label, self.done = total, label, 0
@@ -48,15 +49,29 @@ class Progress:
 
             self._bar = tqdm(total=total, desc=label, file=sys.stderr)
 
-    def advance(self, steps: int = 1) -> None:
+    def advance(self, steps: int = 1, note: str | None = None) -> None:
         self.done += steps
         if self._bar is not None:
+            if note:
+                self._bar.set_postfix_str(note)
             self._bar.update(steps)
             if self.done >= self.total:
                 self._bar.close()
         elif self.done >= self._next_report or self.done >= self.total:
             self._next_report = (self.done // self._step + 1) * self._step
-            elapsed = time.perf_counter() - self._started
-            print(f"{self.label}: {self.done}/{self.total} ({elapsed:.1f} s)",
-                  file=sys.stderr, flush=True)
+            print(self.line(note), file=sys.stderr, flush=True)
 
+    def line(self, note: str | None = None) -> str:
+        """`label: done/total note (elapsed s, about left s left)`."""
+        elapsed = time.perf_counter() - self._started
+        left = elapsed / self.done * max(self.total - self.done, 0) if self.done else 0.0
+        remaining = f", about {left:.0f} s left" if self.done < self.total else ""
+        what = f" {note}" if note else ""
+        return f"{self.label}: {self.done}/{self.total}{what} ({elapsed:.1f} s{remaining})"
+
+    def finish(self, message: str) -> None:
+        """End before `total` (an early stop), saying why."""
+        if self._bar is not None:
+            self._bar.close()
+        elapsed = time.perf_counter() - self._started
+        print(f"{self.label}: {message} ({elapsed:.1f} s)", file=sys.stderr, flush=True)

@@ -124,7 +124,7 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
             jobs = (ForecastJob(stored[name], catalog.HEIGHTMAPS, int(start), alpha, delta,
                                 samples, seed) for start in starts)
             yield from stream_items(run_forecast_job, jobs, executor, ahead=FORECASTS_AHEAD)
-        progress.advance()
+        progress.advance(note=f"{name} ({len(starts)} forecasts)")
 
     map_start = int(test_starts[len(test_starts) // 2])
     result = score_stride(design, scorings(params), forecasts,

@@ -196,6 +196,9 @@ def main(params: Params, tracked: StageRun) -> None:
     metrics["ceiling"] = pipeline_ceilings(table)
     metrics["paired_tests"] = pipeline_tests(table, comparison.placements, PAPER_PAIR)
     mi_rows = table[table["placement"] == "mutual_information"]
+    check = params.gp.comparison.dense_check
+    print(f"gp: structured MI against the dense covariance on {check.side} x {check.side} "
+          f"cells, {check.locations} locations ...", file=sys.stderr, flush=True)
     started = time.perf_counter()
     metrics["mi"] = {"grid": [*maps.heights.shape[1:], alpha],
                      "picks": int(mi_rows["picks"].max()) if len(mi_rows) else 0} | \

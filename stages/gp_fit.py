@@ -18,7 +18,7 @@ import torch
 from adapters import catalog
 from adapters.gp_store import save_gp
 from adapters.params import Params
-from adapters.stage import run
+from adapters.stage import Progress, run
 from adapters.tables import open_heightmaps, staged_outputs, write_json
 from adapters.tracking import StageRun, flat_metrics
 from pasture.errors import InputError
@@ -38,6 +38,7 @@ def main(params: Params, tracked: StageRun) -> None:
     climatology = climatology_table(maps.index)
     archive = Archive(maps.heights, days_of_year, maps.grid.square_cell_m)
     fits, reports, timings = {}, {}, {}
+    progress = Progress(len(params.sequences.deltas) * len(settings.kernels), "gp_fit (fits)")
     for delta in params.sequences.deltas:
         starts = sequence_starts(maps.index, "validation", alpha, delta)
         if len(starts) == 0:
@@ -64,6 +65,7 @@ def main(params: Params, tracked: StageRun) -> None:
                 print(f"gp_fit: warning: {key} did not converge ({report.message}, "
                       f"{report.iterations} iterations)", file=sys.stderr)
             fits[key] = (fitted, options, report)
+            progress.advance(note=key)
             reports[key] = report.to_json() | {"windows": [int(s) for s in chosen]}
     print("gp_fit: " + ", ".join(f"{k} {v:.1f} s" for k, v in timings.items()), file=sys.stderr)
     with staged_outputs() as outputs:

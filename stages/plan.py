@@ -29,7 +29,7 @@ from adapters.figures import plan_figures
 from adapters.model_store import spread_scale
 from adapters.params import Params
 from adapters.runner import open_executor
-from adapters.stage import run
+from adapters.stage import Progress, run
 from adapters.tables import (TRACKED_DIGITS, open_heightmaps, staged_outputs, write_json,
                              write_parquet)
 from adapters.tracking import StageRun, flat_metrics
@@ -71,7 +71,8 @@ def main(params: Params, tracked: StageRun) -> None:
     jobs = plan_jobs(params, maps, model, catalog.HEIGHTMAPS, scale)
     started = time.perf_counter()
     with open_executor(params.runner, settings.workers) as executor:
-        results = map_items(run_job, jobs, executor=executor, cost=picks)
+        results = map_items(run_job, jobs, executor=executor, cost=picks,
+                            done=Progress(len(jobs), "plan (trials and budget curve)").advance)
     timings = {"seconds_all_trials": time.perf_counter() - started}
     trials, curve_results = results[:settings.trials], results[settings.trials:]
     timings |= largest_plan_seconds(params, trials[0].mean_mm, trials[0].std_mm,

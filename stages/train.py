@@ -129,6 +129,11 @@ def main(params: Params, argv: list[str] | None = None) -> None:
             extra={"fingerprint": fingerprint, "mlflow_run_id": active.run_id},
         )
         model.load_state_dict(best)
+        if state.epoch < config.max_epochs:
+            progress.finish(f"stopped early after epoch {state.epoch} of {config.max_epochs}: "
+                            f"no better validation loss for {config.patience} epochs; best "
+                            f"epoch {state.best_epoch + 1} (validation loss "
+                            f"{state.best_validation:.4g})")
         summary = {
             "best_epoch": state.best_epoch + 1, "epochs": state.epoch,
             "best_validation_loss": state.best_validation, "parameters": parameters,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -86,6 +87,13 @@ def test_repro_runs_the_whole_dag_hermetically(project):
                   "train@1-simvp", "train@2-convlstm_unet", "train@2-simvp", "evaluate",
                   "lidar", "perceive", "plan", "gp_fit", "gp", "season"):
         assert f"Running stage '{stage}'" in result.stdout
+    log = result.stdout + result.stderr
+    for step in (r"plan \(trials and budget curve\): (\d+)/\1 \(", r"gp_fit \(fits\): (\d)/\1 ",
+                 r"evaluate delta 1: \d+/\d+ simvp \(\d+ forecasts\) \(",
+                 r"gp: structured MI against the dense covariance on 4 x 4 cells",
+                 r"lidar \(flights\): 1/4 \(\d+\.\d s, about \d+ s left\)"):
+        assert re.search(step, log), step
+    assert "Warning" not in log                   # no library's warnings in the stages' log
     height = json.loads((project / "metrics/height.json").read_text())
     assert height["sites"] == ["central-iowa"] and height["years"] == [2016, 2020]
     assert height["n_days"] == 1827
