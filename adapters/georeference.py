@@ -58,6 +58,13 @@ def _crs(text: str, source: str):
             from None
 
 
+def _horizontal(crs):
+    """The horizontal part of a compound CRS (the CRS itself otherwise)."""
+    if not crs.is_compound:
+        return crs
+    return next((sub for sub in crs.sub_crs_list if not sub.is_vertical), crs)
+
+
 MAX_SCALE_DISTORTION = 0.001
 """A CRS whose scale at the plot is further than this from 1 shrinks or stretches the plot."""
 
@@ -67,8 +74,7 @@ def check_metric_crs(crs_wkt: str, source: str) -> None:
     CRSs (degrees), geocentric ones (X, Y, Z through the Earth's centre: no up) and axes in
     other units (feet) would scale or tilt every height silently."""
     crs = _crs(crs_wkt, source)
-    horizontal = next((sub for sub in crs.sub_crs_list if not sub.is_vertical), crs) \
-        if crs.is_compound else crs
+    horizontal = _horizontal(crs)
     if horizontal.is_geocentric:
         raise InputError(source, f"the cloud's CRS {crs.name!r} is geocentric (X, Y, Z from the "
                          "Earth's centre, no vertical axis); reproject the cloud to a projected "
@@ -98,8 +104,7 @@ def check_scale_at(crs_wkt: str, xy: tuple[float, float], source: str) -> None:
     import pyproj
 
     crs = _crs(crs_wkt, source)
-    horizontal = next((sub for sub in crs.sub_crs_list if not sub.is_vertical), crs) \
-        if crs.is_compound else crs
+    horizontal = _horizontal(crs)
     if horizontal.is_geographic or horizontal.is_geocentric:
         return
     try:

@@ -25,7 +25,7 @@ from adapters.params import load_params  # noqa: E402
 from adapters.quiet import native_stdout_silenced  # noqa: E402
 from adapters.settings.perception import build_perception  # noqa: E402
 from pasture.grid import FieldGrid  # noqa: E402
-from pasture.perception.flight import perceive_flight  # noqa: E402
+from pasture.perception.flight import Refusal, perceive_flight  # noqa: E402
 from pasture.perception.placement import PlotFrame  # noqa: E402
 from tests.paddocks import SENSORS, Paddock, flight  # noqa: E402
 
@@ -53,7 +53,7 @@ def main() -> None:
                                              dataclasses.replace(method, fit=fit),
                                              refuse_failed=False)
                 seconds[fit] += time.perf_counter() - started
-                if not hasattr(result, "maps"):
+                if isinstance(result, Refusal):
                     rmse[surface, fit, sensor_name] = "refused"
                     continue
                 errors = {n: m.processed_m * 1000 - truth_mm for n, m in result.maps.items()}
