@@ -35,11 +35,30 @@ test-fast: $(INSTALLED)
 flow: $(INSTALLED)
 	python -m flows.pipeline
 
+# `make ui-prefect PORT=4300`: the Prefect server on that port (default 4200) with its UI asking
+# that port's API (with `--port` alone the UI follows PREFECT_API_URL, or else asks port 4200).
+# It prints the UI's address and the PREFECT_API_URL that sends flows there.
+ui-prefect: PREFECT_PORT = $(if $(filter command line,$(origin PORT)),$(PORT),4200)
 ui-prefect: $(INSTALLED)
-	prefect server start --host 127.0.0.1
+	@echo "Prefect UI: http://127.0.0.1:$(PREFECT_PORT) (flows report to it with" \
+	    "PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api)"
+	PREFECT_SERVER_API_HOST=127.0.0.1 PREFECT_SERVER_API_PORT=$(PREFECT_PORT) \
+	    PREFECT_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api \
+	    PREFECT_UI_API_URL=http://127.0.0.1:$(PREFECT_PORT)/api \
+	    prefect server start --host 127.0.0.1 --port $(PREFECT_PORT)
 
+# `make ui-mlflow PORT=5001`: MLflow's UI on MLFLOW_WORKERS uvicorn workers (MLflow starts 4,
+# which took two minutes to answer on two busy cores) and without its job runner (GenAI scorers
+# and issue detection: nothing here uses them). It prints the address that opens the runs table
+# with the headline metrics (adapters/tracking.py: MLflow 3.18 opens the GenAI traces page
+# without it). PORT counts from the command line only: ui-prefect reads it with its own default.
+MLFLOW_WORKERS ?= 1
+ui-mlflow: MLFLOW_PORT = $(if $(filter command line,$(origin PORT)),$(PORT),5000)
 ui-mlflow: $(INSTALLED)
-	mlflow ui --host 127.0.0.1 --backend-store-uri "$(MLFLOW_TRACKING_URI)" --default-artifact-root "$(PASTURE_MLFLOW_ARTIFACT_ROOT)"
+	@echo "MLflow runs table: $$(python -m adapters.tracking $(MLFLOW_PORT))"
+	MLFLOW_SERVER_ENABLE_JOB_EXECUTION=false mlflow ui --host 127.0.0.1 --port $(MLFLOW_PORT) \
+	    --workers $(MLFLOW_WORKERS) --backend-store-uri "$(MLFLOW_TRACKING_URI)" \
+	    --default-artifact-root "$(PASTURE_MLFLOW_ARTIFACT_ROOT)"
 
 # Pin every installed package (after changing pyproject.toml): the header stays, the rest is
 # what .venv holds now, less pip, uv and torch (pinned in pyproject.toml, a local CPU wheel).

@@ -34,9 +34,6 @@ stages:
       - metrics/weather.json:
           cache: false
       - data/interim/weather.parquet
-    metrics:
-      - metrics/headline/weather.json:
-          cache: false
 
   growth:
     cmd: python -m stages.growth
@@ -77,9 +74,6 @@ stages:
       - metrics/growth.json:
           cache: false
       - data/interim/yield.parquet
-    metrics:
-      - metrics/headline/growth.json:
-          cache: false
 
   validate_growth:
     cmd: python -m stages.validate_growth
@@ -165,9 +159,6 @@ stages:
       - data/processed/height_doy.parquet
       - plots/height:
           cache: false
-    metrics:
-      - metrics/headline/height.json:
-          cache: false
     plots:
       - plots/series/height/doy_mean.csv:
           cache: false
@@ -245,9 +236,6 @@ stages:
       - data/processed/heightmaps
       - plots/synthesize:
           cache: false
-    metrics:
-      - metrics/headline/synthesize.json:
-          cache: false
 
   train:
     matrix:
@@ -298,18 +286,11 @@ stages:
       - train.${item.model}
       - tracking
     outs:
+      - plots/series/train/${item.model}-delta${item.delta}.csv:
+          cache: false
       - metrics/train/${item.model}-delta${item.delta}.json:
           cache: false
       - data/models/${item.model}-delta${item.delta}
-    metrics:
-      - metrics/headline/${item.model}-delta${item.delta}.json:
-          cache: false
-    plots:
-      - plots/series/train/${item.model}-delta${item.delta}.csv:
-          cache: false
-          x: epoch
-          y: validation_loss
-          title: Validation loss (normalised MSE) per epoch
 
   gp_fit:
     cmd: python -m stages.gp_fit
@@ -357,9 +338,6 @@ stages:
       - metrics/gp_fit.json:
           cache: false
       - data/gp/fits
-    metrics:
-      - metrics/headline/gp_fit.json:
-          cache: false
 
   evaluate:
     cmd: python -m stages.evaluate
@@ -429,6 +407,12 @@ stages:
       - evaluate
       - tracking
     outs:
+      - plots/series/evaluate/rmse_by_lead:
+          cache: false
+      - plots/series/evaluate/pit:
+          cache: false
+      - plots/series/evaluate/reliability:
+          cache: false
       - metrics/evaluate.json:
           cache: false
       - plots/evaluate:
@@ -436,22 +420,6 @@ stages:
     metrics:
       - metrics/headline/evaluate.json:
           cache: false
-    plots:
-      - plots/series/evaluate/rmse_by_lead:
-          cache: false
-          x: lead
-          y: rmse_mm
-          title: RMSE by lead time (mm), per stride and forecaster
-      - plots/series/evaluate/pit:
-          cache: false
-          x: pit
-          y: share
-          title: PIT histogram (flat when calibrated), per stride and forecaster
-      - plots/series/evaluate/reliability:
-          cache: false
-          x: nominal
-          y: observed
-          title: Reliability (observed against nominal central-interval coverage)
 
   lidar:
     cmd: python -m stages.lidar
@@ -623,6 +591,8 @@ stages:
       - sequences.alpha
       - tracking
     outs:
+      - plots/series/plan/budget_curve:
+          cache: false
       - metrics/plan.json:
           cache: false
       - data/plan
@@ -631,12 +601,6 @@ stages:
     metrics:
       - metrics/headline/plan.json:
           cache: false
-    plots:
-      - plots/series/plan/budget_curve:
-          cache: false
-          x: days
-          y: post_error_mm
-          title: Error after deployment against deployment days (mm), per policy
 
   gp:
     cmd: python -m stages.gp
@@ -711,6 +675,8 @@ stages:
       - train.models
       - tracking
     outs:
+      - plots/series/gp/pipeline:
+          cache: false
       - metrics/gp.json:
           cache: false
       - data/gp/comparison
@@ -721,14 +687,7 @@ stages:
     metrics:
       - metrics/headline/gp.json:
           cache: false
-    plots:
-      - plots/series/gp/pipeline:
-          cache: false
-          x: trial
-          y: post_error_mm
-          title: Error after deployment per trial (mm), per forecaster + placement
 
-# Figures, declared by folder: every image a stage writes there is shown by `dvc plots show`.
   season:
     cmd: python -m stages.season
     deps:
@@ -825,6 +784,8 @@ stages:
       - perceive.cloth
       - tracking
     outs:
+      - plots/series/season/nowcast:
+          cache: false
       - data/season
       - metrics/season.json:
           cache: false
@@ -833,13 +794,64 @@ stages:
     metrics:
       - metrics/headline/season.json:
           cache: false
-    plots:
-      - plots/series/season/nowcast:
-          cache: false
-          x: date
-          y: nowcast_rmse_mm
-          title: Daily nowcast RMSE (mm) over the season, per schedule
 
+  report:
+    cmd: python -m stages.report
+    deps:
+      - metrics/evaluate.json
+      - metrics/perception.json
+      - metrics/plan.json
+      - metrics/gp.json
+      - metrics/season.json
+      - metrics/validation.json
+      - data/plan
+      - data/gp/comparison
+      - plots/series/train
+      - plots/series/evaluate/reliability
+      - plots/series/season/nowcast
+      - plots/height
+      - plots/perception
+      - plots/evaluate
+      - plots/plan
+      - plots/gp
+      - profiles/paper.yaml
+      - adapters/__init__.py
+      - adapters/catalog.py
+      - adapters/environment.py
+      - adapters/params.py
+      - adapters/profiles.py
+      - adapters/report.py
+      - adapters/stage.py
+      - adapters/tables.py
+      - adapters/tracking.py
+      - pasture/__init__.py
+      - pasture/errors.py
+      - pasture/gp/__init__.py
+      - pasture/grid.py
+      - pasture/history/__init__.py
+      - pasture/history/lingra_parameters.py
+      - pasture/intervals.py
+      - pasture/registry.py
+      - pasture/reporting/__init__.py
+      - pasture/reporting/findings.py
+      - pasture/reporting/series.py
+      - stages/__init__.py
+      - stages/report.py
+    params:
+      - params.yaml:
+    outs:
+      - reports/findings.md:
+          cache: false
+      - reports/findings.html
+      - reports/figures:
+          cache: false
+      - plots/compare:
+          cache: false
+
+# `dvc plots show`: the stages' figures (declared by folder: every image there), then one chart
+# per question that compares every forecaster, model, policy or schedule at once (the data in
+# plots/compare/, written by the report stage; the templates in .dvc/plots/ colour by its
+# `series` column). A folder gives one chart per file: the per-stride questions.
 plots:
   - plots/height
   - plots/synthesize
@@ -848,3 +860,50 @@ plots:
   - plots/plan
   - plots/gp
   - plots/season
+  - plots/compare/rmse_by_lead:           # one chart per stride (file delta<d>.csv)
+      template: series_lines
+      x: lead
+      y: rmse_mm
+      x_label: "lead (steps of the stride)"
+      y_label: "RMSE (mm)"
+  - plots/compare/reliability:           # one chart per stride (file delta<d>.csv)
+      template: series_reliability
+      x: nominal
+      y: observed
+      x_label: "nominal coverage"
+      y_label: "observed coverage"
+  - plots/compare/validation_loss.csv:
+      template: series_lines
+      x: epoch
+      y: validation_loss
+      title: "Validation loss per epoch, every model and stride"
+      x_label: "epoch"
+      y_label: "validation loss (normalised MSE)"
+  - plots/compare/budget_curve.csv:
+      template: series_band
+      x: days
+      y: post_error_mm
+      title: "Error after deployment by the days flown, every policy (mean, 95% interval)"
+      x_label: "deployment days"
+      y_label: "error after deployment (mm)"
+  - plots/compare/plan_trials.csv:
+      template: series_points
+      x: trial
+      y: post_error_mm
+      title: "Error after deployment per trial, every policy (first w1)"
+      x_label: "trial"
+      y_label: "error after deployment (mm)"
+  - plots/compare/gp_trials.csv:
+      template: series_points
+      x: trial
+      y: post_error_mm
+      title: "Error after deployment per trial, DL and GP pipelines"
+      x_label: "trial"
+      y_label: "error after deployment (mm)"
+  - plots/compare/season_nowcast.csv:
+      template: series_time
+      x: date
+      y: nowcast_rmse_mm
+      title: "Nowcast error through the first test season, every schedule"
+      x_label: "date"
+      y_label: "nowcast RMSE (mm)"

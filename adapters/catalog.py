@@ -26,20 +26,19 @@ class PathTemplate:
 PARAMS_FILE = Path("params.yaml")
 
 # Each stage writes its detailed metrics (metrics/<stage>.json, read by later stages and
-# tools) and a headline of the few numbers a user compares (metrics/headline/, what dvc.yaml
-# declares as `metrics`, so `dvc metrics show` and `diff` stay a screen wide).
+# tools). The stages that answer one of the paper's questions also write a headline
+# (metrics/headline/, what dvc.yaml declares as `metrics`): one number each under a name that
+# says what it measures, so `dvc metrics show` stays within 120 columns.
 LOCK_FILE = Path("dvc.lock")
 
 WEATHER = Path("data/interim/weather.parquet")
 WEATHER_METRICS = Path("metrics/weather.json")
-WEATHER_HEADLINE = Path("metrics/headline/weather.json")
 
 MANAGEMENT_DIR = Path("data/raw/management")
 """Where a farm's management table lives (growth.management names the file): the growth
 stage depends on the folder."""
 YIELDS = Path("data/interim/yield.parquet")
 GROWTH_METRICS = Path("metrics/growth.json")
-GROWTH_HEADLINE = Path("metrics/headline/growth.json")
 
 VALIDATION_METRICS = Path("metrics/validation.json")
 #: beside the measurements it is derived from, under their licence (see its PROVENANCE.md)
@@ -48,7 +47,6 @@ VALIDATION_SERIES = Path("data/raw/grassland-fao/derived/simulated_vs_observed.c
 HEIGHT_HISTORY = Path("data/processed/height.parquet")
 HEIGHT_BY_DAY_OF_YEAR = Path("data/processed/height_doy.parquet")
 HEIGHT_METRICS = Path("metrics/height.json")
-HEIGHT_HEADLINE = Path("metrics/headline/height.json")
 HEIGHT_FIGURES = Path("plots/height")
 HEIGHT_SERIES = Path("plots/series/height/doy_mean.csv")
 
@@ -57,13 +55,11 @@ CROP_ENSEMBLE_METRICS = Path("metrics/crop_ensemble.json")
 
 HEIGHTMAPS = Path("data/processed/heightmaps")
 SYNTHESIZE_METRICS = Path("metrics/synthesize.json")
-SYNTHESIZE_HEADLINE = Path("metrics/headline/synthesize.json")
 SYNTHESIZE_FIGURES = Path("plots/synthesize")
 
 MODELS = Path("data/models")
 TRAINED_MODEL = PathTemplate("data/models/{model}-delta{delta}")
 TRAIN_METRICS = PathTemplate("metrics/train/{model}-delta{delta}.json")
-TRAIN_HEADLINE = PathTemplate("metrics/headline/{model}-delta{delta}.json")
 TRAIN_SERIES = PathTemplate("plots/series/train/{model}-delta{delta}.csv")
 CHECKPOINT = PathTemplate(".state/checkpoints/{model}-delta{delta}/last.pt")
 
@@ -91,13 +87,18 @@ PLAN_SERIES = Path("plots/series/plan/budget_curve")
 GP_FITS = Path("data/gp/fits")
 GP_FIT = PathTemplate("data/gp/fits/{kernel}-delta{delta}.json")
 GP_FIT_METRICS = Path("metrics/gp_fit.json")
-GP_FIT_HEADLINE = Path("metrics/headline/gp_fit.json")
 GP_COMPARISON = Path("data/gp/comparison")
 GP_METRICS = Path("metrics/gp.json")
 GP_HEADLINE = Path("metrics/headline/gp.json")
 GP_TABLES = Path("metrics/gp_tables.md")
 GP_FIGURES = Path("plots/gp")
 GP_SERIES = Path("plots/series/gp/pipeline")
+
+REPORT_MARKDOWN = Path("reports/findings.md")
+REPORT_HTML = Path("reports/findings.html")
+REPORT_FIGURES = Path("reports/figures")
+COMPARE_SERIES = Path("plots/compare")     # the data of the charts that compare (`dvc plots`)
+PAPER_PROFILE = Path("profiles/paper.yaml")
 
 SEASON_METRICS = Path("metrics/season.json")
 SEASON_HEADLINE = Path("metrics/headline/season.json")

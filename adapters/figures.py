@@ -20,6 +20,27 @@ if TYPE_CHECKING:  # forecasts run models (torch); the height and synthesis figu
     from pasture.forecasting.archive import OriginForecast
 
 
+#: Axis labels of every map: the grid's x (its first axis) runs east, y north.
+MAP_X_LABEL, MAP_Y_LABEL = "x, east (m)", "y, north (m)"
+
+
+def draw_map(axis: plt.Axes, image: np.ndarray, cell_m: tuple[float, float], **style) -> object:
+    """One map in the convention every figure shares: north up (y up the page), x across, both
+    in metres from the plot's corner (a (rows = x, cols = y) array, `cell_m` its cell sides)."""
+    image = np.asarray(image)
+    extent = (0.0, image.shape[0] * cell_m[0], 0.0, image.shape[1] * cell_m[1])
+    shown = axis.imshow(image.T, origin="lower", extent=extent, **style)
+    axis.set_xlabel(MAP_X_LABEL, fontsize=7)
+    axis.set_ylabel(MAP_Y_LABEL, fontsize=7)
+    axis.tick_params(labelsize=6)
+    return shown
+
+
+def in_metres(cells: np.ndarray, cell_m: float) -> np.ndarray:
+    """Cell indices to the metres of their centres (to mark picks on a map)."""
+    return (np.asarray(cells, np.float64) + 0.5) * cell_m
+
+
 def _save(figure: plt.Figure, path: Path) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=110, format="png")
@@ -50,16 +71,15 @@ def height_history_figure(history: pd.DataFrame, stats: pd.DataFrame, path: Path
 
 
 def example_maps_figure(
-    maps: list[np.ndarray], titles: list[str], extent: tuple[float, float], path: Path
+    maps: list[np.ndarray], titles: list[str], cell_m: tuple[float, float], path: Path
 ) -> None:
-    """A row of heightmaps with a shared colour scale (x down the rows, y across)."""
+    """A row of heightmaps with a shared colour scale."""
     low = min(float(m.min()) for m in maps)
     high = max(float(m.max()) for m in maps)
     figure, axes = plt.subplots(1, len(maps), figsize=(4 * len(maps), 3.8), squeeze=False)
     for axis, image, title in zip(axes[0], maps, titles):
-        shown = axis.imshow(image, origin="lower", vmin=low, vmax=high, cmap="YlGn",
-                            extent=(0, extent[1], 0, extent[0]))
-        axis.set(title=title, xlabel="y (m)", ylabel="x (m)")
+        shown = draw_map(axis, image, cell_m, vmin=low, vmax=high, cmap="YlGn")
+        axis.set_title(title)
     figure.colorbar(shown, ax=axes[0].tolist(), label="height (mm)", shrink=0.85)
     figure.savefig(path, dpi=110, format="png")
     plt.close(figure)
@@ -103,29 +123,42 @@ class FigureSamples:
         self.truth_means.append(forecast.truth_mm.mean(axis=(1, 2)))
 
 
-def lead_maps_figure(samples: dict, leads: list[int], delta: int, path: Path) -> None:
-    """Truth, mean, std and error maps of one test forecast at the chosen lead times."""
+def lead_maps_figure(samples: dict, leads: list[int], delta: int, cell_m: tuple[float, float],
+                     path: Path) -> None:
+    """Truth, mean, std and error maps of one test forecast at the chosen lead times; truth and
+    every mean of a lead share one colour scale, every error one symmetric scale."""
     names = [name for name, sample in samples.items() if sample.maps is not None]
     columns = [(lead, kind) for lead in leads for kind in ("truth", "mean", "std", "error")]
     figure, axes = plt.subplots(len(names), len(columns),
                                 figsize=(2.6 * len(columns), 2.6 * len(names)), squeeze=False)
+    def frames(forecast, lead: int) -> dict[str, np.ndarray | None]:
+        step = min(lead, forecast.truth_mm.shape[0]) - 1
+        return {"truth": forecast.truth_mm[step], "mean": forecast.mean_mm[step],
+                "std": None if forecast.std_mm is None else forecast.std_mm[step],
+                "error": forecast.mean_mm[step] - forecast.truth_mm[step]}
+
+    scales: dict[tuple[int, str], tuple[float, float]] = {}
+    for lead in leads:
+        shown_frames = [frames(samples[name].maps, lead) for name in names]
+        heights = [f[k] for f in shown_frames for k in ("truth", "mean")]
+        scales[lead, "height"] = (min(float(h.min()) for h in heights),
+                                  max(float(h.max()) for h in heights))
+        spreads = [f["std"] for f in shown_frames if f["std"] is not None]
+        if spreads:
+            scales[lead, "std"] = (0.0, max(float(s.max()) for s in spreads))
+        limit = max(float(np.abs(f["error"]).max()) for f in shown_frames)
+        scales[lead, "error"] = (-limit, limit)
     for row, name in enumerate(names):
         forecast = samples[name].maps
         for col, (lead, kind) in enumerate(columns):
-            step = min(lead, forecast.truth_mm.shape[0]) - 1
-            image = {"truth": forecast.truth_mm[step], "mean": forecast.mean_mm[step],
-                     "std": None if forecast.std_mm is None else forecast.std_mm[step],
-                     "error": forecast.mean_mm[step] - forecast.truth_mm[step]}[kind]
+            image = frames(forecast, lead)[kind]
             axis = axes[row, col]
-            axis.set_xticks([])
-            axis.set_yticks([])
             if image is None:
                 axis.axis("off")
                 continue
-            limit = float(np.abs(image).max()) if kind == "error" else None
-            shown = axis.imshow(image.T, origin="lower",
-                                cmap="RdBu_r" if kind == "error" else "viridis",
-                                vmin=-limit if limit else None, vmax=limit)
+            low, high = scales[lead, "height" if kind in ("truth", "mean") else kind]
+            shown = draw_map(axis, image, cell_m, vmin=low, vmax=high,
+                             cmap="RdBu_r" if kind == "error" else "viridis")
             figure.colorbar(shown, ax=axis, fraction=0.046)
             axis.set_title(f"{name}\n{kind}, lead {lead}" if col == 0 else f"{kind}, lead {lead}",
                            fontsize=8)
@@ -175,11 +208,14 @@ def error_against_spread_figure(samples: dict, delta: int, path: Path) -> None:
 
 
 def lead_boxplot_figure(samples: dict, delta: int, path: Path) -> None:
-    """Field-mean height per lead time over the test forecasts, truth beside each model."""
+    """The paper's box plot of field-mean height per lead over the test forecasts (truth beside
+    each forecaster), and below it what the boxes hide: each forecaster's error of the field
+    mean per lead (its median and the 10-90% range over the forecasts)."""
     names = list(samples)
     truth = np.stack(samples[names[0]].truth_means)
     leads = truth.shape[1]
-    figure, axis = plt.subplots(figsize=(max(8, leads * 0.9), 4))
+    figure, (axis, error_axis) = plt.subplots(2, 1, figsize=(max(8, leads * 0.9), 7),
+                                              sharex=True, height_ratios=(3, 2))
     width = 0.8 / (len(names) + 1)
     series = [("truth", truth)] + [(name, np.stack(samples[name].field_means)) for name in names]
     for offset, (label, values) in enumerate(series):
@@ -190,16 +226,25 @@ def lead_boxplot_figure(samples: dict, delta: int, path: Path) -> None:
         for box in boxes["boxes"]:
             box.set_facecolor(colour)
         axis.plot([], [], color=colour, lw=6, label=label)
-    axis.set_xticks(np.arange(1, leads + 1))
-    axis.set(xlabel="lead (frames)", ylabel="field mean height (mm)",
+    for offset, name in enumerate(names, start=1):
+        error = np.stack(samples[name].field_means) - np.stack(samples[name].truth_means)
+        low, middle, high = np.quantile(error, [0.1, 0.5, 0.9], axis=0)
+        positions = np.arange(1, leads + 1)
+        error_axis.plot(positions, middle, marker=".", color=plt.cm.tab10(offset), label=name)
+        error_axis.fill_between(positions, low, high, color=plt.cm.tab10(offset), alpha=0.12)
+    error_axis.axhline(0, color="0.3", lw=0.8)
+    error_axis.set_xticks(np.arange(1, leads + 1))
+    axis.set(ylabel="field mean height (mm)",
              title=f"delta = {delta}: mean height per lead time (test forecasts)")
+    error_axis.set(xlabel="lead (frames)",
+                   ylabel="forecast - true field mean (mm)\nmedian, 10-90% range")
     axis.legend(fontsize=7, ncol=3)
     _save(figure, path)
 
 
 def perception_figures(points: np.ndarray, raw_mm: np.ndarray, processed_mm: np.ndarray,
                        truth_mm: np.ndarray | None, point_heights_mm: np.ndarray, title: str,
-                       folder: Path) -> None:
+                       cell_m: tuple[float, float], folder: Path) -> None:
     """A top view of the cloud coloured by height, raw / processed / true heightmaps, and the
     paper's histogram of raw point heights against processed map values."""
     rng = np.random.default_rng(0)
@@ -209,20 +254,23 @@ def perception_figures(points: np.ndarray, raw_mm: np.ndarray, processed_mm: np.
                          cmap="viridis", vmin=np.percentile(sample[:, 2] * 1000, 1),
                          vmax=np.percentile(sample[:, 2] * 1000, 99.5))
     figure.colorbar(shown, ax=axis, label="z (mm)")
-    axis.set(title=f"point cloud, top view: {title}", xlabel="x (m)", ylabel="y (m)",
+    axis.set(title=f"point cloud, top view: {title}", xlabel=MAP_X_LABEL, ylabel=MAP_Y_LABEL,
              aspect="equal")
     _save(figure, folder / "top_view.png")
     panels = [("raw", raw_mm), ("processed", processed_mm)]
     if truth_mm is not None:
         panels += [("true field", truth_mm), ("processed - true", processed_mm - truth_mm)]
+    heights = [image for label, image in panels if label != "processed - true"]
+    low = min(float(np.nanmin(h)) for h in heights)
+    high = max(float(np.nanmax(h)) for h in heights)
     figure, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.6), squeeze=False)
     for axis, (label, image) in zip(axes[0], panels, strict=True):
-        error = label.endswith("true") and label != "true field"
+        error = label == "processed - true"
         limit = float(np.nanmax(np.abs(image))) if error else None
-        shown = axis.imshow(image.T, origin="lower", cmap="RdBu_r" if error else "viridis",
-                            vmin=-limit if error else None, vmax=limit)
+        shown = draw_map(axis, image, cell_m, cmap="RdBu_r" if error else "viridis",
+                         vmin=-limit if error else low, vmax=limit if error else high)
         figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
-        axis.set(title=label, xticks=[], yticks=[])
+        axis.set_title(label)
     figure.suptitle(title)
     _save(figure, folder / "heightmaps.png")
     figure, axis = plt.subplots(figsize=(7, 4))
@@ -280,23 +328,27 @@ def policy_boxplots_figure(table: pd.DataFrame, references: pd.DataFrame, w1: fl
     _save(figure, path)
 
 
-def deployment_maps_figure(variance: np.ndarray, plans: dict, path: Path) -> None:
-    """Deployments over the predicted variance maps on 9 days of the horizon (3 x 3)."""
+def deployment_maps_figure(variance: np.ndarray, plans: dict, cell_m: tuple[float, float],
+                           path: Path) -> None:
+    """Deployments over the predicted variance maps on 9 days of the horizon (3 x 3), one
+    colour scale for every day."""
     days = np.unique(np.round(np.linspace(0, len(variance) - 1, 9)).astype(int))
     figure, axes = plt.subplots(3, 3, figsize=(11, 10), squeeze=False)
     markers = {"intermittent": ("x", "white"), "intermittent_submodular": ("o", "cyan"),
                "heuristic": ("+", "red"), "mutual_information": ("^", "lime")}
+    low, high = float(np.min(variance[days])), float(np.max(variance[days]))
     for axis, day in zip(axes.ravel(), days, strict=False):
-        shown = axis.imshow(variance[day].T, origin="lower", cmap="magma")
+        shown = draw_map(axis, variance[day], cell_m, cmap="magma", vmin=low, vmax=high)
         figure.colorbar(shown, ax=axis, fraction=0.046, label="variance (mm$^2$)")
         for name, plan in plans.items():
             on_day = plan.day == day
             marker, colour = markers.get(name, ("o", "cyan"))
-            axis.scatter(plan.row[on_day], plan.col[on_day], marker=marker, s=18,
+            axis.scatter(in_metres(plan.row[on_day], cell_m[0]),
+                         in_metres(plan.col[on_day], cell_m[1]), marker=marker, s=18,
                          label=f"{name} ({int(on_day.sum())})",
                          **({"facecolors": "none", "edgecolors": colour} if marker == "o"
                             else {"c": colour}))
-        axis.set(title=f"horizon day {day + 1}", xticks=[], yticks=[])
+        axis.set_title(f"horizon day {day + 1}")
         axis.legend(loc="upper right", fontsize=6)
     for axis in axes.ravel()[len(days):]:
         axis.axis("off")
@@ -304,7 +356,7 @@ def deployment_maps_figure(variance: np.ndarray, plans: dict, path: Path) -> Non
 
 
 def error_raster_figure(error_maps: dict[str, np.ndarray], intermittent: str,
-                        path: Path) -> None:
+                        cell_m: tuple[float, float], path: Path) -> None:
     """Per-location RMSE of the forecast after deployment, averaged over trials."""
     panels = [(name, error_maps[name]) for name in ("no_deployment", intermittent,
                                                     "intermittent_submodular", "heuristic")
@@ -317,10 +369,10 @@ def error_raster_figure(error_maps: dict[str, np.ndarray], intermittent: str,
     for axis, (name, image) in zip(axes[0], panels, strict=True):
         difference = " - " in name
         limit = float(np.max(np.abs(image))) if difference else top
-        shown = axis.imshow(image.T, origin="lower", cmap="RdBu_r" if difference else "viridis",
-                            vmin=-limit if difference else 0, vmax=limit)
+        shown = draw_map(axis, image, cell_m, cmap="RdBu_r" if difference else "viridis",
+                         vmin=-limit if difference else 0, vmax=limit)
         figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
-        axis.set(title=name, xticks=[], yticks=[])
+        axis.set_title(name)
     _save(figure, path)
 
 
@@ -337,7 +389,8 @@ def budget_curve_figure(means: pd.DataFrame, per_day: int, path: Path) -> None:
 
 
 def plan_figures(table: pd.DataFrame, curve: pd.DataFrame, trials: list, w1s: list[float],
-                 curve_per_day: int, folder: Path, series: Path) -> None:
+                 curve_per_day: int, cell_m: tuple[float, float], folder: Path,
+                 series: Path) -> None:
     """The plan stage's figures (box plots per w1, deployments of the first trial, the error
     raster, the budget curve) in `folder`, and the budget curve per policy in `series`."""
     folder.mkdir()
@@ -352,10 +405,10 @@ def plan_figures(table: pd.DataFrame, curve: pd.DataFrame, trials: list, w1s: li
              ("heuristic", "heuristic"))
     deployment_maps_figure(first.std_mm ** 2, {name: first.plans[key] for name, key in shown
                                                if key in first.plans},
-                           folder / "deployments.png")
+                           cell_m, folder / "deployments.png")
     error_maps = {name: np.mean([t.error_maps[name] for t in trials], axis=0)
                   for name in first.error_maps}
-    error_raster_figure(error_maps, first_w1, folder / "error_raster.png")
+    error_raster_figure(error_maps, first_w1, cell_m, folder / "error_raster.png")
     means = curve.groupby(["days", "policy"])["post_error_mm"].mean().unstack()
     for policy in means.columns:
         write_csv(series / f"{policy}.csv", {"days": means.index.tolist(),
@@ -381,17 +434,16 @@ def synthesis_figures(
     if chosen:
         images = [np.asarray(noisy[int(row["frame"])]) for row in chosen]
         titles = [f"{row['date'].date()} (mean {row['mean_mm']:.0f} mm)" for row in chosen]
-        example_maps_figure(images, titles, (grid.extent_x_m, grid.extent_y_m),
-                            folder / "example_maps.png")
+        example_maps_figure(images, titles, grid.cell_size_m, folder / "example_maps.png")
     else:
         example_maps_figure([np.asarray(noisy[0])], [str(index["date"].iloc[0].date())],
-                            (grid.extent_x_m, grid.extent_y_m), folder / "example_maps.png")
+                            grid.cell_size_m, folder / "example_maps.png")
     mean_against_history_figure(index, folder / "mean_vs_history.png")
 
 
 def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: list[int],
-               error_maps: dict[str, np.ndarray], pair: tuple[str, str], folder: Path,
-               series: Path) -> None:
+               error_maps: dict[str, np.ndarray], pair: tuple[str, str],
+               cell_m: tuple[float, float], folder: Path, series: Path) -> None:
     """The `gp` stage's figures in `folder`: the paper's truth / DL / GP maps at the given
     forecast steps, the error after deployment per forecaster+placement over trials (box
     plots), the mean per-pixel error of the paper's two pipelines (`pair`), and the example
@@ -404,11 +456,10 @@ def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: l
         low = min(float(np.min(m[step - 1])) for m in maps.values())
         high = max(float(np.max(m[step - 1])) for m in maps.values())
         for axis, (name, frames) in zip(axes[row], maps.items(), strict=True):
-            shown = axis.imshow(frames[step - 1].T, origin="lower", cmap="viridis", vmin=low,
-                                vmax=high)
+            shown = draw_map(axis, frames[step - 1], cell_m, cmap="viridis", vmin=low,
+                             vmax=high)
             figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
-            axis.set(title=f"step {step}: {name} (mean {np.mean(frames[step - 1]):.1f} mm)",
-                     xticks=[], yticks=[])
+            axis.set_title(f"step {step}: {name} (mean {np.mean(frames[step - 1]):.1f} mm)")
     _save(figure, folder / "prediction_maps.png")
 
     combinations = list(dict.fromkeys(table["combination"]))
@@ -425,15 +476,15 @@ def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: l
     figure, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.8), squeeze=False)
     top = max(float(np.max(error_maps[name])) for name in panels)
     for axis, name in zip(axes[0], panels, strict=True):
-        shown = axis.imshow(error_maps[name].T, origin="lower", cmap="viridis", vmin=0, vmax=top)
+        shown = draw_map(axis, error_maps[name], cell_m, cmap="viridis", vmin=0, vmax=top)
         figure.colorbar(shown, ax=axis, fraction=0.046, label="mm")
-        axis.set(title=f"{name}: mean error per location", xticks=[], yticks=[])
+        axis.set_title(f"{name}: mean error per location")
     _save(figure, folder / "error_maps.png")
 
     gp_variance = example.horizon["gp"][1] ** 2
     shown = {name.split("+", 1)[1]: plan for name, plan in example.plans.items()
              if name.startswith("gp+") and name != "gp+no_deployment"}
-    deployment_maps_figure(gp_variance, shown, folder / "deployments_gp.png")
+    deployment_maps_figure(gp_variance, shown, cell_m, folder / "deployments_gp.png")
     for combination in combinations:
         rows = table[table["combination"] == combination]
         write_csv(series / f"{combination}.csv", {"trial": rows["trial"].tolist(),
@@ -442,17 +493,21 @@ def gp_figures(table: pd.DataFrame, example, horizon_truth: np.ndarray, steps: l
 
 def season_figure(dates: pd.DatetimeIndex, traces: dict, path: Path) -> None:
     """Each schedule's daily nowcast error and 7-day forecast error over the season, its
-    deployment days marked below the curves (a fixed schedule: its first phase)."""
-    figure, (nowcast, forecast) = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    deployment days in a strip of their own below (a fixed schedule: its first phase)."""
+    figure, (nowcast, forecast, flights) = plt.subplots(
+        3, 1, figsize=(11, 9), sharex=True, height_ratios=(3, 3, 0.25 * len(traces) + 0.5))
     for k, (name, trace) in enumerate(traces.items()):
         line, = nowcast.plot(dates, trace.nowcast_rmse_mm[0], lw=1.2, label=name)
         forecast.plot(dates, trace.forecast_rmse_mm[0], lw=1.2, color=line.get_color())
-        flown = dates[trace.flown[0] > 0]
-        nowcast.plot(flown, np.full(len(flown), -1.5 - 1.5 * k), "|", ms=9,
-                     color=line.get_color())
+        flights.eventplot([dates[trace.flown[0] > 0]], lineoffsets=k, linelengths=0.7,
+                          colors=[line.get_color()])
     nowcast.set_ylabel("nowcast RMSE (mm)")
-    nowcast.set_title("Closed-loop season: daily nowcast error (ticks: deployment days)")
-    nowcast.legend(ncol=len(traces), fontsize=8)
+    nowcast.set_title("Closed-loop season: daily nowcast and 7-day forecast error, and the "
+                      "days each schedule flew")
+    nowcast.legend(ncol=min(4, len(traces)), fontsize=8)
     forecast.set_ylabel("7-day forecast RMSE (mm)")
-    forecast.set_xlabel("date")
+    flights.set_yticks(range(len(traces)), list(traces), fontsize=7)
+    flights.set_ylim(-0.6, len(traces) - 0.4)
+    flights.invert_yaxis()
+    flights.set_xlabel("date (ticks: deployment days)")
     _save(figure, path)

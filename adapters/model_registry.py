@@ -201,15 +201,33 @@ def champion_uri(delta: int) -> str | None:
 #: The test metrics every forecaster's comparison run carries, under the same keys.
 COMPARED = ("rmse", "mae", "mape", "crps", "coverage_50", "coverage_90", "spread_skill",
             "spatial_skill", "astd")
+#: The variants a network is also scored as (the suffix of their name in the scores), and what
+#: a run name calls them.
+VARIANTS = {"_no_ue": "no UE", "_uncalibrated": "uncalibrated"}
+#: The comparison runs' MLflow run type: MLflow's runs table opens the parent of evaluation
+#: runs expanded where it has no layout of its own to restore (a browser's first look, the
+#: headline view of adapters/tracking.py), so the forecasters show under `evaluate` unasked.
+EVALUATION_RUN = {"mlflow.runType": "evaluation"}
+
+
+def comparison_run(name: str, delta: int, kind: str) -> tuple[str, str]:
+    """The run name and `variant` tag of forecaster `name` at stride `delta`: the stride and
+    forecaster first, so a truncated name still tells the runs apart (`δ1 simvp`,
+    `δ1 simvp · no UE`, `δ4 climatology (baseline)`); variant "none" for no variant."""
+    for suffix, words in VARIANTS.items():
+        if kind == "variant" and name.endswith(suffix):
+            return f"δ{delta} {name.removesuffix(suffix)} · {words}", suffix.lstrip("_")
+    return f"δ{delta} {name}" + (" (baseline)" if kind == "baseline" else ""), "none"
 
 
 def publish_evaluation(scores_by_delta: Mapping[int, Mapping[str, object]], models: list[str],
                        baselines: list[str], folder_of: Callable[[str, int], Path],
                        run_id: str) -> dict[int, str | None]:
-    """Inside the evaluate run: one nested run per forecaster and stride with the same metric
-    keys (`COMPARED`, and `rmse_by_lead` by step), so MLflow's compare view sets them side by
-    side; each trained model's scores on the version it came from; the champion alias per
-    stride. Returns each stride's champion (None: no model beat every baseline)."""
+    """Inside the evaluate run: one nested run per forecaster and stride (named and tagged by
+    `comparison_run`) with the same metric keys (`COMPARED`, and `rmse_by_lead` by step), so
+    MLflow's compare view sets them side by side; each trained model's scores on the version
+    it came from; the champion alias per stride. Returns each stride's champion (None: no
+    model beat every baseline)."""
     import mlflow
 
     champions: dict[int, str | None] = {}
@@ -219,9 +237,11 @@ def publish_evaluation(scores_by_delta: Mapping[int, Mapping[str, object]], mode
                 continue
             kind = ("model" if name in models else "baseline" if name in baselines
                     else "variant")
-            with mlflow.start_run(run_name=f"{name} · delta {delta}", nested=True,
+            run_name, variant = comparison_run(name, delta, kind)
+            with mlflow.start_run(run_name=run_name, nested=True,
                                   tags={"forecaster": name, "delta": str(delta), "kind": kind,
-                                        "stage": "evaluate"}):
+                                        "variant": variant, "stage": "evaluate",
+                                        **EVALUATION_RUN}):
                 mlflow.log_metrics({key: float(entry[key]) for key in COMPARED if key in entry})
                 for lead, value in enumerate(entry["by_lead"]["rmse"], start=1):
                     mlflow.log_metric("rmse_by_lead", float(value), step=lead)

@@ -54,6 +54,11 @@ def load_profile(profile: Path, params_file: Path = PARAMS_FILE) -> Params:
     return _merged(profile, params_file)[0]
 
 
+def is_applied(profile: Path, params: Params, params_file: Path = PARAMS_FILE) -> bool:
+    """Whether `params` already are what the profile gives (applying it changes nothing)."""
+    return load_profile(profile, params_file).model_dump() == params.model_dump()
+
+
 def set_arguments(profile: Path, params_file: Path = PARAMS_FILE) -> list[str]:
     """`-S key=value` arguments; the profile merged into params.yaml must pass the schema."""
     flat = _merged(profile, params_file)[1]

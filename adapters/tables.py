@@ -12,7 +12,7 @@ import json
 import os
 import shutil
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -154,6 +154,17 @@ def write_json(data: object, path: Path, digits: int | None = TRACKED_DIGITS) ->
     (`json_safe`; None for data that needs every digit, such as coordinates)."""
     path.write_text(json.dumps(json_safe(data, digits), indent=2, sort_keys=True,
                                allow_nan=False) + "\n")
+
+
+def with_reasons(values: Mapping[str, object], reasons: Mapping[str, str]) -> dict[str, object]:
+    """`values` with `<key>_why` beside each key that is None, so a null figure in
+    `dvc metrics show` or a metrics file says why it is missing; a None without a reason
+    is a bug and raises."""
+    missing = [key for key, value in values.items() if value is None and key not in reasons]
+    if missing:
+        raise ValueError(f"no reason given for the null figure(s) {missing}")
+    return dict(values) | {f"{key}_why": reasons[key] for key, value in values.items()
+                           if value is None}
 
 
 def write_csv(path: Path, columns: dict[str, object]) -> None:

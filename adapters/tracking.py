@@ -20,6 +20,8 @@ import logging
 import os
 import re
 import subprocess
+import sys
+import time
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -29,8 +31,25 @@ import yaml
 
 #: What "the code" is when a run records whether it ran the committed code.
 CODE_PATHS = ("pasture", "adapters", "stages", "flows", "dvc.yaml", "pyproject.toml")
-#: MLflow 3's UI opens an experiment of this kind on its runs table (not the GenAI traces page).
+#: The experiment's kind, for the MLflow 3 UIs that read it (3.18's does not: RUNS_TABLE_QUERY).
 EXPERIMENT_KIND = {"mlflow.experimentKind": "custom_model_development"}
+#: The metrics a reader compares, as the runs table's columns: the stages' headlines (the keys
+#: of metrics/headline/, logged on each stage's run), the forecasters' comparison runs
+#: (evaluate's nested runs) and training. MLflow's runs table shows no metric column until one
+#: is chosen; a saved view is how a choice is kept on the server, for every browser.
+HEADLINE_METRICS = ("test_rmse_mm", "rmse", "crps", "coverage_90", "post_deployment_rmse_mm",
+                    "map_rmse_mm", "nowcast_rmse_mm", "gain_mm", "best_validation_loss")
+#: That choice as a saved view the way MLflow 3.18's UI keeps one (its "Views" menu): an
+#: experiment tag `mlflow.sharedViewState.<id>` holding the view's name and page state as JSON.
+HEADLINE_VIEW_ID = "headline"
+HEADLINE_VIEW = {"tag": f"mlflow.sharedViewState.{HEADLINE_VIEW_ID}", "name": "Headline metrics",
+                 "state": json.dumps({"selectedColumns": [f"metrics.`{key}`"
+                                                          for key in HEADLINE_METRICS]})}
+#: What opens an experiment on its runs table in MLflow 3.18's UI, which ignores the kind tag:
+#: the URL's `workflowType` (else the browser's localStorage `mlflow.workflowType_v1`, set by
+#: the sidebar's GenAI / Model training switch; else "genai", the traces onboarding page), and
+#: `viewStateShareKey`, the saved view to open.
+RUNS_TABLE_QUERY = f"workflowType=machine_learning&viewStateShareKey={HEADLINE_VIEW_ID}"
 
 
 def flatten(values: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
@@ -157,9 +176,30 @@ def log_datasets(paths: Iterable[Path], lock_file: Path) -> None:
                          tags={"dvc_md5": digest})
 
 
+def runs_table_url(server: str, experiment_id: str) -> str:
+    """The address of the experiment's runs table, with the headline columns, on `server`."""
+    return f"{server.rstrip('/')}/#/experiments/{experiment_id}/runs?{RUNS_TABLE_QUERY}"
+
+
+def _headline_view_is_current(value: str | None) -> bool:
+    try:
+        view = json.loads(value or "")
+    except ValueError:
+        return False
+    return isinstance(view, dict) and all(view.get(key) == HEADLINE_VIEW[key]
+                                          for key in ("name", "state"))
+
+
+def _headline_view(now_ms: int) -> str:
+    return json.dumps({"name": HEADLINE_VIEW["name"], "createdAt": now_ms,
+                       "updatedAt": now_ms, "state": HEADLINE_VIEW["state"]})
+
+
 def configure_tracking(experiment: str) -> str:
     """Point MLflow at the hermetic store and select (or create) `experiment`; returns its id.
-    The experiment is marked for model development, so MLflow 3's UI opens its runs table."""
+    It is marked for model development and carries the headline view, so `runs_table_url`
+    opens its runs table with HEADLINE_METRICS as columns (a change saved over that view in
+    the UI is put back here: a view saved under another name stays)."""
     import mlflow
 
     # MLflow's INFO lines (creating tables, ...) would bury a stage's one-line error message,
@@ -180,6 +220,8 @@ def configure_tracking(experiment: str) -> str:
     for key, value in EXPERIMENT_KIND.items():
         if current.get(key) != value:
             mlflow.set_experiment_tag(key, value)
+    if not _headline_view_is_current(current.get(HEADLINE_VIEW["tag"])):
+        mlflow.set_experiment_tag(HEADLINE_VIEW["tag"], _headline_view(int(time.time() * 1000)))
     return experiment_id
 
 
@@ -258,6 +300,18 @@ def declared_lineage(stage: str, params: Mapping[str, Any], pipeline: Path = Pat
             inputs.append(path)
     sections = {}
     for entry in declared.get("params", []):
+        if isinstance(entry, Mapping):   # `- params.yaml:` with no keys: the whole file
+            sections.update(params)
+            continue
         key = _interpolate(entry, params, item)
         sections[key] = _lookup(params, key)
     return inputs, sections
+
+
+if __name__ == "__main__":
+    # `python -m adapters.tracking PORT` (make ui-mlflow): the runs table's address on a local
+    # `mlflow ui` at PORT, for the experiment params.yaml names
+    from adapters.environment import REPO_ROOT
+
+    name = _read_yaml(REPO_ROOT / "params.yaml")["tracking"]["experiment"]
+    print(runs_table_url(f"http://127.0.0.1:{sys.argv[1]}", configure_tracking(name)))

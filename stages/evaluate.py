@@ -136,12 +136,11 @@ def score_delta(params: Params, maps: Heightmaps, ensemble: FrameEnsemble, delta
 
 
 def evaluate_headline(summary: dict[str, object]) -> dict[str, object]:
-    """The best trained model of one stride: its RMSE, its skill (1 - its RMSE over the best
-    simple baseline's) and its calibrated 90% coverage, and their bootstrap ranges (lists,
-    which `dvc metrics show` leaves out of its table; the p-values are in the summary)."""
-    keys = ("rmse_mm", "skill", "coverage_90")
-    return {key: summary[key] for key in keys} | {
-        "ranges_90": {key: summary[f"{key}_ci"] for key in keys}}
+    """The best trained model of the first stride: its test RMSE and its bootstrap range (a
+    list, which `dvc metrics show` leaves out of its table); its skill, coverage and p-values
+    are in the summary of metrics/evaluate.json and in the report."""
+    return {"test_rmse_mm": summary["rmse_mm"],
+            "ranges_90": {"test_rmse_mm": summary["rmse_mm_ci"]}}
 
 
 def forecasters(scores: dict[str, object]) -> dict[str, dict]:
@@ -177,8 +176,8 @@ def main(params: Params, tracked: StageRun) -> None:
             figures[delta], curves[delta] = scored.figures, scored.curves
     with staged_outputs() as outputs:
         write_json(results, outputs.path(catalog.EVALUATE_METRICS))
-        write_json(evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"]["summary"]),
-                   outputs.path(catalog.EVALUATE_HEADLINE))
+        headline = evaluate_headline(results[f"delta_{params.sequences.deltas[0]}"]["summary"])
+        write_json(headline, outputs.path(catalog.EVALUATE_HEADLINE))
         plots = outputs.path(catalog.EVALUATE_FIGURES)
         series = outputs.path(catalog.EVALUATE_SERIES)
         pit = outputs.path(catalog.EVALUATE_PIT)
@@ -187,7 +186,7 @@ def main(params: Params, tracked: StageRun) -> None:
             folder.mkdir()
         for delta, samples_for in figures.items():
             models = {name: samples_for[name] for name in params.train.models}
-            lead_maps_figure(models, params.evaluate.map_leads, delta,
+            lead_maps_figure(models, params.evaluate.map_leads, delta, maps.grid.cell_size_m,
                              plots / f"maps_delta{delta}.png")
             predicted_against_true_figure(samples_for, delta,
                                           plots / f"predicted_true_delta{delta}.png")
@@ -199,7 +198,7 @@ def main(params: Params, tracked: StageRun) -> None:
                           {"lead": range(1, len(rmse) + 1),
                            "rmse_mm": [f"{value:.4f}" for value in rmse]})
             write_curves(curves[delta], delta, pit, reliability)
-    tracked.log_metrics(flat_metrics(results))
+    tracked.log_metrics(flat_metrics(results) | flat_metrics(headline))
     tracked.log_artifacts([catalog.EVALUATE_METRICS, *sorted(catalog.EVALUATE_FIGURES.glob("*"))])
     champions = publish_evaluation(
         {delta: forecasters(results[f"delta_{delta}"]) for delta in params.sequences.deltas},

@@ -217,14 +217,15 @@ def main(params: Params, tracked: StageRun) -> None:
                       units={"post_error_mm": "mm", "horizon_error_mm": "mm"},
                       digits=TRACKED_DIGITS)
         write_json(metrics, outputs.path(catalog.GP_METRICS))
-        write_json({"rmse_mm": metrics["pipeline"]["dl+intermittent"]["post_error_mm_mean"],
-                    "gp_rmse_mm": metrics["pipeline"]["gp+mutual_information"]
-                    ["post_error_mm_mean"]}, outputs.path(catalog.GP_HEADLINE))
+        headline = {"post_deployment_rmse_mm": metrics["pipeline"]["gp+mutual_information"]
+                    ["post_error_mm_mean"]}
+        write_json(headline, outputs.path(catalog.GP_HEADLINE))
         figures = outputs.path(catalog.GP_FIGURES)
         gp_figures(table, example, np.asarray(maps.heights[frames], np.float64), steps(alpha),
-                   error_maps, PAPER_PAIR, figures, outputs.path(catalog.GP_SERIES))
+                   error_maps, PAPER_PAIR, maps.grid.cell_size_m, figures,
+                   outputs.path(catalog.GP_SERIES))
         outputs.path(catalog.GP_TABLES).write_text(markdown_tables(metrics, params))
-    tracked.log_metrics(flat_metrics({k: v for k, v in metrics.items()
+    tracked.log_metrics(headline | flat_metrics({k: v for k, v in metrics.items()
                                       if k != "paper_reference"}) | timings)
     tracked.log_artifacts([catalog.GP_METRICS, catalog.GP_TABLES,
                            *sorted(catalog.GP_FIGURES.glob("*.png"))])

@@ -75,8 +75,6 @@ def main(params: Params, tracked: StageRun) -> None:
             save_gp(folder / catalog.GP_FIT(kernel=fitted.kernel.name,
                                             delta=fitted.delta).name, fitted, options, report)
         write_json(reports, outputs.path(catalog.GP_FIT_METRICS))
-        write_json({"converged": all(r["converged"] for r in reports.values())},
-                   outputs.path(catalog.GP_FIT_HEADLINE))
     tracked.log_metrics(flat_metrics({k: {"log_marginal_likelihood": r["log_marginal_likelihood"],
                               "converged": float(r["converged"]), **r["theta"]}
                           for k, r in reports.items()}) | timings)

@@ -102,8 +102,6 @@ def main(params: Params) -> None:
     with staged_outputs() as out:
         write_parquet(yields, out.path(catalog.YIELDS), YIELD_UNITS, {"backend": config.backend})
         write_json(metrics, out.path(catalog.GROWTH_METRICS))
-        write_json({"yield_kg_ha": metrics["annual_harvest_kg_ha"]["mean"]},
-                   out.path(catalog.GROWTH_HEADLINE))
 
 
 if __name__ == "__main__":

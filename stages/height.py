@@ -51,8 +51,6 @@ def main(params: Params) -> None:
         write_parquet(stats, out.path(catalog.HEIGHT_BY_DAY_OF_YEAR),
                       {"mean_mm": "mm", "std_mm": "mm"})
         write_json(metrics, out.path(catalog.HEIGHT_METRICS))
-        write_json({"height_mm": metrics["growing_season_mean_mm"]},
-                   out.path(catalog.HEIGHT_HEADLINE))
         figures = out.path(catalog.HEIGHT_FIGURES)
         figures.mkdir()
         height_history_figure(history, stats, figures / "history.png")

@@ -49,6 +49,7 @@ from adapters.tables import (
     grid_metadata,
     open_heightmaps,
     staged_outputs,
+    with_reasons,
     write_json,
     write_parquet,
 )
@@ -195,20 +196,25 @@ def main(params: Params, tracked: StageRun) -> None:
             write_geotiff(out / "geotiff" / f"{path.stem}.tif", heights[None], grid, placed,
                           [f"{path.name}: {best} height above ground"])
         write_json(metrics, outputs.path(catalog.PERCEPTION_METRICS))
-        write_json({"rmse_mm": metrics["heightmap"].get("rmse_mm")},
-                   outputs.path(catalog.PERCEPTION_HEADLINE))
+        headline = with_reasons(
+            {"map_rmse_mm": metrics["heightmap"].get("rmse_mm")},
+            {"map_rmse_mm": "no flight has a synthesised truth on its day and grid (real "
+                            "flights, or another grid): nothing to score the maps against"})
+        write_json(headline, outputs.path(catalog.PERCEPTION_HEADLINE))
         plots = outputs.path(catalog.PERCEPTION_FIGURES)
         plots.mkdir()
         figure_path, points, heights_mm, raw_mm = figure_cloud
         shown = kept_files.index(figure_path)
         perception_figures(points=points, raw_mm=raw_mm[best], processed_mm=processed[best][shown],
                            truth_mm=truths[shown], point_heights_mm=heights_mm,
-                           title=f"{figure_path.name} ({best})", folder=plots)
+                           title=f"{figure_path.name} ({best})", cell_m=grid.cell_size_m,
+                           folder=plots)
         if scored:
             percentile_tables_figure(percentile_table.iloc[dated], truth_mean, growth_table,
                                      plots / "percentile_tables.png")
     print(f"perceive: {seconds_per_cloud:.2f} s per cloud", file=sys.stderr)
-    tracked.log_metrics(flat_metrics(metrics) | {"seconds_per_cloud": seconds_per_cloud})
+    tracked.log_metrics(flat_metrics(metrics) | flat_metrics(headline)
+                        | {"seconds_per_cloud": seconds_per_cloud})
     tracked.log_artifacts([catalog.PERCEPTION_METRICS,
                            *sorted(catalog.PERCEPTION_FIGURES.glob("*.png"))])
 

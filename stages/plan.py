@@ -30,8 +30,8 @@ from adapters.model_store import spread_scale
 from adapters.params import Params
 from adapters.runner import open_executor
 from adapters.stage import Progress, run
-from adapters.tables import (TRACKED_DIGITS, open_heightmaps, staged_outputs, write_json,
-                             write_parquet)
+from adapters.tables import (TRACKED_DIGITS, open_heightmaps, staged_outputs, with_reasons,
+                             write_json, write_parquet)
 from adapters.tracking import StageRun, flat_metrics
 from adapters.trials import picks, plan_jobs, run_job
 from adapters.settings.planning import build_objectives
@@ -89,9 +89,16 @@ def main(params: Params, tracked: StageRun) -> None:
             summary[policy] |= captured_share(rows, policy)
         metrics[f"w1_{w1:g}"] = summary | {
             "paired_tests": paired_tests(table[table["w1"] == w1], settings.policies)}
-    metrics["days_saved_at_heuristic_error"] = days_saved(curve, "intermittent")
-    metrics["days_saved_at_heuristic_error_submodular"] = days_saved(
-        curve, "intermittent_submodular")
+    most = int(curve["days"].max())
+    metrics |= with_reasons(
+        {"days_saved_at_heuristic_error": days_saved(curve, "intermittent"),
+         "days_saved_at_heuristic_error_submodular": days_saved(curve,
+                                                                "intermittent_submodular")},
+        {key: f"at no budget up to {most} days is the {policy} policy's mean error as low "
+              f"as the heuristic's at {most} days"
+         for key, policy in (("days_saved_at_heuristic_error", "intermittent"),
+                             ("days_saved_at_heuristic_error_submodular",
+                              "intermittent_submodular"))})
     with staged_outputs() as outputs:
         folder = outputs.path(catalog.PLAN)
         folder.mkdir()
@@ -101,12 +108,12 @@ def main(params: Params, tracked: StageRun) -> None:
                       digits=TRACKED_DIGITS)
         write_json(metrics, outputs.path(catalog.PLAN_METRICS))
         first = metrics[f"w1_{settings.paper.w1[0]:g}"]["intermittent"]
-        write_json({"rmse_mm": first["post_error_mm_mean"],
-                    "days_saved": metrics["days_saved_at_heuristic_error"]},
-                   outputs.path(catalog.PLAN_HEADLINE))
+        headline = {"post_deployment_rmse_mm": first["post_error_mm_mean"]}
+        write_json(headline, outputs.path(catalog.PLAN_HEADLINE))
         plan_figures(table, curve, trials, settings.paper.w1, settings.budget_curve.per_day,
-                     outputs.path(catalog.PLAN_FIGURES), outputs.path(catalog.PLAN_SERIES))
-    tracked.log_metrics(flat_metrics(metrics) | timings)
+                     maps.grid.cell_size_m, outputs.path(catalog.PLAN_FIGURES),
+                     outputs.path(catalog.PLAN_SERIES))
+    tracked.log_metrics(flat_metrics(metrics) | headline | timings)
     tracked.log_artifacts([catalog.PLAN_METRICS, *sorted(catalog.PLAN_FIGURES.glob("*.png"))])
 
 

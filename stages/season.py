@@ -73,8 +73,8 @@ def main(params: Params, tracked: StageRun) -> None:
     metrics = season_comparison(table) | {"calibration": calibration_report(
         [season.traces["adaptive"] for season in validation], factor)}
     adaptive = metrics["paired_vs_every_7_days"]["adaptive"]
-    headline = {"rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],   # short names: a screen wide
-                "gain_mm": -adaptive["mean_difference_mm"]}              # over every 7 days
+    headline = {"nowcast_rmse_mm": metrics["adaptive"]["nowcast_rmse_mm"],
+                "gain_mm": -adaptive["mean_difference_mm"]}   # over flying every 7 days
     example_traces, example = _by_season(played)[0]
     with staged_outputs() as outputs:
         write_json(metrics, outputs.path(catalog.SEASON_METRICS))

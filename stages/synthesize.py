@@ -102,8 +102,6 @@ def main(params: Params, tracked: StageRun) -> None:
             "relief_p95_mm": relief_p95(truth, truth_mean),
         }
         write_json(metrics, out.path(catalog.SYNTHESIZE_METRICS))
-        write_json({"error_mm": metrics["max_abs_mean_error_mm"]},
-                   out.path(catalog.SYNTHESIZE_HEADLINE))
         figures = out.path(catalog.SYNTHESIZE_FIGURES)
         figures.mkdir()
         synthesis_figures(index, noisy, config.example_days, grid, figures)

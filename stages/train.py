@@ -145,8 +145,6 @@ def main(params: Params, argv: list[str] | None = None) -> None:
             save_trained(outputs.path(folder), name, shape, hyperparameters, encoder, best,
                          summary)
             write_json(summary, outputs.path(metrics_path))
-            write_json({"val_loss": state.best_validation, "epochs": state.epoch},
-                       outputs.path(catalog.TRAIN_HEADLINE(model=name, delta=delta)))
             write_csv(outputs.path(curve_path), {"epoch": range(1, state.epoch + 1),
                                                  "train_loss": state.train_loss,
                                                  "validation_loss": state.validation_loss})

@@ -53,7 +53,6 @@ def main(params: Params) -> None:
     annual_rain_mm = round(float(table.groupby(["site", "year"])["rain"].sum().mean()), 1)
     with staged_outputs() as out:
         write_parquet(table.reset_index(drop=True), out.path(catalog.WEATHER), units, metadata)
-        write_json({"rain_mm": annual_rain_mm}, out.path(catalog.WEATHER_HEADLINE))
         write_json(
             {
                 "sites": sorted(sites),

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -56,42 +57,54 @@ def copy_working_tree(destination: Path) -> Path:
     return destination
 
 
-@pytest.fixture(scope="session")
-def prefect_api(tmp_path_factory) -> Iterator[str]:
-    """The API URL of one real Prefect server (`prefect server start`) that the tests running
-    flows share: each flow run would otherwise start and stop an ephemeral server of its own
-    (20-40 s). The server's home, database included, is a temporary folder."""
-    import httpx
-
-    root = tmp_path_factory.mktemp("prefect-server")
+def free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
-        port = sock.getsockname()[1]
-    api = f"http://127.0.0.1:{port}/api"
-    (root / "home").mkdir()
-    env = project_environment(REPO_ROOT, root / "home") | {"PREFECT_HOME": str(root / "prefect")}
-    server = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host",
-                               "127.0.0.1", "--port", str(port)], env=env, cwd=root,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)
+        return sock.getsockname()[1]
+
+
+@contextmanager
+def served(command: list[str], health: str, name: str, timeout_s: float, **popen) -> Iterator[None]:
+    """A real server process (its own session, so it stops with its children) until the block
+    ends, started when `health` answers 200; `name` says which in a failure."""
+    import httpx
+
+    server = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True, **popen)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + timeout_s
         while True:
             try:
-                if httpx.get(f"{api}/health", timeout=2).status_code == 200:
+                if httpx.get(health, timeout=2).status_code == 200:
                     break
             except httpx.HTTPError:
                 pass
-            assert server.poll() is None, "the Prefect server exited at start"
-            assert time.monotonic() < deadline, "the Prefect server did not start in 120 s"
-            time.sleep(0.5)
-        yield api
+            assert server.poll() is None, f"{name} exited at start"
+            assert time.monotonic() < deadline, f"{name} did not answer in {timeout_s:.0f} s"
+            time.sleep(0.3)
+        yield
     finally:
         os.killpg(server.pid, signal.SIGTERM)
         try:
             server.wait(timeout=30)
         except subprocess.TimeoutExpired:
             os.killpg(server.pid, signal.SIGKILL)
+
+
+@pytest.fixture(scope="session")
+def prefect_api(tmp_path_factory) -> Iterator[str]:
+    """The API URL of one real Prefect server (`prefect server start`) that the tests running
+    flows share: each flow run would otherwise start and stop an ephemeral server of its own
+    (20-40 s). The server's home, database included, is a temporary folder."""
+    root = tmp_path_factory.mktemp("prefect-server")
+    port = free_port()
+    api = f"http://127.0.0.1:{port}/api"
+    (root / "home").mkdir()
+    env = project_environment(REPO_ROOT, root / "home") | {"PREFECT_HOME": str(root / "prefect")}
+    with served([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
+                 "--port", str(port)], f"{api}/health", "the Prefect server", 120, env=env,
+                cwd=root):
+        yield api
 
 
 def project_environment(root: Path, home: Path) -> dict[str, str]:

@@ -172,7 +172,7 @@ def test_the_weather_stage_loads_at_most_eight_domain_modules():
 #: Which domain sub-packages each may import; the top-level modules (registry, days, grid,
 #: errors, intervals) every one may, and they import none. docs/architecture.md draws this graph.
 DOMAIN_GRAPH: dict[str, set[str]] = {
-    "history": set(), "synthesis": set(), "gp": set(), "perception": set(),
+    "history": set(), "synthesis": set(), "gp": set(), "perception": set(), "reporting": set(),
     "prediction": {"history"},
     "forecasting": {"prediction", "gp"},
     "evaluation": {"forecasting", "prediction"},

@@ -11,6 +11,7 @@ from adapters.tables import (
     create_npy,
     parquet_metadata,
     parquet_units,
+    with_reasons,
     staged_outputs,
     write_parquet,
 )
@@ -126,3 +127,11 @@ def test_synthesis_into_npy_writers_equals_synthesis_into_arrays(tmp_path):
         outputs[kind] = (noisy, truth)
     for made, expected in zip(outputs["files"], outputs["arrays"], strict=True):
         np.testing.assert_array_equal(made, expected)
+
+
+def test_a_null_figure_carries_its_reason_and_a_null_without_one_is_refused():
+    assert with_reasons({"map_rmse_mm": 2.5}, {"map_rmse_mm": "no truth"}) == {"map_rmse_mm": 2.5}
+    assert with_reasons({"map_rmse_mm": None}, {"map_rmse_mm": "no truth"}) == {
+        "map_rmse_mm": None, "map_rmse_mm_why": "no truth"}
+    with pytest.raises(ValueError, match=r"no reason given for the null figure\(s\) \['gain_mm'\]"):
+        with_reasons({"gain_mm": None}, {})

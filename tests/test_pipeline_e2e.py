@@ -104,11 +104,9 @@ def test_repro_runs_the_whole_dag_hermetically(project):
     # timings go to MLflow and the log, never to tracked outputs (a rerun leaves git clean)
     tracked = [*(project / "metrics").glob("*.json"),
                *(project / "metrics/train").glob("*-delta[12].json"),
-               *(project / "metrics/headline").glob("*-delta[12].json"),
-               *(p for p in (project / "metrics/headline").glob("*.json")
-                 if "-delta" not in p.name),
+               *(project / "metrics/headline").glob("*.json"),
                *(project / "data/models").rglob("model.json")]
-    assert len(tracked) == 12 + 4 + (10 + 4) + 4
+    assert len(tracked) == 12 + 4 + 5 + 4
     for path in tracked:
         assert "second" not in path.read_text(), path
     for table in ("data/lidar/flights.parquet", "data/plan/trials.parquet",
@@ -265,9 +263,9 @@ def test_evaluation_scores_every_model_and_baseline_per_delta_and_lead(project):
         champion = delta_scores[summary["model"]]["against_baselines"]
         assert (champion["skill"], champion["p_value"]) == (summary["skill"], summary["p_value"])
     headline = json.loads((project / "metrics/headline/evaluate.json").read_text())
-    low, high = headline["ranges_90"]["rmse_mm"]
-    assert low <= headline["rmse_mm"] <= high
-    assert headline["ranges_90"]["skill"] == scores["delta_1"]["summary"]["skill_ci"]
+    low, high = headline["ranges_90"]["test_rmse_mm"]
+    assert low <= headline["test_rmse_mm"] <= high
+    assert headline["test_rmse_mm"] == scores["delta_1"]["summary"]["rmse_mm"]
     series = project / "plots/series/evaluate/rmse_by_lead"
     assert len(list(series.glob("*.csv"))) == 2 * 12
     table = (series / "delta1-simvp.csv").read_text().splitlines()
@@ -370,9 +368,8 @@ def test_runs_carry_their_lineage_and_versions_their_test_scores(project):
     # the forecasters side by side under the same metric keys
     scores = json.loads((project / "metrics/evaluate.json").read_text())
     assert len(info["children"]) == 2 * 12
-    assert info["children"]["simvp · delta 1"] == info["children"]["gp_paper · delta 1"]
-    assert {"rmse", "crps", "coverage_90", "rmse_by_lead"} <= set(
-        info["children"]["simvp · delta 1"])
+    assert info["children"]["δ1 simvp"] == info["children"]["δ1 gp_paper (baseline)"]
+    assert {"rmse", "crps", "coverage_90", "rmse_by_lead"} <= set(info["children"]["δ1 simvp"])
     # each version carries its test scores, and the champion follows the documented rule
     simvp1 = info["versions"]["simvp1"]["tags"]
     assert float(simvp1["test_rmse"]) == pytest.approx(scores["delta_1"]["simvp"]["rmse"],
@@ -396,14 +393,43 @@ def test_dvc_metrics_show_is_a_screen_wide_and_plots_render_offline(project):
     shown = dvc(project, env, "metrics", "show")
     assert shown.returncode == 0, shown.stderr
     lines = shown.stdout.rstrip().splitlines()
-    assert len(lines) == 1 + 10 + 4 and max(map(len, lines)) <= 200, shown.stdout
+    assert len(lines) == 1 + 5 and max(map(len, lines)) <= 120, shown.stdout
+    assert {"test_rmse_mm", "map_rmse_mm", "post_deployment_rmse_mm", "nowcast_rmse_mm",
+            "gain_mm"} <= set(lines[0].split()), lines[0]
     assert "metrics/headline/evaluate.json" in shown.stdout
     plots = dvc(project, env, "plots", "show", "--out", "offline-plots")
     assert plots.returncode == 0, plots.stderr
     page = (project / "offline-plots/index.html").read_text()
     assert "<script src" not in page and "https://cdn" not in page
     assert "vegaEmbed('#" in page and "/* vega-embed 6.18.2" in page
-    assert page.count("<img") >= 10 and page.count("vegaEmbed('#") >= 4
+    assert page.count("<img") >= 10
+    # one comparison chart per question: a chart per stride for the per-stride ones
+    assert page.count("vegaEmbed('#") == 2 * 2 + 5 + 2, page.count("vegaEmbed('#")
+
+
+def test_the_report_states_the_findings_and_renders_offline_with_every_figure(project):
+    """reports/findings.html opens from any folder without a network: every figure embedded
+    and drawn in a headless Chromium, and each finding with its verdict and evidence."""
+    from browser import headless_page
+
+    project, env, home = project
+    page_file = project / "reports/findings.html"
+    text = page_file.read_text()
+    assert "<script" not in text and not re.search(r'(src|href)="(?!data:)', text)
+    markdown = (project / "reports/findings.md").read_text()
+    assert markdown.count("Verdict: **") >= 10
+    assert "Table II" in markdown and "Table IV" in markdown and "How this was run" in markdown
+    for link in re.findall(r"!\[[^]]*\]\(([^)]+)\)", markdown):
+        assert (project / "reports" / link).resolve().is_file(), link
+    moved = project.parent / "elsewhere.html"
+    moved.write_bytes(page_file.read_bytes())
+    with headless_page() as page:
+        page.route("**/*", lambda route: route.abort() if not route.request.url.startswith(
+            "file:") else route.continue_())
+        page.goto(moved.as_uri())
+        sizes = page.evaluate("Array.from(document.images).map(i => [i.alt, i.naturalWidth])")
+    assert len(sizes) == markdown.count("![") >= 20
+    assert all(width > 100 for _, width in sizes), [alt for alt, width in sizes if width <= 100]
 
 
 def test_a_killed_training_resumes_from_its_checkpoint(project):
@@ -803,7 +829,7 @@ def test_the_season_compares_every_schedule_over_the_test_years_in_pairs(project
         assert low <= entry["mean_difference_mm"] <= high and entry["n"] == 6, name
     assert paired["best_phase"]["mean_difference_mm"] <= 0
     headline = json.loads((project / "metrics/headline/season.json").read_text())
-    assert headline == {"rmse_mm": season["adaptive"]["nowcast_rmse_mm"],
+    assert headline == {"nowcast_rmse_mm": season["adaptive"]["nowcast_rmse_mm"],
                         "gain_mm": -paired["adaptive"]["mean_difference_mm"]}
     table = pd.read_parquet(project / "data/season/seasons.parquet")
     assert len(table) == 2 * (1 + 3) * len(schedules)     # each season whole and by month

@@ -3,8 +3,13 @@ stage run on a real MLflow store."""
 
 from __future__ import annotations
 
+import json
+import os
 import subprocess
+import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -18,7 +23,7 @@ from adapters.tracking import (
     source_state,
     stage_run,
 )
-from tests.conftest import REPO_ROOT
+from tests.conftest import REPO_ROOT, free_port, served
 
 
 def test_dvc_hashes_equal_what_dvc_recorded_for_the_raw_inputs():
@@ -104,3 +109,89 @@ def test_a_stage_run_spans_its_work_and_logs_its_inputs(tmp_path, monkeypatch):
     assert done.data.metrics["dl-intermittent"] == 1.5
     (logged,) = done.inputs.dataset_inputs
     assert logged.dataset.name == str(data) and logged.dataset.digest == dvc_md5(data)
+
+
+def test_comparison_runs_say_stride_forecaster_and_variant_first():
+    from adapters.model_registry import comparison_run
+
+    assert comparison_run("simvp", 1, "model") == ("δ1 simvp", "none")
+    assert comparison_run("simvp_no_ue", 1, "variant") == ("δ1 simvp · no UE", "no_ue")
+    assert comparison_run("convlstm_unet_uncalibrated", 4, "variant") == (
+        "δ4 convlstm_unet · uncalibrated", "uncalibrated")
+    assert comparison_run("climatology", 4, "baseline") == ("δ4 climatology (baseline)", "none")
+
+
+def test_the_experiment_keeps_its_headline_view(tmp_path, monkeypatch):
+    import mlflow
+
+    from adapters.tracking import HEADLINE_VIEW, configure_tracking, runs_table_url
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}/mlflow.db")
+    monkeypatch.setenv("PASTURE_MLFLOW_ARTIFACT_ROOT", str(tmp_path / "mlruns"))
+    experiment_id = configure_tracking("views")
+    client = mlflow.MlflowClient()
+    written = client.get_experiment(experiment_id).tags[HEADLINE_VIEW["tag"]]
+    assert json.loads(json.loads(written)["state"])["selectedColumns"][:2] == [
+        "metrics.`test_rmse_mm`", "metrics.`rmse`"]
+    configure_tracking("views")                                    # current: left as it is
+    assert client.get_experiment(experiment_id).tags[HEADLINE_VIEW["tag"]] == written
+    client.set_experiment_tag(experiment_id, HEADLINE_VIEW["tag"], '{"name": "mine"}')
+    configure_tracking("views")                                    # saved over: put back
+    assert json.loads(client.get_experiment(experiment_id).tags[HEADLINE_VIEW["tag"]])[
+        "name"] == HEADLINE_VIEW["name"]
+    assert runs_table_url("http://127.0.0.1:5000/", experiment_id) == (
+        f"http://127.0.0.1:5000/#/experiments/{experiment_id}/runs"
+        "?workflowType=machine_learning&viewStateShareKey=headline")
+
+
+@contextmanager
+def mlflow_ui(store: str, artifacts: Path) -> Iterator[str]:
+    """A real `mlflow ui` (one worker, no job runner, as `make ui-mlflow` starts it) on a free
+    port over `store`; its address."""
+    port = free_port()
+    address = f"http://127.0.0.1:{port}"
+    with served([sys.executable, "-m", "mlflow", "ui", "--host", "127.0.0.1", "--port",
+                 str(port), "--workers", "1", "--backend-store-uri", store,
+                 "--default-artifact-root", str(artifacts)], f"{address}/health", "mlflow ui",
+                60, env=os.environ | {"MLFLOW_SERVER_ENABLE_JOB_EXECUTION": "false"}):
+        yield address
+
+
+@pytest.mark.slow
+def test_mlflow_ui_opens_the_runs_table_with_the_headline_metrics(tmp_path, monkeypatch):
+    """What a user sees at the address `make ui-mlflow` prints, drawn by a real browser: the
+    runs table (not the GenAI traces onboarding) with the headline metrics as columns and the
+    forecasters' comparison runs, by their names, under the evaluate run."""
+    from browser import headless_page
+
+    from adapters.model_registry import publish_evaluation
+    from adapters.tracking import runs_table_url
+
+    store = f"sqlite:///{tmp_path}/mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", store)
+    monkeypatch.setenv("PASTURE_MLFLOW_ARTIFACT_ROOT", str(tmp_path / "mlruns"))
+    scores = {"simvp": {"rmse": 12.5, "crps": 6.25, "coverage_90": 0.875,
+                        "by_lead": {"rmse": [11.0, 14.0]}},
+              "simvp_no_ue": {"rmse": 13.5, "by_lead": {"rmse": [12.0, 15.0]}},
+              "climatology": {"rmse": 30.5, "by_lead": {"rmse": [30.5, 30.5]}}}
+    with stage_run("ui", "evaluate", {}, [], tmp_path / "no.lock") as run:
+        run.log_metrics({f"delta_1.{name}.rmse": entry["rmse"] for name, entry in scores.items()}
+                        | {"test_rmse_mm": 12.875})
+        publish_evaluation({1: scores}, ["simvp"], ["climatology"],
+                           lambda model, delta: tmp_path, run.run_id)      # unregistered
+    import mlflow
+
+    experiment_id = mlflow.get_experiment_by_name("ui").experiment_id
+    with mlflow_ui(store, tmp_path / "mlruns") as address, headless_page() as page:
+        page.goto(runs_table_url(address, experiment_id))
+        page.get_by_text("δ1 simvp · no UE").wait_for(timeout=30_000)
+        for name in ("evaluate", "δ1 simvp", "δ1 climatology (baseline)"):
+            assert page.get_by_text(name, exact=True).is_visible()
+        for metric in ("test_rmse_mm", "rmse", "crps", "coverage_90"):  # the grid's own header
+            header = page.locator(f'[role=columnheader][col-id="metrics.`{metric}`"]')
+            assert header.is_visible() and header.inner_text().strip() == metric
+        assert page.get_by_text("12.5", exact=True).is_visible()        # simvp's rmse
+        assert page.get_by_text("12.875", exact=True).is_visible()      # the stage's headline
+        body = page.inner_text("body")                 # neither GenAI's onboarding nor its menu
+        assert "/runs?" in page.url and "Send your first trace" not in body
+        assert "Observability" not in body and "Training runs" not in body

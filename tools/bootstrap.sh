@@ -17,6 +17,17 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
     fi
 fi
 
+# The tests load the pipeline's report, the MLflow UI and the Prefect UI in a headless Chromium
+# (Debian's build: a browser download of playwright's own cannot be had everywhere).
+if ! command -v chromium >/dev/null; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "Installing the Debian package chromium (the tests render pages in it)"
+        apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+    else
+        echo "The tests need a headless Chromium: run 'sudo apt-get install chromium'" >&2
+    fi
+fi
+
 python=${PYTHON:-python3.11}
 command -v "$python" >/dev/null || python=python3
 if [ ! -x .venv/bin/python ]; then
