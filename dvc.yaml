@@ -706,6 +706,7 @@ stages:
       - adapters/model_store.py
       - adapters/networks.py
       - adapters/params.py
+      - adapters/quiet.py
       - adapters/runner.py
       - adapters/season_jobs.py
       - adapters/settings/__init__.py

@@ -22,6 +22,7 @@ from adapters.crop_tables import open_frame_ensemble
 from adapters.model_store import spread_scale
 from adapters.networks import load_network
 from adapters.params import Params
+from adapters.quiet import native_stdout_silenced
 from adapters.settings.lidar import build_scene, build_sensor
 from adapters.settings.perception import build_perception
 from adapters.settings.planning import build_kriging, build_objectives
@@ -256,8 +257,9 @@ def _measure(params: Params, sources: SeasonSources, seed: int, heights: np.ndar
         if scene is None:                    # the lidar stage's pasture, calibrated alike
             scene = build_scene(lidar, grid.extent_x_m, grid.extent_y_m, calibration_m)
         flown = scene.fly(field_m, sensor, np.random.default_rng([lidar.seed, day]))
-        flight = perceive_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
-                                 {"statistic": statistic}, method, refuse_failed=False)
+        with native_stdout_silenced():       # the cloth filter's C++ progress lines
+            flight = perceive_flight(flown.points, PlotFrame(0.0, 0.0, 0.0), grid,
+                                     {"statistic": statistic}, method, refuse_failed=False)
         if isinstance(flight, Refusal):
             raise InputError(f"season day {day}", f"the simulated flight: {flight.reason}")
         perceived = flight.maps["statistic"].processed_m * 1000
