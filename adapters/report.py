@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,7 +71,7 @@ def markdown(blocks: list[Block], root: Path) -> str:
                       "|" + "---|" * len(block.header)]
             lines += ["| " + " | ".join(row) + " |" for row in block.rows] + [""]
         else:
-            link = Path(*[".."] * len(root.parts), block.path).as_posix()
+            link = Path(os.path.relpath(block.path, root)).as_posix()
             lines += [f"![{block.caption}]({link})", "", f"*{block.caption}*", ""]
     return "\n".join(lines).rstrip() + "\n"
 

@@ -296,8 +296,9 @@ def how_it_ran(params: Params, inputs: list[Path]) -> list[Block]:
         Heading("How this was run"),
         Bullets((f"Params profile: {name}.",
                  f"Sizes: {params.plan.trials} plan trials, {params.gp.comparison.trials} GP "
-                 f"comparison trials, test years {params.height.split.test_years}, "
-                 f"strides {params.sequences.deltas}, models {params.train.models}.",
+                 f"comparison trials, {params.height.split.test_years} test years, strides "
+                 f"{', '.join(map(str, params.sequences.deltas))}, models "
+                 f"{', '.join(params.train.models)}.",
                  "Code: the commit whose `dvc.lock` records these outputs "
                  "(`git log -1 -- dvc.lock`); the MLflow run of this stage carries the commit "
                  "it ran (tag `git_commit`).",

@@ -122,7 +122,7 @@ def test_markdown_links_figures_relative_to_its_folder(report_blocks):
     relative = [b if not isinstance(b, Figure) else Figure(b.path.relative_to(root), b.caption)
                 for b in blocks]
     text = markdown(relative, root.relative_to(root) / "reports")
-    assert "![Fig. 1: points](../reports/figures/points.png)" in text
+    assert "![Fig. 1: points](figures/points.png)" in text
     assert "| a | b |\n|---|---|\n| 1 | 2 |" in text and "- one\n- two" in text
 
 
