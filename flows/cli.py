@@ -187,6 +187,16 @@ def _main(argv: list[str] | None) -> int:
             print(f"{stage:24s} after: {upstream}")
         return 0
     if args.command == "run":
+        if not args.force and not os.environ.get("PREFECT_API_URL"):
+            # no server to record a run in: with nothing to do, say so rather than start a
+            # temporary Prefect server (about 12 s) for a flow that would skip every stage
+            from flows.pipeline import read_pipeline
+
+            dependencies, stale = read_pipeline(Path(args.root).resolve())
+            if not stale:
+                print(f"pasture run: all {len(dependencies)} stages are up to date: nothing to "
+                      "run (set PREFECT_API_URL to record the run in a Prefect server)")
+                return 0
         pipeline(root=args.root, force=args.force, parallel=args.parallel)
         return 0
     pipeline.serve(name=args.name, cron=args.cron,

@@ -280,3 +280,26 @@ def test_up_to_date_stages_skip_dvc_and_tasks_wait_for_their_upstream(tmp_path, 
     changed = subprocess.run(read, cwd=tmp_path, env=env, capture_output=True, text=True,
                              timeout=120, check=True)
     assert changed.stdout.split("\n")[-2] == "['lone']"
+
+
+def test_pasture_run_with_nothing_to_do_and_no_server_says_so_without_a_flow(tmp_path):
+    """No PREFECT_API_URL and every stage up to date: one line, no temporary Prefect server
+    and no stage command; with a changed input the same command runs the flow."""
+    project, env, _ = dvc_project(tmp_path, CHAIN_YAML)
+    (project / "logged.py").write_text(LOGGED_STAGE)
+    (project / "a.in").write_text("1")
+    (project / "lone.in").write_text("1")
+    (project / "params.yaml").write_text("chain: {size: 1}\nlone: {size: 1}\n")
+    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q"], cwd=project, env=env,
+                   check=True)
+    (project / "commands.log").unlink()
+    env.pop("PREFECT_API_URL", None)
+    result = subprocess.run([sys.executable, "-m", "flows.cli", "run", "--root", str(project)],
+                            cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == ("pasture run: all 4 stages are up to date: nothing to run "
+                                     "(set PREFECT_API_URL to record the run in a Prefect "
+                                     "server)")
+    assert "Starting temporary server" not in result.stderr + result.stdout
+    assert not (project / "commands.log").exists()
+    assert list((tmp_path / "prefect").glob("*")) == []   # no server's database was made
