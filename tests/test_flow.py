@@ -219,15 +219,22 @@ def task_runs_of_flow_run(env: dict[str, str], flow_run_id: str) -> dict[str, di
     return json.loads(result.stdout)
 
 
-@pytest.mark.slow
-def test_up_to_date_stages_skip_dvc_and_tasks_wait_for_their_upstream(tmp_path, prefect_api):
-    project, env, _ = dvc_project(tmp_path, CHAIN_YAML, prefect_api)
+def reproduced_chain(tmp_path: Path, api: str | None = None) -> tuple[Path, dict[str, str]]:
+    """The chain a -> b -> c and the independent stage `lone`, each logging its command to
+    commands.log, reproduced once (every stage up to date)."""
+    project, env, _ = dvc_project(tmp_path, CHAIN_YAML, api)
     (project / "logged.py").write_text(LOGGED_STAGE)
     (project / "a.in").write_text("1")
     (project / "lone.in").write_text("1")
     (project / "params.yaml").write_text("chain: {size: 1}\nlone: {size: 1}\n")
     subprocess.run([sys.executable, "-m", "dvc", "repro", "-q"], cwd=project, env=env,
                    check=True)
+    return project, env
+
+
+@pytest.mark.slow
+def test_up_to_date_stages_skip_dvc_and_tasks_wait_for_their_upstream(tmp_path, prefect_api):
+    project, env = reproduced_chain(tmp_path, prefect_api)
     log = project / "commands.log"
     assert sorted(log.read_text().split()) == ["a", "b", "c", "lone"]
     log.unlink()
@@ -285,13 +292,7 @@ def test_up_to_date_stages_skip_dvc_and_tasks_wait_for_their_upstream(tmp_path, 
 def test_pasture_run_with_nothing_to_do_and_no_server_says_so_without_a_flow(tmp_path):
     """No PREFECT_API_URL and every stage up to date: one line, no temporary Prefect server
     and no stage command; with a changed input the same command runs the flow."""
-    project, env, _ = dvc_project(tmp_path, CHAIN_YAML)
-    (project / "logged.py").write_text(LOGGED_STAGE)
-    (project / "a.in").write_text("1")
-    (project / "lone.in").write_text("1")
-    (project / "params.yaml").write_text("chain: {size: 1}\nlone: {size: 1}\n")
-    subprocess.run([sys.executable, "-m", "dvc", "repro", "-q"], cwd=project, env=env,
-                   check=True)
+    project, env = reproduced_chain(tmp_path)
     (project / "commands.log").unlink()
     env.pop("PREFECT_API_URL", None)
     result = subprocess.run([sys.executable, "-m", "flows.cli", "run", "--root", str(project)],
