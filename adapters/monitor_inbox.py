@@ -52,6 +52,8 @@ def read_flight(reader: BoundedReader, path: Path, sha: str, day: datetime.date 
     def refuse(reason: str) -> tuple[FlightRecord, dict[str, object]]:
         return FlightRecord(sha, path.name, date, "quarantined", reason), {}
 
+    if path.stat().st_size == 0:
+        return refuse("an empty file (0 bytes): an upload that did not finish? Drop it again")
     if path.suffix.lower() not in SUFFIXES:
         return refuse(f"not a point cloud; expected {', '.join(SUFFIXES)}")
     if day is None:

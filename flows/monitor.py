@@ -120,6 +120,14 @@ class MonitorRun:
         settings = self.params.perceive
         with BoundedReader(settings.read_timeout_s) as reader:
             for day, _, path, sha in pending:
+                earlier = self.store.flight(sha)   # the same bytes twice in this inbox
+                if earlier is not None:
+                    move_out(self.folder, path, earlier)
+                    handled.append({"file": path.name, "status": "already " + earlier.status,
+                                    "date": earlier.flight_date,
+                                    "detail": f"the same bytes as {earlier.file}"})
+                    self.log(f"{path.name}: the same bytes as {earlier.file}, not read again")
+                    continue
                 record, extras = read_flight(reader, path, sha, day, self.store,
                                              plot_under(self.params.perceive.plot, self.root),
                                              self.grid, settings, self.params.monitor.statistic)

@@ -233,6 +233,28 @@ def test_refiled_and_late_flights_are_not_ingested_twice(project):
     assert list(drop.iterdir()) == []
 
 
+def test_the_same_bytes_twice_in_one_inbox_and_empty_uploads_are_handled_per_file(project):
+    """Two copies of a flight and two zero-byte uploads dropped together: one flight ingested,
+    its copy archived as seen, the first empty upload (by date, then name) quarantined with its
+    reason and the other archived as its copy; the run goes on to its forecast."""
+    drop = inbox(project, "east")
+    first = flight_file(drop, FLIGHT_DAYS[1])
+    shutil.copy(first, drop / "copy-2020-06-03.laz")
+    (drop / "2020-06-02.laz").write_bytes(b"")
+    (drop / "2020-06-02-again.laz").write_bytes(b"")
+    report = run_once(project, "east", as_of=FLIGHT_DAYS[1])
+    rows = {row["file"]: row for row in report["ingested"]}
+    assert {name: row["status"] for name, row in rows.items()} == {
+        "2020-06-02-again.laz": "quarantined", "2020-06-02.laz": "already quarantined",
+        first.name: "ingested", "copy-2020-06-03.laz": "already ingested"}
+    assert rows["copy-2020-06-03.laz"]["detail"] == f"the same bytes as {first.name}"
+    reason = (project / "data/monitor/east/quarantine/2020-06-02-again.laz.reason.txt"
+              ).read_text()
+    assert reason.startswith("an empty file (0 bytes)")
+    assert report["assimilated"] == [FLIGHT_DAYS[1].isoformat()]
+    assert list(drop.iterdir()) == []
+
+
 def test_a_second_run_on_the_same_pasture_is_refused(project):
     folder = project / "data" / "monitor" / "south"
     with MonitorStore.open(folder):
