@@ -8,9 +8,10 @@ Steps (each a Prefect task, in order; `STEPS`):
    (`adapters.monitor_inbox`), recorded with its heightmap, then moved to `archive/`. A bad
    file (unreadable, not on the plot, another CRS, no date, failing the gates, dated before the
    last ingested flight) goes to `quarantine/` with `<name>.reason.txt` and the run goes on. A
-   file already seen (the same bytes under any name) is archived without a second record. Late
-   flights are refused: the history is append-only, so a day once forecast past is never
-   rewritten.
+   file already seen (the same bytes under any name, in this inbox too) is archived without a
+   second record; an empty one is quarantined. Late flights are refused: the history is
+   append-only, so a day once forecast past is never rewritten. A flight dated after the run's
+   date stays in the inbox (`held`) for the first run on or after its day.
 2. `assimilate`: each new flight into the daily nowcast, the days since the last flight
    forecast by the registered model, the flight's map fused with the day's prior
    (`pasture.monitoring.nowcast`).
@@ -120,6 +121,12 @@ class MonitorRun:
         settings = self.params.perceive
         with BoundedReader(settings.read_timeout_s) as reader:
             for day, _, path, sha in pending:
+                if day is not None and day > self.as_of:   # not flown yet on the run's date
+                    handled.append({"file": path.name, "status": "held", "date": day.isoformat(),
+                                    "detail": f"dated after the run's date {self.day}: left "
+                                              "in the inbox until a run on or after its day"})
+                    self.log(f"{path.name}: dated {day}, after {self.day}: held in the inbox")
+                    continue
                 earlier = self.store.flight(sha)   # the same bytes twice in this inbox
                 if earlier is not None:
                     move_out(self.folder, path, earlier)

@@ -255,6 +255,22 @@ def test_the_same_bytes_twice_in_one_inbox_and_empty_uploads_are_handled_per_fil
     assert list(drop.iterdir()) == []
 
 
+def test_a_flight_dated_after_the_run_is_held_until_its_day(project):
+    """A flight dated after the run's date neither blocks the flights before it nor is lost:
+    it stays in the inbox, and the run on its day ingests it."""
+    drop = inbox(project, "south")
+    later = flight_file(drop, FLIGHT_DAYS[1])
+    flight_file(drop, FLIGHT_DAYS[0])
+    report = run_once(project, "south", as_of=FLIGHT_DAYS[0])
+    rows = {row["file"]: row for row in report["ingested"]}
+    assert rows[later.name]["status"] == "held" and "dated after" in rows[later.name]["detail"]
+    assert rows[f"{FLIGHT_DAYS[0].isoformat()}.laz"]["status"] == "ingested"
+    assert [p.name for p in drop.iterdir()] == [later.name]
+    report = run_once(project, "south", as_of=FLIGHT_DAYS[1])
+    assert [(row["file"], row["status"]) for row in report["ingested"]] == [
+        (later.name, "ingested")]
+
+
 def test_a_second_run_on_the_same_pasture_is_refused(project):
     folder = project / "data" / "monitor" / "south"
     with MonitorStore.open(folder):
