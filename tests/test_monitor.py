@@ -376,7 +376,10 @@ def test_a_run_killed_at_any_step_and_run_again_ends_as_an_uninterrupted_run(pro
     import mlflow
 
     runs = mlflow.search_runs(experiment_names=["pasture-monitor"], output_format="list")
-    by_pasture = pd.Series([r.data.tags["monitor.pasture"] for r in runs]).value_counts()
+    ours = {"reference", *("killed-" + point.split(":")[1].strip("_") for point in KILL_POINTS)}
+    by_pasture = pd.Series([r.data.tags["monitor.pasture"] for r in runs
+                            if r.data.tags["monitor.pasture"] in ours]).value_counts()
+    assert set(by_pasture.index) == ours                # the store is the module's: its tests'
     assert (by_pasture == 1).all(), by_pasture        # each pasture's run logged once
 
 
