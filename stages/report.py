@@ -11,7 +11,6 @@ rerun on the same inputs writes the same bytes.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
@@ -33,7 +32,7 @@ from adapters.report import (
 )
 from adapters.stage import run
 from adapters.tables import staged_outputs
-from adapters.tracking import StageRun
+from adapters.tracking import StageRun, dvc_md5
 from pasture.reporting.findings import (
     VERDICTS,
     Finding,
@@ -79,16 +78,6 @@ PAPER_FIGURES = (
     ("Fig. 22", catalog.GP_FIGURES, "prediction_maps.png", "truth, DL and GP forecasts"),
     ("Figs. 23-24", catalog.GP_FIGURES, "error_maps.png", "the error after deployment of each pipeline"),
 )
-
-
-def digest(path: Path) -> str:
-    """A short content hash of a file, or of a folder's files (names and bytes)."""
-    sha = hashlib.sha256()
-    for file in sorted(p for p in ([path] if path.is_file() else path.rglob("*"))
-                       if p.is_file()):
-        sha.update(file.relative_to(path.parent).as_posix().encode())
-        sha.update(file.read_bytes())
-    return sha.hexdigest()[:12]
 
 
 def read_json(path: Path) -> dict:
@@ -302,7 +291,8 @@ def how_it_ran(params: Params, inputs: list[Path]) -> list[Block]:
                  "Code: the commit whose `dvc.lock` records these outputs "
                  "(`git log -1 -- dvc.lock`); the MLflow run of this stage carries the commit "
                  "it ran (tag `git_commit`).",
-                 *(f"`{path}`: sha256 {digest(path)}" for path in inputs))),
+                 *(f"`{path}`: md5 {dvc_md5(path)} (as `dvc.lock` records it)"
+                   for path in inputs))),
     ]
 
 

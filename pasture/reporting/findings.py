@@ -53,7 +53,6 @@ class Evidence:
 class Finding:
     """A claim (the paper's, or the project's own), what our run says of it, and why."""
 
-    topic: str
     claim: str
     ours: str
     verdict: str
@@ -108,7 +107,7 @@ def forecast_findings(evaluate: Mapping[str, Any]) -> list[Finding]:
     beats = summary["skill_ci"][0] > 0
     crop_p = float(summary["p_value"].get("crop_ensemble", float("nan")))
     findings = [Finding(
-        "forecast", "A trained network predicts the pasture's heightmaps well (Table II).",
+        "A trained network predicts the pasture's heightmaps well (Table II).",
         f"{model} beats the best simple baseline ({summary['best_baseline']}) on the test "
         f"years by a skill of {summary['skill']:.2f}, at a test RMSE of "
         f"{summary['rmse_mm']:.1f} mm (the paper reports 6.91 mm on its own field).",
@@ -118,7 +117,7 @@ def forecast_findings(evaluate: Mapping[str, Any]) -> list[Finding]:
     if np.isfinite(crop_p):
         crop = scores["crop_ensemble"]["rmse"]
         findings.append(Finding(
-            "forecast", "Beyond the paper: the network adds to a crop-model forecast.",
+            "Beyond the paper: the network adds to a crop-model forecast.",
             f"{model}'s test RMSE is {summary['rmse_mm']:.2f} mm against the crop-model "
             f"ensemble's {crop:.2f} mm; the paired test gives p = {crop_p:.2f}.",
             HOLDS if crop_p < 0.05 and summary["rmse_mm"] < crop else NOT_SEPARABLE,
@@ -131,7 +130,7 @@ def forecast_findings(evaluate: Mapping[str, Any]) -> list[Finding]:
     low, high = summary["coverage_90_ci"]
     if raw is not None:
         findings.append(Finding(
-            "uncertainty", "MC dropout's spread tracks the forecast error (Fig. 15).",
+            "MC dropout's spread tracks the forecast error (Fig. 15).",
             f"MC dropout alone is far too narrow: its 90% interval holds the truth "
             f"{raw['coverage_90']:.0%} of the time. Rescaled on validation years, it holds it "
             f"{summary['coverage_90']:.0%} of the time on the test years (nominal 90%).",
@@ -154,7 +153,7 @@ def planning_findings(plan: Mapping[str, Any], trials: pd.DataFrame,
     where = f"metrics/plan.json: {key}.paired_tests"
     return [
         Finding(
-            "planning", "The intermittent policy collects the highest utility (Figs. 16-19).",
+            "The intermittent policy collects the highest utility (Figs. 16-19).",
             f"On the paper's objective the intermittent policy collects "
             f"{utility['mean_difference']:+.4g} more utility than the heuristic on average "
             f"(w1 = {w1:g}), over the same trials.",
@@ -162,7 +161,7 @@ def planning_findings(plan: Mapping[str, Any], trials: pd.DataFrame,
             (_paired(f"data/plan/trials.parquet: utility, intermittent - heuristic (w1 {w1:g})",
                      utility, ""),)),
         Finding(
-            "planning", "After deployment, the intermittent pipeline's error is the lowest "
+            "After deployment, the intermittent pipeline's error is the lowest "
                         "(Fig. 21).",
             f"The intermittent policy's measurements leave a forecast error "
             f"{tests['intermittent_vs_heuristic']['mean_difference_mm']:+.2f} mm against the "
@@ -170,14 +169,14 @@ def planning_findings(plan: Mapping[str, Any], trials: pd.DataFrame,
             paired_verdict(tuple(tests["intermittent_vs_heuristic"]["ci_95_mm"]), True),
             (_paired(f"{where}.intermittent_vs_heuristic", tests["intermittent_vs_heuristic"]),)),
         Finding(
-            "planning", "Deploying on the intermittent plan beats not deploying.",
+            "Deploying on the intermittent plan beats not deploying.",
             f"Its error after deployment is {error_vs_none['mean_difference']:+.2f} mm "
             f"against no deployment at all.",
             paired_verdict(tuple(error_vs_none["ci_95"]), True),
             (_paired(f"data/plan/trials.parquet: post_error_mm, intermittent - no_deployment "
                      f"(w1 {w1:g})", error_vs_none),)),
         Finding(
-            "planning", "Beyond the paper: the variance-reduction objective "
+            "Beyond the paper: the variance-reduction objective "
                         "(intermittent_submodular) beats the heuristic and no deployment.",
             f"Against the heuristic: "
             f"{tests['intermittent_submodular_vs_heuristic']['mean_difference_mm']:+.2f} mm; "
@@ -207,7 +206,7 @@ def gp_findings(gp: Mapping[str, Any], dl: str, gp_forecaster: str,
                     for s in steps)
     return [
         Finding(
-            "gp", "The DL forecast is closer to the truth than the GP's (Table III).",
+            "The DL forecast is closer to the truth than the GP's (Table III).",
             f"At forecast steps {', '.join(s.split('_')[-1] for s in steps)} the DL forecast "
             f"({dl}) is " + ", ".join(f"{prediction[s][dl]['rmse']:.1f}" for s in steps)
             + f" mm RMSE from the truth against the GP's ({gp_forecaster}) "
@@ -220,7 +219,7 @@ def gp_findings(gp: Mapping[str, Any], dl: str, gp_forecaster: str,
                            prediction[s][name]["rmse"], "mm", n_origins)
                   for s in steps for name in (dl, gp_forecaster))),
         Finding(
-            "gp", "After deployment, the DL pipeline beats the GP + mutual information pipeline "
+            "After deployment, the DL pipeline beats the GP + mutual information pipeline "
                   "(Table IV: 11.39 against 36.09 mm).",
             f"Over the same trials the DL pipeline's error minus the GP pipeline's is "
             f"{pair['mean_difference_mm']:+.2f} mm.",
@@ -234,7 +233,7 @@ def season_findings(season: Mapping[str, Any]) -> list[Finding]:
     """The project's own question: flying on the policy's days against flying every 7 days."""
     adaptive = season["paired_vs_every_7_days"]["adaptive"]
     return [Finding(
-        "season", "The project's question: a closed-loop season flown when and where the "
+        "The project's question: a closed-loop season flown when and where the "
                   "policy says beats flying every 7 days.",
         f"Per month of the test seasons, the adaptive schedule's nowcast error is "
         f"{adaptive['mean_difference_mm']:+.2f} mm against the weekly one's, with the same "
@@ -249,7 +248,7 @@ def perception_findings(perception: Mapping[str, Any]) -> list[Finding]:
     if heightmap.get("rmse_mm") is None:
         return []
     return [Finding(
-        "perception", "A LiDAR flight's heightmap reproduces the pasture (Figs. 9-10).",
+        "A LiDAR flight's heightmap reproduces the pasture (Figs. 9-10).",
         f"The processed flights' heightmaps are {heightmap['rmse_mm']:.1f} mm RMSE from the "
         f"truth, with a bias of {heightmap['bias_mm']:+.1f} mm.",
         HOLDS if heightmap["rmse_mm"] < 10 else DOES_NOT_HOLD,
@@ -261,7 +260,7 @@ def growth_findings(validation: Mapping[str, Any]) -> list[Finding]:
     """The growth model against the FAO experiments' measured biomass (beyond the paper)."""
     pooled = validation["pooled"]["defaults"]["all"]
     return [Finding(
-        "growth", "Beyond the paper: the growth model that makes the history matches measured "
+        "Beyond the paper: the growth model that makes the history matches measured "
                   "grassland.",
         f"With the project's default parameters, LINGRA's accumulated biomass is "
         f"{pooled['rmse_t_ha_median']:.2f} t/ha RMSE from the measurements (median over "
